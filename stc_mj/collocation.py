@@ -1,0 +1,266 @@
+"""Build the collocation NLP for a Problem, solve it with IPOPT, return a Solution.
+
+Constraints (all in MuJoCo units): the transcription's defects; the equations of motion at the
+transcription's dynamics points, qfrc_inverse - qfrc_actuator = 0 (N, N.m), from the chosen
+backend; the initial and final pose and any keyframes; the floor (every site's z >= 0 m at every
+point but the two pose instants); control bounds; optionally the mesh-resolution bounds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import mujoco
+import numpy as np
+
+from .model import joint_names, load_model
+from .objectives import objective_expression
+from .planar import planar_chain
+from .problem import Problem
+from .residual import MujocoResidual
+from .solution import Solution, Trajectory
+from .symbolic import SymbolicModel, symbolic_model
+from .transcription import Points, get_transcription
+from .units import absolute_from_qpos_matrix
+
+# IPOPT return statuses that mean "stopped before convergence, the point may still be usable".
+_STOPPED_EARLY = {
+    "Solved_To_Acceptable_Level",
+    "Maximum_Iterations_Exceeded",
+    "Maximum_CpuTime_Exceeded",
+    "Maximum_WallTime_Exceeded",
+    "Search_Direction_Becomes_Too_Small",
+    "Feasible_Point_Found",
+    "User_Requested_Stop",
+    "Restoration_Failed",
+}
+_INFEASIBLE = {"Infeasible_Problem_Detected"}
+FEASIBILITY_TOL = 1e-6  # largest violation (N.m, m, rad) of a point we call feasible
+
+
+@dataclass(frozen=True, eq=False)
+class _Constraints:
+    g: ca.MX
+    lower: np.ndarray
+    upper: np.ndarray
+    labels: tuple[str, ...]
+    dynamics: np.ndarray  # bool mask of the equation-of-motion rows
+
+
+def classify(ipopt_status: str, violation: float) -> tuple[str, str]:
+    """(status, message) from IPOPT's return status and the measured max violation."""
+    if ipopt_status == "Solve_Succeeded":
+        if violation <= FEASIBILITY_TOL:
+            return "converged", "IPOPT converged to the requested tolerance"
+        return "suboptimal", f"IPOPT reported success but the max violation is {violation:.3g}"
+    if ipopt_status in _INFEASIBLE:
+        return "infeasible", "IPOPT converged to a point of locally minimal infeasibility"
+    if ipopt_status in _STOPPED_EARLY:
+        if violation <= FEASIBILITY_TOL:
+            return "suboptimal", f"stopped early ({ipopt_status}) at a feasible point"
+        return "failed", f"stopped early ({ipopt_status}) at an infeasible point"
+    return "failed", f"IPOPT failed: {ipopt_status}"
+
+
+def min_effective_inertia(sym: SymbolicModel, nq: int, dofs: list[int]) -> np.ndarray:
+    """Smallest 1/(M^-1)_jj over poses for each dof j (kg.m^2); M depends on the hinges only."""
+    hinges = nq - 3
+    rng = np.random.default_rng(0)
+    if hinges <= 2:
+        grid = np.linspace(-np.pi, np.pi, 73)
+        mesh = np.meshgrid(*([grid] * hinges), indexing="ij")
+        rel = np.column_stack([x.ravel() for x in mesh]) if hinges else np.zeros((1, 0))
+    else:
+        rel = rng.uniform(-np.pi, np.pi, size=(4000, hinges))
+    q = np.zeros((rel.shape[0], nq))
+    q[:, 3:] = rel
+    out = np.full(len(dofs), np.inf)
+    fm = sym.mass_matrix
+    for row in q:
+        minv = np.linalg.inv(np.array(fm(row)))
+        out = np.minimum(out, [1.0 / minv[j, j] for j in dofs])
+    return out
+
+
+def resolution_ctrl_bounds(problem: Problem, sym: SymbolicModel, m: mujoco.MjModel) -> np.ndarray:
+    """Upper bound on each control so that its spring's omega * h <= max_stiffness_omega_h."""
+    chain = planar_chain(m)
+    upper = np.array(problem.ctrl_upper, float)
+    if problem.max_stiffness_omega_h is None:
+        return upper
+    dofs = [a.dof for a in chain.actuators]
+    inertia = min_effective_inertia(sym, m.nq, dofs)
+    for j, act in enumerate(chain.actuators):
+        k_per_ctrl = -(act.gear**2) * act.gain[1]  # joint stiffness per unit ctrl, N.m/rad
+        if k_per_ctrl > 0:
+            k_max = inertia[j] * (problem.max_stiffness_omega_h / problem.h) ** 2
+            upper[j] = min(upper[j], k_max / k_per_ctrl)
+    return upper
+
+
+def _constraints(problem, m, sym, tr, lay, p: Points) -> _Constraints:
+    g, lo, hi, labels, dyn = [], [], [], [], []
+    dof = joint_names(m)
+
+    def add(name, expr, lower, upper, rows, cols, is_dyn=False):
+        n_r, n_c = expr.shape
+        g.append(ca.vec(expr))
+        lo.append(np.broadcast_to(lower, (n_c, n_r)).ravel())
+        hi.append(np.broadcast_to(upper, (n_c, n_r)).ravel())
+        labels.extend(f"{name}[{rows[r]}] at {cols[c]}" for c in range(n_c) for r in range(n_r))
+        dyn.extend([is_dyn] * (n_r * n_c))
+
+    intervals = [f"interval {i}" for i in range(lay.partitions)]
+    pts = [f"t={t:.6g}s" for t in lay.t]
+    for name, expr in tr.defects(lay, p):
+        add(name, expr, 0.0, 0.0, dof, intervals)
+
+    idx = np.flatnonzero(lay.dynamics)
+    z = ca.vertcat(p.q, p.v, p.a, p.ctrl)[:, idx.tolist()]
+    if problem.backend == "mujoco":
+        residual = MujocoResidual("mujoco_residual", m, idx.size)
+        _KEEP_ALIVE.append(residual)
+        r = residual(z)
+    else:
+        r = sym.residual.map(idx.size)(z)
+    add("dynamics", r, 0.0, 0.0, dof, [pts[i] for i in idx], is_dyn=True)
+
+    n = lay.npts
+    add("initial pose", p.q[:, 0] - ca.DM(problem.initial_qpos), 0.0, 0.0, dof, ["t=0"])
+    add("final pose", p.q[:, n - 1] - ca.DM(problem.final_qpos), 0.0, 0.0, dof, [pts[-1]])
+    for k in problem.keyframes:
+        qk = tr.interpolate(lay, p, k.t)[0]
+        rows = ca.DM(np.array(k.rows))
+        add(
+            f"keyframe {k.label}",
+            rows @ qk - ca.DM(k.values),
+            0.0,
+            0.0,
+            [str(i) for i in range(len(k.values))],
+            [f"t={k.t:.6g}s"],
+        )
+
+    if problem.floor and m.nsite:
+        inner = list(range(1, n - 1))
+        sites = sym.site_positions.map(len(inner))(p.q[:, inner])  # (2, nsite * len(inner))
+        z_sites = ca.reshape(sites[1, :], m.nsite, len(inner))
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in range(m.nsite)]
+        add("floor z", z_sites, 0.0, np.inf, names, [pts[i] for i in inner])
+
+    if problem.max_angle_step is not None:
+        a = absolute_from_qpos_matrix(m.nq)[2:]
+        w_max = problem.max_angle_step / problem.h
+        add(
+            "angular speed",
+            ca.DM(a) @ p.v,
+            -w_max,
+            w_max,
+            [f"q{i + 1}" for i in range(a.shape[0])],
+            pts,
+        )
+
+    return _Constraints(
+        ca.vertcat(*g), np.concatenate(lo), np.concatenate(hi), tuple(labels), np.array(dyn, bool)
+    )
+
+
+_KEEP_ALIVE: list = []  # CasADi callbacks must outlive the solvers that call them
+
+
+def initial_guess(problem: Problem, t: np.ndarray, nu: int) -> Points:
+    """Linear interpolation of the poses (the thesis's guess), constant velocity, a = 0."""
+    q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
+    s = t / problem.duration
+    q = q0[:, None] + (q1 - q0)[:, None] * s[None, :]
+    v = np.repeat(((q1 - q0) / problem.duration)[:, None], t.size, axis=1)
+    ctrl = np.repeat(np.array(problem.ctrl_guess, float)[:, None], t.size, axis=1)
+    return Points(q, v, np.zeros_like(v), ctrl)
+
+
+def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = None) -> Solution:
+    """Solve the problem; never raises on a solver failure (the status says so)."""
+    m = load_model(problem.model_path)
+    if len(problem.initial_qpos) != m.nq or len(problem.ctrl_lower) != m.nu:
+        raise ValueError(
+            f"problem has {len(problem.initial_qpos)} coordinates and "
+            f"{len(problem.ctrl_lower)} controls; the model has nq={m.nq}, nu={m.nu}"
+        )
+    sym = symbolic_model(planar_chain(m))
+    tr = get_transcription(problem.transcription)
+    lay = tr.layout(problem.duration, problem.partitions)
+    dec = tr.decision(lay, m.nq, m.nu)
+    p = dec.points
+    cons = _constraints(problem, m, sym, tr, lay, p)
+    f = objective_expression(problem.objective, sym, lay, p)
+
+    # Bounds on the decision vector: only the controls are bounded.
+    lbx, ubx = np.full(dec.w.numel(), -np.inf), np.full(dec.w.numel(), np.inf)
+    offset = 0
+    for b in dec.blocks:
+        size = (m.nu if b == "ctrl" else m.nq) * lay.npts
+        if b == "ctrl":
+            upper = resolution_ctrl_bounds(problem, sym, m)
+            lbx[offset : offset + size] = np.tile(problem.ctrl_lower, lay.npts)
+            ubx[offset : offset + size] = np.tile(upper, lay.npts)
+        offset += size
+
+    x0 = tr.pack(lay, guess if guess is not None else initial_guess(problem, lay.t, m.nu))
+    x0 = np.clip(x0, lbx, ubx)
+    opts = {
+        "ipopt.max_iter": problem.max_iter,
+        "ipopt.tol": problem.tol,
+        "ipopt.constr_viol_tol": min(problem.tol, 1e-6),
+        "ipopt.print_level": 5 if verbose else 0,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        "ipopt.hessian_approximation": "limited-memory" if problem.backend == "mujoco" else "exact",
+    }
+    opts.update({f"ipopt.{k}": v for k, v in problem.ipopt_options.items()})
+    solver = ca.nlpsol("stc", "ipopt", {"x": dec.w, "f": f, "g": cons.g}, opts)
+    start = time.perf_counter()
+    res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=cons.lower, ubg=cons.upper)
+    seconds = time.perf_counter() - start
+    stats = solver.stats()
+
+    w = np.array(res["x"]).ravel()
+    unpack = ca.Function("unpack", [dec.w], [p.q, p.v, p.a, p.ctrl, cons.g])
+    q, v, a, ctrl, g = (np.array(x) for x in unpack(w))
+    g = g.ravel()
+    viol_g = np.maximum(cons.lower - g, g - cons.upper).clip(min=0)
+    viol_x = np.maximum(lbx - w, w - ubx).clip(min=0)
+    worst = int(np.argmax(viol_g)) if viol_g.size else 0
+    violation = float(max(viol_g.max(initial=0), viol_x.max(initial=0)))
+    worst_label = (
+        cons.labels[worst]
+        if viol_g.size and viol_g[worst] >= viol_x.max(initial=0)
+        else "control bounds"
+    )
+    ipopt_status = str(stats.get("return_status", "unknown"))
+    status, message = classify(ipopt_status, violation)
+    objective = float(res["f"])
+    if not math.isfinite(objective):
+        status, message = "failed", "objective is not finite at the returned point"
+    return Solution(
+        problem=problem,
+        status=status,
+        ipopt_status=ipopt_status,
+        message=message,
+        iterations=int(stats.get("iter_count", -1)),
+        objective=objective,
+        max_constraint_violation=violation,
+        worst_constraint=worst_label,
+        max_dynamics_residual=float(np.abs(g[cons.dynamics]).max(initial=0)),
+        solve_seconds=seconds,
+        trajectory=Trajectory(
+            t=lay.t.copy(),
+            qpos=q.T,
+            qvel=v.T,
+            qacc=a.T,
+            ctrl=ctrl.T,
+            is_node=lay.is_node.copy(),
+            dynamics_enforced=lay.dynamics.copy(),
+        ),
+    )

@@ -1,0 +1,103 @@
+"""The thesis's 27 examples as frozen records, and the Problems they define.
+
+All examples: duration 2 s, base from (0, 0) to (4, 0) m, final absolute angles (90, 45, 0) deg;
+initial angles by pose number: 1 = (90, 60, 45), 2 = (120, 60, 45), 3 = (150, 60, 45) deg;
+partitions by letter: a = 8, b = 16, c = 32. Data: the packaged copy of the thesis's examples.csv
+(status, objective value, CPU seconds and iterations as the thesis reported them).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+
+import numpy as np
+
+from .problem import Problem
+from .units import thesis_to_qpos
+
+DURATION = 2.0
+FINAL_POSE = (4.0, 0.0, 90.0, 45.0, 0.0)  # thesis units: m, m, deg, deg, deg
+THESIS_STIFFNESS = (0.0, 1000.0)  # N.m/rad, the thesis's mechanical bounds
+THESIS_STIFFNESS_GUESS = 10.0  # N.m/rad
+MODES = ("default", "thesis")
+
+
+@dataclass(frozen=True)
+class Example:
+    name: str
+    objective: str
+    initial_angles_deg: tuple[float, float, float]
+    partitions: int
+    thesis_status: str
+    thesis_objective: float
+    thesis_cpu_s: float
+    thesis_iterations: int
+
+    @property
+    def initial_pose(self) -> tuple[float, ...]:
+        """Thesis units: x0, y0 (m), q1..q3 absolute (deg)."""
+        return (0.0, 0.0, *self.initial_angles_deg)
+
+
+@cache
+def examples() -> dict[str, Example]:
+    text = (resources.files("stc_mj") / "data" / "thesis" / "examples.csv").read_text()
+    out = {}
+    for row in csv.DictReader(text.splitlines()):
+        out[row["name"]] = Example(
+            name=row["name"],
+            objective=row["objective"],
+            initial_angles_deg=tuple(float(row[f"q{i}_init_deg"]) for i in (1, 2, 3)),
+            partitions=int(row["partitions"]),
+            thesis_status=row["thesis_status"],
+            thesis_objective=float(row["thesis_objective"])
+            if row["thesis_objective"]
+            else float("nan"),
+            thesis_cpu_s=float(row["thesis_cpu_s"]) if row["thesis_cpu_s"] else float("nan"),
+            thesis_iterations=int(row["thesis_iterations"]) if row["thesis_iterations"] else -1,
+        )
+    return out
+
+
+def get_example(name: str) -> Example:
+    table = examples()
+    if name not in table:
+        raise ValueError(f"unknown example '{name}'; accepted: {', '.join(table)}")
+    return table[name]
+
+
+def example_problem(
+    name: str,
+    *,
+    mode: str = "default",
+    transcription: str = "hermite_simpson",
+    backend: str = "mujoco",
+    partitions: int | None = None,
+    max_iter: int = 1000,
+    tol: float = 1e-6,
+) -> Problem:
+    """The Problem of a thesis example in the given mode (see MODES and the README)."""
+    ex = get_example(name)
+    if mode not in MODES:
+        raise ValueError(f"unknown mode '{mode}'; accepted: {', '.join(MODES)}")
+    common = dict(
+        duration=DURATION,
+        partitions=partitions if partitions is not None else ex.partitions,
+        initial_qpos=tuple(thesis_to_qpos(np.array(ex.initial_pose))),
+        final_qpos=tuple(thesis_to_qpos(np.array(FINAL_POSE))),
+        ctrl_lower=(THESIS_STIFFNESS[0],) * 2,
+        ctrl_upper=(THESIS_STIFFNESS[1],) * 2,
+        name=name,
+        objective=ex.objective,
+        transcription=transcription,
+        backend=backend,
+        mode=mode,
+        max_iter=max_iter,
+        tol=tol,
+    )
+    if mode == "thesis":
+        return Problem(ctrl_guess=(THESIS_STIFFNESS_GUESS,) * 2, **common)
+    return Problem(ctrl_guess=(THESIS_STIFFNESS_GUESS,) * 2, **common)

@@ -1,0 +1,138 @@
+"""The spacetime-constraints problem as a frozen record, checked on creation.
+
+All quantities in MuJoCo units and order: qpos in metres and radians (relative hinge angles),
+ctrl in the actuators' units (the lamp's springs: stiffness in N.m/rad), time in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+MAX_PARTITIONS = 4096
+OBJECTIVES = ("power",)
+BACKENDS = ("mujoco", "symbolic")
+
+
+@dataclass(frozen=True)
+class Keyframe:
+    """A linear pose constraint at time t: rows @ qpos(t) = values (one row a constrained coord).
+
+    label names the constrained coordinates, e.g. "q2=60deg" for a person reading errors.
+    """
+
+    t: float
+    rows: tuple[tuple[float, ...], ...]
+    values: tuple[float, ...]
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        _finite("keyframe.t", self.t)
+        if len(self.rows) != len(self.values) or not self.rows:
+            raise ValueError(
+                f"keyframe at t={self.t}: need one value per row (got "
+                f"{len(self.rows)} rows, {len(self.values)} values)"
+            )
+        for v in self.values:
+            _finite(f"keyframe at t={self.t} value", v)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Find q(t), ctrl(t) on [0, duration] from initial_qpos to final_qpos obeying the dynamics.
+
+    Velocities at both ends are free (take-off and landing speeds are part of the answer).
+    ctrl_lower/upper bound every control at every point; ctrl_guess starts the solver.
+    floor: no site of the model below z = 0 at any point but the two pose instants.
+    max_stiffness_omega_h / max_angle_step are the mesh-resolution bounds (None: off): the
+    springs' natural frequency times the step, and the change of any absolute angle per step.
+    """
+
+    duration: float
+    partitions: int
+    initial_qpos: tuple[float, ...]
+    final_qpos: tuple[float, ...]
+    ctrl_lower: tuple[float, ...]
+    ctrl_upper: tuple[float, ...]
+    ctrl_guess: tuple[float, ...]
+    keyframes: tuple[Keyframe, ...] = ()
+    name: str = "custom"
+    objective: str = "power"
+    transcription: str = "hermite_simpson"
+    backend: str = "mujoco"
+    mode: str = "default"
+    floor: bool = True
+    model_path: str | None = None
+    max_stiffness_omega_h: float | None = None
+    max_angle_step: float | None = None
+    max_iter: int = 1000
+    tol: float = 1e-6
+    ipopt_options: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _finite("duration", self.duration)
+        if self.duration <= 0:
+            raise ValueError(f"duration must be > 0 s (got {self.duration})")
+        if not isinstance(self.partitions, int) or not 2 <= self.partitions <= MAX_PARTITIONS:
+            raise ValueError(
+                f"partitions must be an integer in [2, {MAX_PARTITIONS}] (got {self.partitions!r})"
+            )
+        nq = len(self.initial_qpos)
+        if len(self.final_qpos) != nq:
+            raise ValueError(f"final_qpos has {len(self.final_qpos)} entries, initial_qpos {nq}")
+        for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper", "ctrl_guess"):
+            for i, x in enumerate(getattr(self, name)):
+                _finite(f"{name}[{i}]", x, allow_inf=name in ("ctrl_lower", "ctrl_upper"))
+        nu = len(self.ctrl_lower)
+        if len(self.ctrl_upper) != nu or len(self.ctrl_guess) != nu:
+            raise ValueError("ctrl_lower, ctrl_upper and ctrl_guess need one entry per actuator")
+        for i, (lo, hi, g) in enumerate(zip(self.ctrl_lower, self.ctrl_upper, self.ctrl_guess)):
+            if not lo < hi:
+                raise ValueError(f"ctrl bound {i}: lower {lo} must be < upper {hi}")
+            if not lo <= g <= hi:
+                raise ValueError(f"ctrl_guess[{i}] = {g} is outside [{lo}, {hi}]")
+        for k in self.keyframes:
+            if not 0 <= k.t <= self.duration:
+                raise ValueError(
+                    f"keyframe '{k.label}' at t = {k.t} s is outside [0, {self.duration}] s"
+                )
+            if any(len(r) != nq for r in k.rows):
+                raise ValueError(f"keyframe '{k.label}': rows need {nq} entries")
+        _choice("objective", self.objective, OBJECTIVES)
+        _choice("backend", self.backend, BACKENDS)
+        for name in ("max_stiffness_omega_h", "max_angle_step"):
+            x = getattr(self, name)
+            if x is not None and (not math.isfinite(x) or x <= 0):
+                raise ValueError(f"{name} must be > 0 or None (got {x})")
+        if not isinstance(self.max_iter, int) or not 1 <= self.max_iter <= 100000:
+            raise ValueError(f"max_iter must be an integer in [1, 100000] (got {self.max_iter!r})")
+        if not (math.isfinite(self.tol) and 1e-14 <= self.tol <= 1.0):
+            raise ValueError(f"tol must be in [1e-14, 1] (got {self.tol})")
+
+    @property
+    def h(self) -> float:
+        return self.duration / self.partitions
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict) -> Problem:
+        d = dict(d)
+        d["keyframes"] = tuple(
+            Keyframe(k["t"], tuple(tuple(r) for r in k["rows"]), tuple(k["values"]), k["label"])
+            for k in d.get("keyframes", ())
+        )
+        for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper", "ctrl_guess"):
+            d[name] = tuple(d[name])
+        return Problem(**d)
+
+
+def _finite(name: str, x: float, allow_inf: bool = False) -> None:
+    if not isinstance(x, (int, float)) or math.isnan(x) or (math.isinf(x) and not allow_inf):
+        raise ValueError(f"{name} must be a finite number (got {x!r})")
+
+
+def _choice(name: str, value: str, accepted: tuple[str, ...]) -> None:
+    if value not in accepted:
+        raise ValueError(f"unknown {name} '{value}'; accepted: {', '.join(accepted)}")

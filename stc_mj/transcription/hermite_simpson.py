@@ -1,0 +1,60 @@
+"""Hermite-Simpson collocation (separated form): values at nodes and interval midpoints.
+
+With x = (q, v) and f = (v, a), on every interval with midpoint c:
+    x_c = (x_i + x_{i+1}) / 2 + h/8 (f_i - f_{i+1})          (Hermite interpolation)
+    x_{i+1} - x_i = h/6 (f_i + 4 f_c + f_{i+1})               (Simpson quadrature)
+The dynamics hold at nodes and midpoints. Between points ctrl is the quadratic through its three
+values and x the cubic Hermite-Simpson interpolant. Integrals by Simpson's rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Layout, Points, Transcription, interval_of
+
+
+class HermiteSimpson(Transcription):
+    name = "hermite_simpson"
+    order = 4
+    description = "Hermite-Simpson collocation, dynamics at nodes and midpoints"
+
+    def layout(self, duration: float, partitions: int) -> Layout:
+        t = np.linspace(0.0, duration, 2 * partitions + 1)
+        h = duration / partitions
+        is_node = np.arange(t.size) % 2 == 0
+        w = np.where(is_node, h / 3, 2 * h / 3)
+        w[[0, -1]] = h / 6
+        return Layout(t, is_node, np.ones(t.size, bool), w, duration, partitions)
+
+    def defects(self, layout: Layout, p: Points) -> list:
+        h = layout.h
+
+        def split(x):
+            return x[:, 0:-1:2], x[:, 1::2], x[:, 2::2]
+
+        (q0, qc, q1), (v0, vc, v1), (a0, ac, a1) = split(p.q), split(p.v), split(p.a)
+        return [
+            ("q-midpoint", qc - (q0 + q1) / 2 - h / 8 * (v0 - v1)),
+            ("v-midpoint", vc - (v0 + v1) / 2 - h / 8 * (a0 - a1)),
+            ("q-simpson", q1 - q0 - h / 6 * (v0 + 4 * vc + v1)),
+            ("v-simpson", v1 - v0 - h / 6 * (a0 + 4 * ac + a1)),
+        ]
+
+    def interpolate(self, layout: Layout, p: Points, t: float) -> tuple:
+        i, tau = interval_of(layout, t)
+        s = tau / layout.h
+        j = 2 * i
+
+        def cubic(x, f):
+            f0, fc, f1 = f[:, j], f[:, j + 1], f[:, j + 2]
+            return (
+                x[:, j]
+                + f0 * tau
+                + (-3 * f0 + 4 * fc - f1) * (tau * s / 2)
+                + (2 * f0 - 4 * fc + 2 * f1) * (tau * s * s / 3)
+            )
+
+        u0, uc, u1 = p.ctrl[:, j], p.ctrl[:, j + 1], p.ctrl[:, j + 2]
+        ctrl = u0 * (2 * s - 1) * (s - 1) + uc * 4 * s * (1 - s) + u1 * s * (2 * s - 1)
+        return cubic(p.q, p.v), cubic(p.v, p.a), ctrl

@@ -1,0 +1,43 @@
+"""Trapezoidal collocation: q, v, a, ctrl at the N + 1 nodes; dynamics at every node.
+
+Defects on every interval [t_i, t_i + h]:
+    q_{i+1} - q_i = h/2 (v_i + v_{i+1}),    v_{i+1} - v_i = h/2 (a_i + a_{i+1}).
+Between nodes ctrl and a are linear; q and v are the quadratics whose derivative is the linear
+interpolant of v and a respectively (the scheme's own interpolant). Integrals by the trapezoid rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Layout, Points, Transcription, interval_of, uniform_nodes
+
+
+class Trapezoidal(Transcription):
+    name = "trapezoidal"
+    order = 2
+    description = "trapezoidal collocation, dynamics at the nodes"
+
+    def layout(self, duration: float, partitions: int) -> Layout:
+        t = uniform_nodes(duration, partitions)
+        h = duration / partitions
+        w = np.full(t.size, h)
+        w[[0, -1]] = h / 2
+        ones = np.ones(t.size, bool)
+        return Layout(t, ones, ones, w, duration, partitions)
+
+    def defects(self, layout: Layout, p: Points) -> list:
+        h = layout.h
+        return [
+            ("q-defect", p.q[:, 1:] - p.q[:, :-1] - h / 2 * (p.v[:, :-1] + p.v[:, 1:])),
+            ("v-defect", p.v[:, 1:] - p.v[:, :-1] - h / 2 * (p.a[:, :-1] + p.a[:, 1:])),
+        ]
+
+    def interpolate(self, layout: Layout, p: Points, t: float) -> tuple:
+        i, tau = interval_of(layout, t)
+        s = tau / layout.h
+        q0, v0, a0, u0 = p.q[:, i], p.v[:, i], p.a[:, i], p.ctrl[:, i]
+        v1, a1, u1 = p.v[:, i + 1], p.a[:, i + 1], p.ctrl[:, i + 1]
+        q = q0 + v0 * tau + (v1 - v0) * (tau * s / 2)
+        v = v0 + a0 * tau + (a1 - a0) * (tau * s / 2)
+        return q, v, u0 + (u1 - u0) * s
