@@ -1,0 +1,54 @@
+"""The command line: exit codes, files written, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from stc_mj.cli import main
+
+
+def test_solve_writes_a_run_folder(tmp_path, capsys):
+    out = tmp_path / "MPA1a"
+    code = main(["solve", "--example", "MPA1a", "--out", str(out), "--backend", "symbolic"])
+    assert code == 0
+    assert sorted(p.name for p in out.iterdir()) == ["solution.npz", "summary.json", "table.csv"]
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("example", "transcription", "partitions", "status", "ipopt_status", "iterations",
+                "objective", "max_constraint_violation", "solve_seconds"):
+        assert key in summary
+    assert summary["status"] == "converged" and summary["partitions"] == 8
+    assert "converged" in capsys.readouterr().out
+
+
+def test_existing_folder_is_refused(tmp_path, capsys):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    assert main(["solve", "--example", "MPA1a", "--out", str(out)]) == 5
+    assert "--overwrite" in capsys.readouterr().err
+    assert (out / "summary.json").read_text() == "{}"
+
+
+def test_unknown_example_is_one_line_error(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "stc_mj.cli", "solve", "--example", "MPA9z", "--out",
+         str(tmp_path / "x")], capture_output=True, text=True,
+    )
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "MPA1a" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("arg", [["--partitions", "1"], ["--tol", "0"], ["--max-iter", "0"]])
+def test_bad_numbers_are_refused(tmp_path, capsys, arg):
+    assert main(["solve", "--example", "MPA1a", "--out", str(tmp_path / "x"), *arg]) == 2
+    assert not (tmp_path / "x").exists()
+
+
+def test_examples_lists_all_27(capsys):
+    assert main(["examples"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 28 and lines[1].startswith("MPA1a")

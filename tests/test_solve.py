@@ -1,0 +1,178 @@
+"""The solve pipeline: known answers, constraints at the solution, honest statuses, run folders."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import solved
+
+from stc_mj import Problem, read_run, solve, write_run
+from stc_mj.collocation import classify
+from stc_mj.units import thesis_to_qpos
+
+TRANSCRIPTIONS = ("trapezoidal", "hermite_simpson", "thesis_fd")
+BACKENDS = ("symbolic", "mujoco")
+
+
+def simulate_unpowered(model, q0, v0, duration):
+    """MuJoCo forward simulation with zero stiffness; returns qpos at every physics step."""
+    d = mujoco.MjData(model)
+    d.qpos[:], d.qvel[:] = q0, v0
+    steps = round(duration / model.opt.timestep)
+    assert steps * model.opt.timestep == pytest.approx(duration, abs=1e-12)
+    out = [d.qpos.copy()]
+    for _ in range(steps):
+        mujoco.mj_step(model, d)
+        out.append(d.qpos.copy())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("transcription", ["trapezoidal", "hermite_simpson"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_zero_stiffness_motion_is_the_free_flight(model, transcription, backend):
+    """With stiffness held at ~0 and both end poses taken from a MuJoCo flight, the solved motion
+    must be that flight (a two-point boundary value problem of the free chain)."""
+    duration = 0.625  # 640 physics steps of 2^-10 s
+    q0 = thesis_to_qpos([0.0, 0.4, 80.0, 70.0, 50.0])
+    v0 = np.array([1.0, 2.5, 0.8, -1.5, 2.0])
+    flight = simulate_unpowered(model, q0, v0, duration)
+    problem = Problem(
+        duration=duration, partitions=20, initial_qpos=tuple(q0), final_qpos=tuple(flight[-1]),
+        ctrl_lower=(0.0, 0.0), ctrl_upper=(1e-9, 1e-9), ctrl_guess=(0.0, 0.0),
+        transcription=transcription, backend=backend, floor=False,
+    )
+    sol = solve(problem)
+    assert sol.status == "converged", sol.message
+    tr = sol.trajectory
+    steps = np.round(tr.t / model.opt.timestep).astype(int)
+    err = np.abs(tr.qpos - flight[steps]).max()
+    # Local error O(h^3) trapezoidal / O(h^5) Hermite-Simpson at h = 0.031 s, amplified by
+    # the boundary value problem; measured 2.4e-3 / 2.0e-6 (m or rad). Bounds with ~2.5x margin.
+    bound = {"trapezoidal": 6e-3, "hermite_simpson": 5e-6}[transcription]
+    assert err < bound
+    assert tr.qvel[0] == pytest.approx(v0, abs=50 * bound)  # the take-off speed was recovered
+
+
+@pytest.mark.parametrize("transcription", TRANSCRIPTIONS)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_mpa1a_converges_and_satisfies_its_constraints(model, transcription, backend):
+    sol = solved("MPA1a", transcription, backend)
+    assert sol.status == "converged", sol.message
+    p, tr = sol.problem, sol.trajectory
+    # IPOPT's constraint tolerance is 1e-6 in each constraint's own units.
+    assert tr.qpos[0] == pytest.approx(p.initial_qpos, abs=1e-6)
+    assert tr.qpos[-1] == pytest.approx(p.final_qpos, abs=1e-6)
+    d = mujoco.MjData(model)
+    for q in tr.qpos:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(model, d)
+        assert d.site_xpos[:, 2].min() > -1e-6  # floor
+    assert tr.ctrl.min() > -1e-6 and tr.ctrl.max() < 1000 + 1e-6
+
+
+@pytest.mark.parametrize("transcription", TRANSCRIPTIONS)
+def test_saved_arrays_obey_mujoco_inverse_dynamics(model, tmp_path, transcription):
+    """Recompute qfrc_inverse - qfrc_actuator with plain MuJoCo from solution.npz at the points
+    the summary says the dynamics are enforced."""
+    sol = solved("MPA1b", transcription, "mujoco")
+    write_run(sol, tmp_path / "run")
+    with np.load(tmp_path / "run" / "solution.npz") as z:
+        qpos, qvel, qacc, ctrl, dyn = (z[k] for k in ("qpos", "qvel", "qacc", "ctrl",
+                                                       "dynamics_enforced"))
+    d = mujoco.MjData(model)
+    worst = 0.0
+    for i in np.flatnonzero(dyn):
+        d.qpos[:], d.qvel[:], d.qacc[:], d.ctrl[:] = qpos[i], qvel[i], qacc[i], ctrl[i]
+        mujoco.mj_inverse(model, d)
+        f = d.qfrc_inverse.copy()
+        mujoco.mj_fwdActuation(model, d)
+        worst = max(worst, np.abs(f - d.qfrc_actuator).max())
+    # IPOPT's constraint tolerance: 1e-6 N.m (gravity torques are ~3 N.m).
+    assert worst < 1e-6
+    assert worst == pytest.approx(sol.max_dynamics_residual, rel=1e-6, abs=1e-12)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    expected = {"trapezoidal": "all points", "thesis_fd": "interior nodes (not the first and last)",
+                "hermite_simpson": "all points (nodes and interval midpoints)"}[transcription]
+    assert summary["dynamics_points"] == expected
+
+
+def test_symbolic_solution_obeys_mujoco_dynamics(model):
+    """The symbolic backend's answer, checked by MuJoCo's inverse dynamics (the two backends'
+    optima differ: the near-zero power objective has many near-optimal motions)."""
+    from stc_mj.residual import residuals
+
+    tr = solved("MPA1b", "hermite_simpson", "symbolic").trajectory
+    z = np.hstack([tr.qpos, tr.qvel, tr.qacc, tr.ctrl]).T
+    # IPOPT's 1e-6 N.m tolerance plus the two derivations' 1e-10 relative disagreement.
+    assert np.abs(residuals(model, mujoco.MjData(model), z)).max() < 1.1e-6
+
+
+def test_run_folder_round_trip(tmp_path):
+    sol = solved("MPA1a", "hermite_simpson", "mujoco")
+    write_run(sol, tmp_path / "r")
+    back = read_run(tmp_path / "r")
+    for k in ("t", "qpos", "qvel", "qacc", "ctrl", "is_node", "dynamics_enforced"):
+        assert np.array_equal(getattr(back.trajectory, k), getattr(sol.trajectory, k))
+    assert back.problem == sol.problem
+    assert back.summary() == sol.summary()
+    table = (tmp_path / "r" / "table.csv").read_text().splitlines()
+    assert table[0] == "t_s,x0_m,y0_m,q1_deg,q2_deg,q3_deg,k1_Nm_per_rad,k2_Nm_per_rad"
+    assert len(table) == 1 + 9
+    first = [float(x) for x in table[1].split(",")]
+    assert first[:6] == pytest.approx([0, 0, 0, 90, 60, 45], abs=1e-6)
+
+
+def test_existing_result_is_not_overwritten(tmp_path):
+    sol = solved("MPA1a", "hermite_simpson", "mujoco")
+    write_run(sol, tmp_path / "r")
+    before = (tmp_path / "r" / "solution.npz").read_bytes()
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        write_run(sol, tmp_path / "r")
+    assert (tmp_path / "r" / "solution.npz").read_bytes() == before
+    write_run(sol, tmp_path / "r", overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no temporary leftovers
+
+
+def test_stopped_early_is_not_reported_as_converged():
+    p = dataclasses.replace(solved("MPA1c", "hermite_simpson", "symbolic").problem, max_iter=3)
+    sol = solve(p)
+    assert sol.ipopt_status == "Maximum_Iterations_Exceeded"
+    assert sol.status in ("suboptimal", "failed") and not sol.success
+    assert sol.iterations == 3
+
+
+def test_classify_statuses():
+    assert classify("Solve_Succeeded", 1e-9)[0] == "converged"
+    assert classify("Solve_Succeeded", 1e-3)[0] == "suboptimal"
+    assert classify("Solved_To_Acceptable_Level", 1e-9)[0] == "suboptimal"
+    assert classify("Maximum_Iterations_Exceeded", 1e-2)[0] == "failed"
+    assert classify("Infeasible_Problem_Detected", 1.0)[0] == "infeasible"
+    assert classify("Invalid_Number_Detected", 0.0)[0] == "failed"
+
+
+def test_keyframe_is_met():
+    """A partial intermediate keyframe (base height and link-1 angle off the keyframe-free
+    motion) holds at the solution, between nodes, where the transcription's interpolant says."""
+    from stc_mj import Keyframe
+    from stc_mj.transcription import get_transcription
+    from stc_mj.units import thesis_rows
+
+    free = solved("MPA1a", "hermite_simpson", "symbolic", mode="thesis")
+    p = free.problem
+    tr = get_transcription(p.transcription)
+    lay = tr.layout(p.duration, p.partitions)
+    rows = thesis_rows(5, ("y0", "q1"))
+    t_key = 0.9  # between the midpoint 0.875 s and the node 1.0 s
+    before = rows @ tr.interpolate(lay, free.trajectory.points(), t_key)[0]
+    # The centre of mass follows a fixed parabola in free flight: only the configuration can
+    # move the base, so ask for a small change (+3 cm, +5 deg).
+    target = before + np.array([0.03, np.radians(5.0)])
+    key = Keyframe(t=t_key, rows=tuple(map(tuple, rows)), values=tuple(target), label="y0,q1")
+    sol = solve(dataclasses.replace(p, keyframes=(key,)))
+    assert sol.status == "converged", sol.message
+    q = tr.interpolate(lay, sol.trajectory.points(), t_key)[0]
+    assert rows @ q == pytest.approx(target, abs=1e-6)  # IPOPT tolerance
