@@ -1,13 +1,16 @@
-"""Command line: `stc-mj solve | examples`.
+"""Command line: `stc-mj solve | validate | examples`.
 
-Exit codes: 0 converged; 1 suboptimal; 3 infeasible; 4 failed; 2 bad command line or input;
-5 output folder refused; 130 interrupted. Errors are one line on stderr (traceback with --debug).
+Exit codes: solve: 0 converged; 1 suboptimal; 3 infeasible; 4 failed (the verdict is printed and
+saved, not folded into the code). validate: 0 realisable; 6 not realisable or diverged. Both:
+2 bad command line or input; 5 output folder refused; 130 interrupted.
+Errors are one line on stderr (traceback with --debug).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from . import __version__
 from .examples import MODES, example_problem, examples
@@ -16,7 +19,7 @@ from .solution import check_writable, write_run
 from .transcription import TRANSCRIPTIONS
 
 EXIT = {"converged": 0, "suboptimal": 1, "infeasible": 3, "failed": 4}
-EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 2, 5, 130
+EXIT_INPUT, EXIT_OUTPUT, EXIT_NOT_REALISABLE, EXIT_INTERRUPTED = 2, 5, 6, 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,9 +39,95 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--tol", type=float, default=1e-6)
     s.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     s.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
+    s.add_argument("--no-validate", action="store_true", help="skip the MuJoCo replay verdict")
+    _threshold_args(s)
+
+    v = sub.add_parser("validate", help="replay a run folder (or a thesis table) in MuJoCo")
+    v.add_argument("run_dir", nargs="?", help="run folder written by solve")
+    v.add_argument(
+        "--thesis-table",
+        metavar="NAME",
+        help="validate the thesis's published solution NAME instead",
+    )
+    v.add_argument("--out", help="run folder for --thesis-table (default runs/thesis-NAME)")
+    v.add_argument("--overwrite", action="store_true")
+    v.add_argument(
+        "--no-reference", action="store_true", help="skip the unpowered-flight reference solve"
+    )
+    _threshold_args(v)
 
     sub.add_parser("examples", help="list the thesis's examples")
     return ap
+
+
+def _threshold_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("verdict thresholds")
+    g.add_argument(
+        "--max-base-deviation",
+        type=float,
+        default=0.01,
+        metavar="M",
+        help="largest base-point deviation over the flight, m (default 0.01)",
+    )
+    g.add_argument(
+        "--max-angle-deviation",
+        type=float,
+        default=1.0,
+        metavar="DEG",
+        help="largest absolute-angle deviation over the flight, deg (default 1)",
+    )
+    g.add_argument("--max-interval-base-error", type=float, default=0.01, metavar="M")
+    g.add_argument("--max-interval-angle-error", type=float, default=1.0, metavar="DEG")
+    g.add_argument(
+        "--max-omega-h",
+        type=float,
+        default=1.0,
+        help="spring natural frequency x step above which it is unresolved",
+    )
+    g.add_argument(
+        "--replay-timestep",
+        type=float,
+        metavar="S",
+        help="physics step of the replay; must divide the mesh step",
+    )
+
+
+def _thresholds(args):
+    from .validation import Thresholds
+
+    return Thresholds(
+        args.max_base_deviation,
+        args.max_angle_deviation,
+        args.max_interval_base_error,
+        args.max_interval_angle_error,
+        args.max_omega_h,
+    )
+
+
+def _validate_into(sol, args, *, reference: bool):
+    """Validation and a function writing its files into a folder."""
+    from .validation import validate, write_validation
+
+    v = validate(
+        sol, thresholds=_thresholds(args), timestep=args.replay_timestep, reference=reference
+    )
+    return v, lambda folder: write_validation(v, folder)
+
+
+def _print_validation(v) -> None:
+    print(
+        f"  verdict: {v.verdict} (replay {v.replay.integrator}, dt {v.replay.timestep:.4g} s; "
+        f"max base {v.max_base_deviation_m:.3g} m, max angle {v.max_angle_deviation_deg:.3g} "
+        f"deg, amplification {v.amplification:.3g}x)".replace("nanx", "n/a")
+    )
+    for r in v.reasons:
+        print(f"    - {r}")
+
+
+def _verdict_keys(v) -> dict:
+    d = v.to_dict()
+    keys = ("verdict", "max_base_deviation_m", "max_angle_deviation_deg", "amplification")
+    return {k: d[k] for k in keys} | {"verdict_reasons": d["reasons"]}
 
 
 def _print_solution(sol, out) -> None:
@@ -80,10 +169,47 @@ def _solve(args) -> int:
     except FileExistsError as exc:
         print(f"stc-mj: {exc}", file=sys.stderr)
         return EXIT_OUTPUT
+    _thresholds(args)  # bad thresholds are refused before the solve
     sol = solve(problem, verbose=args.verbose)
-    write_run(sol, out, overwrite=args.overwrite)
+    v, extra = (None, None) if args.no_validate else _validate_into(sol, args, reference=True)
+    write_run(
+        sol,
+        out,
+        overwrite=args.overwrite,
+        extra=extra,
+        summary_extra=_verdict_keys(v) if v else None,
+    )
     _print_solution(sol, out)
+    if v is not None:
+        _print_validation(v)
     return EXIT[sol.status]
+
+
+def _validate(args) -> int:
+    from .solution import read_run
+    from .validation import table_solution, write_validation
+
+    if args.thesis_table:
+        sol = table_solution(args.thesis_table)
+        out = Path(args.out or f"runs/thesis-{args.thesis_table}")
+        try:
+            check_writable(out, overwrite=args.overwrite)
+        except FileExistsError as exc:
+            print(f"stc-mj: {exc}", file=sys.stderr)
+            return EXIT_OUTPUT
+        v, extra = _validate_into(sol, args, reference=not args.no_reference)
+        write_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=_verdict_keys(v))
+    elif args.run_dir:
+        out = Path(args.run_dir)
+        sol = read_run(out)
+        v, _ = _validate_into(sol, args, reference=not args.no_reference)
+        write_validation(v, out)
+    else:
+        raise ValueError("give a run folder or --thesis-table NAME")
+    print(f"{sol.problem.name}: solution {sol.status}; {sol.message}")
+    _print_validation(v)
+    print(f"  written to {out}")
+    return 0 if v.verdict == "realisable" else EXIT_NOT_REALISABLE
 
 
 def _examples(args) -> int:
@@ -103,7 +229,7 @@ def _examples(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"solve": _solve, "examples": _examples}
+    handlers = {"solve": _solve, "validate": _validate, "examples": _examples}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

@@ -194,7 +194,7 @@ def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = Non
     dec = tr.decision(lay, m.nq, m.nu)
     p = dec.points
     cons = _constraints(problem, m, sym, tr, lay, p)
-    f = objective_expression(problem.objective, sym, lay, p)
+    f = objective_expression(problem, sym, lay, p)
 
     # Bounds on the decision vector: only the controls are bounded.
     lbx, ubx = np.full(dec.w.numel(), -np.inf), np.full(dec.w.numel(), np.inf)

@@ -10,7 +10,8 @@ import math
 from dataclasses import asdict, dataclass, field
 
 MAX_PARTITIONS = 4096
-OBJECTIVES = ("power",)
+OBJECTIVES = ("power", "base_path", "com_path")
+PATH_TIMINGS = ("arc_length", "parameter")
 BACKENDS = ("mujoco", "symbolic")
 
 
@@ -68,6 +69,8 @@ class Problem:
     max_iter: int = 1000
     tol: float = 1e-6
     ipopt_options: dict = field(default_factory=dict)
+    bezier: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 1.0), (3.0, 1.5))
+    path_timing: str = "arc_length"
 
     def __post_init__(self) -> None:
         _finite("duration", self.duration)
@@ -86,7 +89,8 @@ class Problem:
         nu = len(self.ctrl_lower)
         if len(self.ctrl_upper) != nu or len(self.ctrl_guess) != nu:
             raise ValueError("ctrl_lower, ctrl_upper and ctrl_guess need one entry per actuator")
-        for i, (lo, hi, g) in enumerate(zip(self.ctrl_lower, self.ctrl_upper, self.ctrl_guess)):
+        bounds = zip(self.ctrl_lower, self.ctrl_upper, self.ctrl_guess, strict=True)
+        for i, (lo, hi, g) in enumerate(bounds):
             if not lo < hi:
                 raise ValueError(f"ctrl bound {i}: lower {lo} must be < upper {hi}")
             if not lo <= g <= hi:
@@ -100,6 +104,12 @@ class Problem:
                 raise ValueError(f"keyframe '{k.label}': rows need {nq} entries")
         _choice("objective", self.objective, OBJECTIVES)
         _choice("backend", self.backend, BACKENDS)
+        _choice("path_timing", self.path_timing, PATH_TIMINGS)
+        if len(self.bezier) != 2 or any(len(b) != 2 for b in self.bezier):
+            raise ValueError("bezier needs the two interior control points P1, P2 as (x, z) m")
+        for i, b in enumerate(self.bezier):
+            for x in b:
+                _finite(f"bezier P{i + 1}", x)
         for name in ("max_stiffness_omega_h", "max_angle_step"):
             x = getattr(self, name)
             if x is not None and (not math.isfinite(x) or x <= 0):
@@ -125,6 +135,8 @@ class Problem:
         )
         for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper", "ctrl_guess"):
             d[name] = tuple(d[name])
+        if "bezier" in d:
+            d["bezier"] = tuple(tuple(b) for b in d["bezier"])
         return Problem(**d)
 
 

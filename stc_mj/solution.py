@@ -16,6 +16,7 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -120,11 +121,19 @@ def table_csv(sol: Solution) -> str:
     return out.getvalue()
 
 
-def write_run(sol: Solution, run_dir: str | Path, *, overwrite: bool = False) -> Path:
+def write_run(
+    sol: Solution,
+    run_dir: str | Path,
+    *,
+    overwrite: bool = False,
+    extra: Callable[[Path], object] | None = None,
+    summary_extra: dict | None = None,
+) -> Path:
     """Write a run folder atomically: into a temporary sibling, then renamed into place.
 
-    An existing result is refused unless overwrite; with overwrite it is replaced only once the
-    new folder is complete.
+    extra(folder) may add files (e.g. the validation) before the rename; summary_extra adds keys
+    to summary.json. An existing result is refused unless overwrite; with overwrite it is
+    replaced only once the new folder is complete.
     """
     run_dir = Path(run_dir)
     check_writable(run_dir, overwrite=overwrite)
@@ -133,8 +142,11 @@ def write_run(sol: Solution, run_dir: str | Path, *, overwrite: bool = False) ->
     try:
         tr = sol.trajectory
         np.savez(tmp / "solution.npz", **{k: getattr(tr, k) for k in ARRAYS})
-        (tmp / "summary.json").write_text(json.dumps(sol.summary(), indent=2) + "\n")
+        summary = sol.summary() | (summary_extra or {})
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         (tmp / "table.csv").write_text(table_csv(sol))
+        if extra is not None:
+            extra(tmp)
         replace_dir(tmp, run_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -1,8 +1,8 @@
 """An independent derivation of a planar chain's equations of motion, in CasADi symbols.
 
 Lagrangian mechanics from the chain's geometry and masses (see `planar.py`), nothing from MuJoCo's
-dynamics: L(q, v) = T - V with T = sum_i (m_i |c_i'|^2 + I_i theta_i'^2) / 2 and V = sum_i m_i g z_i,
-so the generalised force needed for an acceleration a is
+dynamics: L(q, v) = T - V with T = sum_i (m_i |c_i'|^2 + I_i theta_i'^2) / 2 and
+V = sum_i m_i g z_i, so the generalised force needed for an acceleration a is
 
     qfrc(q, v, a) = d/dt dL/dv - dL/dq = (d^2L/dv dq) v + (d^2L/dv^2) a - dL/dq,
 

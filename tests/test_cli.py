@@ -15,10 +15,23 @@ def test_solve_writes_a_run_folder(tmp_path, capsys):
     out = tmp_path / "MPA1a"
     code = main(["solve", "--example", "MPA1a", "--out", str(out), "--backend", "symbolic"])
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["solution.npz", "summary.json", "table.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "deviation.png", "replay.npz", "replay.png", "solution.npz", "stiffness.png",
+        "summary.json", "table.csv", "validation.json",
+    ]  # solve validates by default
     summary = json.loads((out / "summary.json").read_text())
-    for key in ("example", "transcription", "partitions", "status", "ipopt_status", "iterations",
-                "objective", "max_constraint_violation", "solve_seconds"):
+    assert summary["verdict"] == "realisable"
+    for key in (
+        "example",
+        "transcription",
+        "partitions",
+        "status",
+        "ipopt_status",
+        "iterations",
+        "objective",
+        "max_constraint_violation",
+        "solve_seconds",
+    ):
         assert key in summary
     assert summary["status"] == "converged" and summary["partitions"] == 8
     assert "converged" in capsys.readouterr().out
@@ -35,8 +48,18 @@ def test_existing_folder_is_refused(tmp_path, capsys):
 
 def test_unknown_example_is_one_line_error(tmp_path):
     r = subprocess.run(
-        [sys.executable, "-m", "stc_mj.cli", "solve", "--example", "MPA9z", "--out",
-         str(tmp_path / "x")], capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "stc_mj.cli",
+            "solve",
+            "--example",
+            "MPA9z",
+            "--out",
+            str(tmp_path / "x"),
+        ],
+        capture_output=True,
+        text=True,
     )
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "MPA1a" in r.stderr and "Traceback" not in r.stderr

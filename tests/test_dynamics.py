@@ -11,12 +11,14 @@ from stc_mj.residual import MujocoResidual, residuals
 
 
 def random_points(rng, n):
-    return np.vstack([
-        rng.uniform(-3, 3, (5, n)),  # q: m and rad, angles over full turns
-        rng.normal(0, 4, (5, n)),  # v
-        rng.normal(0, 30, (5, n)),  # a
-        rng.uniform(0, 500, (2, n)),  # stiffness, N.m/rad
-    ])
+    return np.vstack(
+        [
+            rng.uniform(-3, 3, (5, n)),  # q: m and rad, angles over full turns
+            rng.normal(0, 4, (5, n)),  # v
+            rng.normal(0, 30, (5, n)),  # a
+            rng.uniform(0, 500, (2, n)),  # stiffness, N.m/rad
+        ]
+    )
 
 
 def test_residual_matches_lagrangian(model, sym):
@@ -73,8 +75,8 @@ def test_symbolic_sites_match_mujoco(model, sym):
     for q in np.random.default_rng(4).uniform(-3, 3, (10, 5)):
         d.qpos[:] = q
         mujoco.mj_kinematics(model, d)
-        assert np.array(sym.site_positions(q)).T == pytest.approx(d.site_xpos[:, [0, 2]],
-                                                                  abs=1e-14)
+        assert np.array(sym.site_positions(q)).T == pytest.approx(d.site_xpos[:, [0, 2]], abs=1e-14)
         mujoco.mj_comPos(model, d)
         assert np.array(sym.centre_of_mass(q)).ravel() == pytest.approx(
-            d.subtree_com[1][[0, 2]], abs=1e-14)
+            d.subtree_com[1][[0, 2]], abs=1e-14
+        )

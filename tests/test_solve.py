@@ -41,9 +41,16 @@ def test_zero_stiffness_motion_is_the_free_flight(model, transcription, backend)
     v0 = np.array([1.0, 2.5, 0.8, -1.5, 2.0])
     flight = simulate_unpowered(model, q0, v0, duration)
     problem = Problem(
-        duration=duration, partitions=20, initial_qpos=tuple(q0), final_qpos=tuple(flight[-1]),
-        ctrl_lower=(0.0, 0.0), ctrl_upper=(1e-9, 1e-9), ctrl_guess=(0.0, 0.0),
-        transcription=transcription, backend=backend, floor=False,
+        duration=duration,
+        partitions=20,
+        initial_qpos=tuple(q0),
+        final_qpos=tuple(flight[-1]),
+        ctrl_lower=(0.0, 0.0),
+        ctrl_upper=(1e-9, 1e-9),
+        ctrl_guess=(0.0, 0.0),
+        transcription=transcription,
+        backend=backend,
+        floor=False,
     )
     sol = solve(problem)
     assert sol.status == "converged", sol.message
@@ -81,8 +88,9 @@ def test_saved_arrays_obey_mujoco_inverse_dynamics(model, tmp_path, transcriptio
     sol = solved("MPA1b", transcription, "mujoco")
     write_run(sol, tmp_path / "run")
     with np.load(tmp_path / "run" / "solution.npz") as z:
-        qpos, qvel, qacc, ctrl, dyn = (z[k] for k in ("qpos", "qvel", "qacc", "ctrl",
-                                                       "dynamics_enforced"))
+        qpos, qvel, qacc, ctrl, dyn = (
+            z[k] for k in ("qpos", "qvel", "qacc", "ctrl", "dynamics_enforced")
+        )
     d = mujoco.MjData(model)
     worst = 0.0
     for i in np.flatnonzero(dyn):
@@ -95,8 +103,11 @@ def test_saved_arrays_obey_mujoco_inverse_dynamics(model, tmp_path, transcriptio
     assert worst < 1e-6
     assert worst == pytest.approx(sol.max_dynamics_residual, rel=1e-6, abs=1e-12)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    expected = {"trapezoidal": "all points", "thesis_fd": "interior nodes (not the first and last)",
-                "hermite_simpson": "all points (nodes and interval midpoints)"}[transcription]
+    expected = {
+        "trapezoidal": "all points",
+        "thesis_fd": "interior nodes (not the first and last)",
+        "hermite_simpson": "all points (nodes and interval midpoints)",
+    }[transcription]
     assert summary["dynamics_points"] == expected
 
 

@@ -30,8 +30,9 @@ def test_absolute_angles_are_the_links_directions(model):
     for i, length in enumerate([0.4, 0.4, 0.15]):
         a = np.radians(s[2 + i])
         # Exact geometry up to rounding.
-        assert tips[i + 1] - tips[i] == pytest.approx(length * np.array([np.cos(a), np.sin(a)]),
-                                                      abs=1e-14)
+        assert tips[i + 1] - tips[i] == pytest.approx(
+            length * np.array([np.cos(a), np.sin(a)]), abs=1e-14
+        )
     assert tips[0] == pytest.approx(s[:2], abs=1e-15)
 
 

@@ -92,8 +92,35 @@ class Transcription(ABC):
         """Equalities (name, (n, partitions) expression) that must vanish, one column a interval."""
 
     @abstractmethod
+    def segment(self, layout: Layout, p: Points, i: int, tau: Any) -> tuple[Any, Any, Any]:
+        """(q, v, ctrl) at t_i + tau on interval i, as the scheme assumes between points.
+
+        Columns are taken as x[:, j:j+1]; tau is a float (CasADi use) or a (1, k) array, so the
+        result is (n, 1) or (n, k). Written with arithmetic only: works on numpy and CasADi.
+        """
+
     def interpolate(self, layout: Layout, p: Points, t: float) -> tuple[Any, Any, Any]:
-        """(q, v, ctrl) at time t, as the scheme assumes between points; numpy or CasADi."""
+        """(q, v, ctrl) at time t: (n,) numpy arrays, or CasADi column expressions."""
+        i, tau = interval_of(layout, t)
+        out = self.segment(layout, p, i, tau)
+        if isinstance(p.q, np.ndarray):
+            return tuple(np.asarray(x, float).ravel() for x in out)
+        return out
+
+    def sample(self, layout: Layout, p: Points, times: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(q, v, ctrl) at many times, each (len(times), n); numpy point values only."""
+        times = np.asarray(times, float)
+        if times.size and (times.min() < -1e-12 or times.max() > layout.duration + 1e-12):
+            raise ValueError(f"sample times outside [0, {layout.duration}] s")
+        idx = np.clip(np.floor(times / layout.h + 1e-9).astype(int), 0, layout.partitions - 1)
+        rows = [p.q.shape[0], p.v.shape[0], p.ctrl.shape[0]]
+        out = [np.empty((times.size, r)) for r in rows]
+        for i in np.unique(idx):
+            sel = idx == i
+            tau = (times[sel] - i * layout.h)[None, :]
+            for o, x in zip(out, self.segment(layout, p, int(i), tau), strict=True):
+                o[sel] = np.asarray(x).T
+        return tuple(out)
 
     def pack(self, layout: Layout, p: Points) -> np.ndarray:
         """The numeric decision vector holding the values p (numpy arrays)."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Layout, Points, Transcription, interval_of
+from .base import Layout, Points, Transcription
 
 
 class HermiteSimpson(Transcription):
@@ -41,20 +41,20 @@ class HermiteSimpson(Transcription):
             ("v-simpson", v1 - v0 - h / 6 * (a0 + 4 * ac + a1)),
         ]
 
-    def interpolate(self, layout: Layout, p: Points, t: float) -> tuple:
-        i, tau = interval_of(layout, t)
+    def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
         s = tau / layout.h
         j = 2 * i
+        c0, cc, c1 = slice(j, j + 1), slice(j + 1, j + 2), slice(j + 2, j + 3)
 
         def cubic(x, f):
-            f0, fc, f1 = f[:, j], f[:, j + 1], f[:, j + 2]
+            f0, fc, f1 = f[:, c0], f[:, cc], f[:, c1]
             return (
-                x[:, j]
+                x[:, c0]
                 + f0 * tau
                 + (-3 * f0 + 4 * fc - f1) * (tau * s / 2)
                 + (2 * f0 - 4 * fc + 2 * f1) * (tau * s * s / 3)
             )
 
-        u0, uc, u1 = p.ctrl[:, j], p.ctrl[:, j + 1], p.ctrl[:, j + 2]
-        ctrl = u0 * (2 * s - 1) * (s - 1) + uc * 4 * s * (1 - s) + u1 * s * (2 * s - 1)
+        u0, uc, u1 = p.ctrl[:, c0], p.ctrl[:, cc], p.ctrl[:, c1]
+        ctrl = u0 * ((2 * s - 1) * (s - 1)) + uc * (4 * s * (1 - s)) + u1 * (s * (2 * s - 1))
         return cubic(p.q, p.v), cubic(p.v, p.a), ctrl

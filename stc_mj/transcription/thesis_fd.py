@@ -13,7 +13,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .base import Decision, Layout, Points, Transcription, interval_of, uniform_nodes
+from .base import Decision, Layout, Points, Transcription, uniform_nodes
 
 
 def _differences(q, h: float):
@@ -58,10 +58,12 @@ class ThesisFD(Transcription):
     def defects(self, layout: Layout, p: Points) -> list:
         return []
 
-    def interpolate(self, layout: Layout, p: Points, t: float) -> tuple:
-        i, tau = interval_of(layout, t)
+    def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
         s = tau / layout.h
-        lin = lambda x: x[:, i] + (x[:, i + 1] - x[:, i]) * s  # noqa: E731
+
+        def lin(x):
+            return x[:, i : i + 1] + (x[:, i + 1 : i + 2] - x[:, i : i + 1]) * s
+
         return lin(p.q), lin(p.v), lin(p.ctrl)
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Layout, Points, Transcription, interval_of, uniform_nodes
+from .base import Layout, Points, Transcription, uniform_nodes
 
 
 class Trapezoidal(Transcription):
@@ -33,11 +33,12 @@ class Trapezoidal(Transcription):
             ("v-defect", p.v[:, 1:] - p.v[:, :-1] - h / 2 * (p.a[:, :-1] + p.a[:, 1:])),
         ]
 
-    def interpolate(self, layout: Layout, p: Points, t: float) -> tuple:
-        i, tau = interval_of(layout, t)
+    def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
         s = tau / layout.h
-        q0, v0, a0, u0 = p.q[:, i], p.v[:, i], p.a[:, i], p.ctrl[:, i]
-        v1, a1, u1 = p.v[:, i + 1], p.a[:, i + 1], p.ctrl[:, i + 1]
+        c = slice(i, i + 1)
+        n = slice(i + 1, i + 2)
+        q0, v0, a0, u0 = p.q[:, c], p.v[:, c], p.a[:, c], p.ctrl[:, c]
+        v1, a1, u1 = p.v[:, n], p.a[:, n], p.ctrl[:, n]
         q = q0 + v0 * tau + (v1 - v0) * (tau * s / 2)
         v = v0 + a0 * tau + (a1 - a0) * (tau * s / 2)
         return q, v, u0 + (u1 - u0) * s

@@ -1,0 +1,75 @@
+"""Figures of a validation: optimised vs simulated paths, stiffness, deviation (PNG bytes)."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from .verdict import Validation
+
+LABELS = {"x0": "x0 (m)", "y0": "y0 (m)"}
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    return buf.getvalue()
+
+
+def plot_validation(v: Validation) -> dict[str, bytes]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = v.replay
+    n = r.planned.shape[1]
+    names = ["x0", "y0"] + [f"q{i}" for i in range(1, n - 1)]
+    out = {}
+
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n), sharex=True)
+    for k, ax in enumerate(axes):
+        ax.plot(r.t, r.planned[:, k], label="optimised", lw=2)
+        ax.plot(r.t, r.simulated[:, k], "--", label="MuJoCo replay", lw=1.5)
+        ax.set_ylabel(LABELS.get(names[k], f"{names[k]} (deg)"))
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[0].set_title(f"optimised vs simulated - verdict: {v.verdict}")
+    axes[-1].set_xlabel("t (s)")
+    fig.tight_layout()
+    out["replay.png"] = _png(fig)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3))
+    tm = r.t[:-1] + np.diff(r.t) / 2
+    for j, name in enumerate(v.resolution.actuator_names):
+        ax.plot(tm, r.ctrl[:, j], label=name)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("stiffness (N.m/rad)")
+    ax.set_title("stiffness schedule as replayed")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out["stiffness.png"] = _png(fig)
+    plt.close(fig)
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+    dev = r.deviation
+    a1.plot(r.t, np.hypot(dev[:, 0], dev[:, 1]), label="base point")
+    a1.axhline(v.thresholds.max_base_deviation_m, color="k", ls=":", label="threshold")
+    a1.set_ylabel("base deviation (m)")
+    a1.legend(fontsize=8)
+    for k in range(2, n):
+        a2.plot(r.t, np.abs(dev[:, k]), label=names[k])
+    a2.axhline(v.thresholds.max_angle_deviation_deg, color="k", ls=":")
+    a2.set_ylabel("|angle deviation| (deg)")
+    a2.set_xlabel("t (s)")
+    a2.legend(fontsize=8)
+    for a in (a1, a2):
+        a.set_yscale("symlog", linthresh=1e-6)
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    out["deviation.png"] = _png(fig)
+    plt.close(fig)
+    return out

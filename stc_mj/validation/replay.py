@@ -1,0 +1,253 @@
+"""Open-loop replay of a solved stiffness schedule through MuJoCo's forward simulation.
+
+The replay starts from the solution's first point (qpos and qvel), drives the actuators with the
+controls interpolated exactly as the transcription assumes between points, sampled at the middle
+of every physics step (held over the step, as MuJoCo does), and integrates with the model's own
+integrator (the lamp: RK4) at a timestep that divides the mesh step h exactly: by default the
+largest h/n that is at most the model's timestep and at most 0.2 / omega_max, so that the stiffest
+spring of the schedule is itself resolved by the simulation (otherwise "diverged" would describe
+the simulator, not the plan). A step given explicitly that does not divide h is refused.
+MuJoCo's warnings are collected into the report instead of being printed or logged to a file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from ..model import load_model
+from ..solution import Solution
+from ..transcription import get_transcription
+from ..units import qpos_to_thesis
+
+SIMULATION_OMEGA_DT = 0.2  # default replay step: stiffest spring's omega * dt at most this (rad)
+_FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+
+
+@dataclass(frozen=True, eq=False)
+class Schedule:
+    """Controls per physics step for one replay; times in seconds."""
+
+    timestep: float
+    steps_per_interval: int
+    t: np.ndarray  # (nstep + 1,) physics-step boundaries, 0 .. duration
+    ctrl: np.ndarray  # (nstep, nu) control held over step j
+    planned_qpos: np.ndarray  # (nstep + 1, nq) the optimised path at the step boundaries
+
+
+@contextlib.contextmanager
+def collected_warnings() -> Iterator[list[str]]:
+    """Collect MuJoCo's warnings (instead of printing them and writing MUJOCO_LOG.TXT)."""
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def physics_timestep(
+    h: float, model_timestep: float, requested: float | None = None, omega_max: float = 0.0
+) -> int:
+    """Physics steps per mesh interval; refuses a requested step that does not divide h."""
+    if requested is not None:
+        if not (np.isfinite(requested) and requested > 0):
+            raise ValueError(f"replay timestep must be > 0 s (got {requested})")
+        n = round(h / requested)
+        if n < 1 or abs(n * requested - h) > 1e-9 * h:
+            raise ValueError(
+                f"the control interval h = {h:.9g} s is not a whole number of physics steps of "
+                f"{requested:.9g} s ({h / requested:.6g} steps); choose h/n for an integer n"
+            )
+        return n
+    dt_max = model_timestep
+    if omega_max > 0:
+        dt_max = min(dt_max, SIMULATION_OMEGA_DT / omega_max)
+    return max(1, int(np.ceil(h / dt_max - 1e-9)))
+
+
+def schedule(sol: Solution, model: mujoco.MjModel, timestep: float | None = None) -> Schedule:
+    p = sol.problem
+    tr = get_transcription(p.transcription)
+    lay = tr.layout(p.duration, p.partitions)
+    omega = spring_omega(model, sol.trajectory.qpos, sol.trajectory.ctrl)
+    n = physics_timestep(lay.h, model.opt.timestep, timestep, float(np.nanmax(omega, initial=0)))
+    dt = lay.h / n
+    nstep = n * p.partitions
+    t = np.arange(nstep + 1) * dt
+    pts = sol.trajectory.points()
+    ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
+    planned = tr.sample(lay, pts, t)[0]
+    return Schedule(dt, n, t, ctrl, planned)
+
+
+def spring_omega(m: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+    """Natural frequency (rad/s) of every spring-like actuator at every point, (n, nu).
+
+    omega_j = sqrt(k_j / I_eff,j) with k_j = -gear^2 * gainprm[1] * ctrl_j (the joint stiffness
+    of an affine-gain actuator) and I_eff,j = 1 / (M^-1)_jj from MuJoCo's inertia at the pose.
+    Actuators that are not springs (gainprm[1] >= 0) get 0.
+    """
+    d = mujoco.MjData(m)
+    dof = m.jnt_dofadr[m.actuator_trnid[:, 0]]
+    k_per_ctrl = -(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1]
+    out = np.zeros((qpos.shape[0], m.nu))
+    unit = np.zeros((1, m.nv))
+    x = np.zeros((1, m.nv))
+    for i, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)
+        mujoco.mj_factorM(m, d)
+        for j in range(m.nu):
+            unit[:] = 0
+            unit[0, dof[j]] = 1.0
+            mujoco.mj_solveM(m, d, x, unit)  # x = M^-1 e_j
+            stiffness = k_per_ctrl[j] * ctrl[i, j]
+            out[i, j] = np.sqrt(max(stiffness, 0.0) * x[0, dof[j]]) if k_per_ctrl[j] > 0 else 0
+    return out
+
+
+def replay_model(sol: Solution, timestep: float) -> mujoco.MjModel:
+    m = load_model(sol.problem.model_path)
+    m.opt.timestep = timestep
+    return m
+
+
+def initial_state(m: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    state = np.empty(mujoco.mj_stateSize(m, _FULL))
+    mujoco.mj_getState(m, d, state, _FULL)
+    return state
+
+
+def simulate(m: mujoco.MjModel, states: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+    """Fast path: mujoco.rollout from states (nbatch, nstate) with ctrl (nbatch, nstep, nu).
+
+    Returns (nbatch, nstep + 1, nstate), the initial state first.
+    """
+    out, _ = rollout.rollout(m, mujoco.MjData(m), states, ctrl, control_spec=_CTRL)
+    return np.concatenate([states[:, None, :], out], axis=1)
+
+
+def simulate_naive(m: mujoco.MjModel, state: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+    """Reference path: a plain mj_step loop; (nstep + 1, nstate)."""
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, state, _FULL)
+    out = [state.copy()]
+    buf = np.empty_like(state)
+    for u in ctrl:
+        d.ctrl[:] = u
+        mujoco.mj_step(m, d)
+        mujoco.mj_getState(m, d, buf, _FULL)
+        out.append(buf.copy())
+    return np.array(out)
+
+
+def split_state(m: mujoco.MjModel, states: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(time, qpos, qvel) from full-physics states (..., nstate): time first, then qpos, qvel."""
+    return states[..., 0], states[..., 1 : 1 + m.nq], states[..., 1 + m.nq : 1 + m.nq + m.nv]
+
+
+@dataclass(frozen=True, eq=False)
+class Replay:
+    """Optimised vs simulated paths at every physics step, thesis units (m, deg)."""
+
+    integrator: str
+    timestep: float
+    t: np.ndarray  # (nstep + 1,)
+    planned: np.ndarray  # (nstep + 1, nq) thesis units
+    simulated: np.ndarray  # (nstep + 1, nq) thesis units
+    simulated_qpos: np.ndarray  # (nstep + 1, nq) MuJoCo units
+    simulated_qvel: np.ndarray
+    ctrl: np.ndarray  # (nstep, nu)
+    diverged: bool
+    divergence: str
+    warnings: tuple[str, ...]
+
+    @property
+    def deviation(self) -> np.ndarray:
+        """simulated - planned, (nstep + 1, nq): metres for x0, y0; degrees for angles."""
+        return self.simulated - self.planned
+
+
+def _divergence(m, times: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, dt: float) -> str:
+    bad = ~(np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1))
+    if bad.any():
+        return f"non-finite state at t = {np.argmax(bad) * dt:.6g} s"
+    expected = np.arange(times.shape[-1]) * dt
+    # MuJoCo resets the simulation (time back to 0) when it meets a bad acceleration.
+    reset = np.abs(times - times[..., :1] - expected) > 1e-6
+    if reset.any():
+        return f"MuJoCo reset the simulation (instability) at t = {np.argmax(reset) * dt:.6g} s"
+    if np.abs(qvel).max() > 1e6:
+        return "velocities above 1e6: the integration is unstable"
+    return ""
+
+
+def replay(sol: Solution, *, timestep: float | None = None) -> Replay:
+    """Simulate the whole flight open-loop from the first point (see module docstring)."""
+    m0 = load_model(sol.problem.model_path)
+    sch = schedule(sol, m0, timestep)
+    m = replay_model(sol, sch.timestep)
+    tr = sol.trajectory
+    s0 = initial_state(m, tr.qpos[0], tr.qvel[0])
+    with np.errstate(all="ignore"), collected_warnings() as messages:
+        states = simulate(m, s0[None, :], sch.ctrl[None, :, :])[0]
+    times, qpos, qvel = split_state(m, states)
+    why = _divergence(m, times, qpos, qvel, sch.timestep)
+    if messages and not why:
+        why = f"MuJoCo warned: {messages[0]}"
+    return Replay(
+        integrator=mujoco.mjtIntegrator(m.opt.integrator).name.removeprefix("mjINT_"),
+        timestep=sch.timestep,
+        t=sch.t,
+        planned=qpos_to_thesis(sch.planned_qpos),
+        simulated=qpos_to_thesis(qpos),
+        simulated_qpos=qpos,
+        simulated_qvel=qvel,
+        ctrl=sch.ctrl,
+        diverged=bool(why),
+        divergence=why,
+        warnings=tuple(messages),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class IntervalErrors:
+    """Error after one interval simulated from the optimised state at its start; thesis units."""
+
+    error: np.ndarray  # (partitions, nq): simulated - optimised at each interval's end node
+    base_m: np.ndarray  # (partitions,) Euclidean base-point error, m
+    angle_deg: np.ndarray  # (partitions,) largest absolute-angle error, deg
+    diverged: bool
+
+
+def interval_replay(sol: Solution, *, timestep: float | None = None) -> IntervalErrors:
+    """Restart at every node from the optimised (qpos, qvel) and simulate one interval."""
+    m0 = load_model(sol.problem.model_path)
+    sch = schedule(sol, m0, timestep)
+    m = replay_model(sol, sch.timestep)
+    tr = sol.trajectory
+    nodes = np.flatnonzero(tr.is_node)
+    n = sch.steps_per_interval
+    starts = np.array([initial_state(m, tr.qpos[i], tr.qvel[i]) for i in nodes[:-1]])
+    ctrl = sch.ctrl.reshape(len(nodes) - 1, n, -1)
+    with np.errstate(all="ignore"), collected_warnings() as messages:
+        states = simulate(m, starts, ctrl)
+    times, qpos, qvel = split_state(m, states[:, -1, :])
+    err = qpos_to_thesis(qpos) - qpos_to_thesis(tr.qpos[nodes[1:]])
+    reset = np.abs(times - states[:, 0, 0] - n * sch.timestep) > 1e-6
+    diverged = bool(messages) or bool(reset.any()) or not np.isfinite(err).all()
+    err[reset] = np.nan
+    base = np.hypot(err[:, 0], err[:, 1])
+    return IntervalErrors(err, base, np.abs(err[:, 2:]).max(axis=1), diverged)

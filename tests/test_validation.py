@@ -1,0 +1,204 @@
+"""Realisability: replay against forward simulation, orders, invariants, verdicts."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import solved
+
+from stc_mj import Problem, load_model, solve
+from stc_mj.cli import main
+from stc_mj.units import thesis_to_qpos
+from stc_mj.validation import table_names, table_solution, unpowered_problem, validate
+from stc_mj.validation.replay import (
+    initial_state,
+    physics_timestep,
+    replay_model,
+    schedule,
+    simulate,
+    simulate_naive,
+    spring_omega,
+)
+
+POWER_EXAMPLES = [f"MPA{p}{c}" for p in (1, 2, 3) for c in "abc"]
+
+
+@pytest.mark.parametrize("name", POWER_EXAMPLES)
+def test_default_mode_power_examples_are_realisable(name):
+    sol = solved(name, "hermite_simpson", "mujoco")
+    assert sol.status == "converged", sol.message
+    v = validate(sol)
+    assert v.verdict == "realisable", v.reasons
+    # The default thresholds are 1 cm / 1 deg; resolved Hermite-Simpson solutions reach ~1 mm /
+    # 0.5 deg (measured here: at most 0.2 mm / 0.3 deg at 8 partitions).
+    assert v.max_base_deviation_m < 1e-3 and v.max_angle_deviation_deg < 0.5
+
+
+def test_thesis_mode_mpa1c_is_rejected_with_unresolved_springs():
+    sol = solved("MPA1c", "thesis_fd", "mujoco", mode="thesis")
+    assert sol.status == "converged"  # the optimiser is satisfied ...
+    v = validate(sol)
+    assert v.verdict == "not_realisable"  # ... the physics is not
+    assert any("unresolved on intervals" in r for r in v.reasons), v.reasons
+    assert v.resolution.omega_h.max() > 10
+    # In Hermite-Simpson the stiff schedule's quadratic interpolant dips below 0 between points:
+    # negative springs, an unstable replay.
+    hs = validate(solved("MPA1c", "hermite_simpson", "symbolic", mode="thesis"))
+    assert hs.verdict in ("diverged", "not_realisable")
+    assert any("below its lower bound" in r for r in hs.reasons)
+
+
+def _constant_stiffness_flight(model, k, duration):
+    q0 = thesis_to_qpos([0.0, 0.5, 80.0, 70.0, 50.0])
+    v0 = np.array([1.0, 3.0, 0.5, -2.0, 3.0])
+    d = mujoco.MjData(model)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = q0, v0, k
+    for _ in range(round(duration / model.opt.timestep)):
+        mujoco.mj_step(model, d)
+    return q0, d.qpos.copy()
+
+
+@pytest.mark.parametrize(("transcription", "order"), [("trapezoidal", 2), ("hermite_simpson", 4)])
+def test_replay_error_falls_at_the_transcription_order(model, transcription, order):
+    """Stiffness held at a known constant; end poses from a MuJoCo flight with it."""
+    k, duration = (0.4, 0.03), 1.0
+    q0, q1 = _constant_stiffness_flight(model, k, duration)
+    errors = []
+    for n in (16, 32, 64):
+        p = Problem(
+            duration=duration,
+            partitions=n,
+            initial_qpos=tuple(q0),
+            final_qpos=tuple(q1),
+            ctrl_lower=k,
+            ctrl_upper=tuple(x + 1e-9 for x in k),
+            ctrl_guess=k,
+            transcription=transcription,
+            backend="symbolic",
+            floor=False,
+        )
+        sol = solve(p)
+        assert sol.status == "converged"
+        v = validate(sol)
+        errors.append(max(v.max_base_deviation_m / 0.01, v.max_angle_deviation_deg / 1.0))
+    measured = np.log2(errors[0] / errors[-1]) / 2
+    # Measured 1.83 (trapezoidal) and 3.85 (Hermite-Simpson) over 16 -> 64; asymptotic 2 and 4.
+    assert measured > order - 0.5, (errors, measured)
+
+
+def test_passive_flight_keeps_its_momenta(model):
+    base = solved("MPA1b", "hermite_simpson", "symbolic").problem
+    sol = solve(unpowered_problem(base))
+    assert sol.status == "converged"
+    v = validate(sol)
+    assert v.verdict == "realisable"
+    # Along MuJoCo's own RK4 simulation of the passive flight: rounding only (measured 1e-14).
+    for name, drift in v.replay_invariants.drift.items():
+        assert drift < 1e-10, name
+    # Along the optimised trajectory: the collocation equations hold to IPOPT's tolerance, and
+    # momentum is a smooth function of them (measured ~1e-7 N.s).
+    for name, drift in v.invariants.drift.items():
+        assert drift < 1e-5, name
+
+
+def test_fast_replay_equals_naive_loop_bit_for_bit():
+    sol = solved("MPA1c", "hermite_simpson", "mujoco")
+    m0 = load_model()
+    sch = schedule(sol, m0)
+    m = replay_model(sol, sch.timestep)
+    s0 = initial_state(m, sol.trajectory.qpos[0], sol.trajectory.qvel[0])
+    fast = simulate(m, s0[None], sch.ctrl[None])[0]
+    assert np.array_equal(fast, simulate_naive(m, s0, sch.ctrl))
+
+
+@pytest.mark.parametrize("bad", [np.nan, -1e7])
+def test_nan_or_exploding_schedule_is_diverged(bad):
+    sol = solved("MPA1a", "trapezoidal", "mujoco")
+    ctrl = sol.trajectory.ctrl.copy()
+    ctrl[3, 1] = bad
+    broken = dataclasses.replace(sol, trajectory=dataclasses.replace(sol.trajectory, ctrl=ctrl))
+    v = validate(broken)
+    assert v.verdict == "diverged"
+    assert "diverged" in v.reasons[0]
+    json.dumps(v.to_dict(), allow_nan=False)  # no NaN leaks into the report
+
+
+def test_control_interval_must_be_whole_physics_steps():
+    with pytest.raises(ValueError, match="whole number of physics steps"):
+        physics_timestep(0.25, 0.001, requested=0.0011)
+    assert physics_timestep(0.25, 0.001, requested=0.25 / 200) == 200
+    # Default: at most the model's step, and at most 0.2 / omega so the spring is resolved.
+    assert physics_timestep(0.25, 2**-10) == 256
+    assert physics_timestep(0.25, 2**-10, omega_max=1000.0) == 1250
+
+
+def test_spring_frequency_uses_mujoco_inertia(model):
+    """omega = sqrt(k / I_eff) with I_eff = 1/(M^-1)_jj; compare with the dense inverse."""
+    q = np.array([0.1, 0.2, 1.0, 0.3, -0.4])
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    mujoco.mj_forward(model, d)
+    full = np.zeros((5, 5))
+    mujoco.mj_fullM(model, d, full)
+    inv = np.linalg.inv(full)
+    w = spring_omega(model, q[None], np.array([[50.0, 2.0]]))[0]
+    assert w == pytest.approx(np.sqrt(np.array([50.0, 2.0]) * inv[[3, 4], [3, 4]]), rel=1e-12)
+
+
+def test_no_published_thesis_table_is_realisable():
+    """Every one of the thesis's 26 tables fails replay (its own finite differences leave a
+    residual of 1-150 N.m, mostly on the unactuated base: the centre of mass does not fall
+    freely)."""
+    names = table_names()
+    assert len(names) == 26
+    verdicts = {}
+    for n in names:
+        sol = table_solution(n)
+        assert sol.max_dynamics_residual > 0.5, n
+        verdicts[n] = validate(sol).verdict
+    assert "realisable" not in verdicts.values(), verdicts
+
+
+def test_missing_table_cell_is_filled_and_said():
+    sol = table_solution("MPA3c")
+    assert np.isfinite(sol.trajectory.ctrl).all()
+    assert "k2 missing in the source at t = 0.625 s" in sol.message
+
+
+def test_validate_cli_writes_report(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate"]) == 0
+    before = (run / "solution.npz").read_bytes()
+    assert not (run / "validation.json").exists()
+    assert main(["validate", str(run)]) == 0
+    report = json.loads((run / "validation.json").read_text())
+    for key in (
+        "verdict",
+        "max_base_deviation_m",
+        "max_angle_deviation_deg",
+        "max_interval_error",
+        "invariant_drift",
+        "unpowered_reference",
+        "reasons",
+    ):
+        assert key in report
+    assert report["verdict"] == "realisable"
+    assert report["unpowered_reference"]["verdict"] == "realisable"
+    with np.load(run / "replay.npz") as z:
+        assert z["deviation"].shape == z["planned"].shape == z["simulated"].shape
+    assert (run / "solution.npz").read_bytes() == before
+    for png in ("replay.png", "stiffness.png", "deviation.png"):
+        assert (run / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_validate_thesis_table_cli(tmp_path, capsys):
+    out = tmp_path / "t"
+    code = main(["validate", "--thesis-table", "MPA1a", "--out", str(out), "--no-reference"])
+    assert code == 6
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["verdict"] == "not_realisable"
+    assert "not_realisable" in capsys.readouterr().out
