@@ -28,15 +28,21 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = ap.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("solve", help="solve a thesis example and write a run folder")
-    s.add_argument("--example", default="MPA1c", help="thesis example name (default MPA1c)")
-    s.add_argument("--out", help="run folder (default runs/EXAMPLE)")
-    s.add_argument("--transcription", default="hermite_simpson", choices=list(TRANSCRIPTIONS))
+    s = sub.add_parser("solve", help="solve a thesis example or a scenario; write a run folder")
+    src = s.add_mutually_exclusive_group()
+    src.add_argument("--example", help="thesis example name (default MPA1c)")
+    src.add_argument("--scenario", metavar="FILE.toml", help="scenario file (see README)")
+    s.add_argument("--out", help="run folder (default runs/NAME)")
+    s.add_argument(
+        "--transcription",
+        choices=list(TRANSCRIPTIONS),
+        help="default hermite_simpson (or the scenario's)",
+    )
     s.add_argument("--partitions", type=int, help="mesh intervals (default: the example's)")
-    s.add_argument("--backend", default="mujoco", choices=list(BACKENDS))
-    s.add_argument("--mode", default="default", choices=list(MODES))
-    s.add_argument("--max-iter", type=int, default=1000)
-    s.add_argument("--tol", type=float, default=1e-6)
+    s.add_argument("--backend", choices=list(BACKENDS), help="default mujoco")
+    s.add_argument("--mode", choices=list(MODES), help="examples only; default 'default'")
+    s.add_argument("--max-iter", type=int, help="IPOPT iterations at most (default 1000)")
+    s.add_argument("--tol", type=float, help="IPOPT tolerance (default 1e-6)")
     s.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     s.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     s.add_argument("--no-validate", action="store_true", help="skip the MuJoCo replay verdict")
@@ -56,7 +62,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     _threshold_args(v)
 
-    sub.add_parser("examples", help="list the thesis's examples")
+    e = sub.add_parser("examples", help="list the thesis's examples, or export one as a scenario")
+    e.add_argument("--export", metavar="NAME", help="print example NAME as a scenario file")
+    e.add_argument("--mode", choices=list(MODES), default="default")
     return ap
 
 
@@ -151,24 +159,36 @@ def _print_solution(sol, out) -> None:
     print(f"  written to {out}")
 
 
+def _problem(args):
+    """The problem from --example or --scenario, with the command line's overrides."""
+    import dataclasses
+
+    overrides = {
+        k: v
+        for k, v in (
+            ("transcription", args.transcription),
+            ("backend", args.backend),
+            ("partitions", args.partitions),
+            ("max_iter", args.max_iter),
+            ("tol", args.tol),
+        )
+        if v is not None
+    }
+    if args.scenario:
+        from .scenario import load_scenario
+
+        if args.mode:
+            raise ValueError("--mode is for examples; a scenario sets mode in its file")
+        return dataclasses.replace(load_scenario(args.scenario), **overrides)
+    return example_problem(args.example or "MPA1c", mode=args.mode or "default", **overrides)
+
+
 def _solve(args) -> int:
     from .collocation import solve
 
-    problem = example_problem(
-        args.example,
-        mode=args.mode,
-        transcription=args.transcription,
-        backend=args.backend,
-        partitions=args.partitions,
-        max_iter=args.max_iter,
-        tol=args.tol,
-    )
-    out = args.out or f"runs/{args.example}"
-    try:
-        check_writable(out, overwrite=args.overwrite)
-    except FileExistsError as exc:
-        print(f"stc-mj: {exc}", file=sys.stderr)
-        return EXIT_OUTPUT
+    problem = _problem(args)
+    out = args.out or f"runs/{problem.name}"
+    check_writable(Path(out), overwrite=args.overwrite)
     _thresholds(args)  # bad thresholds are refused before the solve
     sol = solve(problem, verbose=args.verbose)
     v, extra = (None, None) if args.no_validate else _validate_into(sol, args, reference=True)
@@ -192,11 +212,7 @@ def _validate(args) -> int:
     if args.thesis_table:
         sol = table_solution(args.thesis_table)
         out = Path(args.out or f"runs/thesis-{args.thesis_table}")
-        try:
-            check_writable(out, overwrite=args.overwrite)
-        except FileExistsError as exc:
-            print(f"stc-mj: {exc}", file=sys.stderr)
-            return EXIT_OUTPUT
+        check_writable(out, overwrite=args.overwrite)
         v, extra = _validate_into(sol, args, reference=not args.no_reference)
         write_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=_verdict_keys(v))
     elif args.run_dir:
@@ -213,6 +229,11 @@ def _validate(args) -> int:
 
 
 def _examples(args) -> int:
+    if args.export:
+        from .scenario import example_scenario
+
+        sys.stdout.write(example_scenario(args.export, mode=args.mode))
+        return 0
     print(
         f"{'name':7} {'objective':10} {'q1,q2,q3 initial (deg)':24} {'N':>3} "
         f"{'thesis status':14} {'objective':>10} {'CPU s':>8} {'iter':>5}"
@@ -235,6 +256,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("stc-mj: interrupted; no result was written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except (FileExistsError, PermissionError) as exc:
+        if args.debug:
+            raise
+        print(f"stc-mj: {exc}", file=sys.stderr)
+        return EXIT_OUTPUT
     except (ValueError, FileNotFoundError, OSError) as exc:
         if args.debug:
             raise

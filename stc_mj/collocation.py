@@ -8,15 +8,19 @@ point but the two pose instants); control bounds; optionally the mesh-resolution
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import casadi as ca
 import mujoco
 import numpy as np
 
-from .model import joint_names, load_model
+from .model import actuator_names, joint_names, load_model
 from .objectives import objective_expression
 from .planar import planar_chain
 from .problem import Problem
@@ -180,15 +184,72 @@ def initial_guess(problem: Problem, t: np.ndarray, nu: int) -> Points:
     return Points(q, v, np.zeros_like(v), ctrl)
 
 
-def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = None) -> Solution:
-    """Solve the problem; never raises on a solver failure (the status says so)."""
-    m = load_model(problem.model_path)
+@contextlib.contextmanager
+def _interruptible() -> Iterator[list]:
+    """Record SIGINT during the solve: CasADi catches the KeyboardInterrupt and IPOPT returns
+    an ordinary failure, which must not be mistaken for a result."""
+    hits: list[bool] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hits
+        return
+
+    def handler(signum, frame):
+        hits.append(True)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield hits
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def check_problem(problem: Problem, m: mujoco.MjModel, sym: SymbolicModel) -> None:
+    """Refuse a problem the model cannot carry out, before any solving; one-line messages."""
     if len(problem.initial_qpos) != m.nq or len(problem.ctrl_lower) != m.nu:
         raise ValueError(
-            f"problem has {len(problem.initial_qpos)} coordinates and "
-            f"{len(problem.ctrl_lower)} controls; the model has nq={m.nq}, nu={m.nu}"
+            f"the problem needs {len(problem.initial_qpos)} coordinates and "
+            f"{len(problem.ctrl_lower)} actuators; the model has nq={m.nq} (joints: "
+            f"{', '.join(joint_names(m)) or 'none'}) and nu={m.nu} (actuators: "
+            f"{', '.join(actuator_names(m)) or 'none'})"
         )
+    poses = [
+        (0.0, np.eye(m.nq), np.array(problem.initial_qpos), "initial pose"),
+        (problem.duration, np.eye(m.nq), np.array(problem.final_qpos), "final pose"),
+    ]
+    poses += [
+        (k.t, np.array(k.rows), np.array(k.values), f"keyframe '{k.label}'")
+        for k in problem.keyframes
+    ]
+    for i, (t, rows, values, label) in enumerate(poses):
+        same = [(r, v, lab) for (t2, r, v, lab) in poses[:i] if abs(t2 - t) < 1e-9]
+        a = np.vstack([rows] + [r for r, _, _ in same])
+        b = np.concatenate([values] + [v for _, v, _ in same])
+        x = np.linalg.lstsq(a, b, rcond=None)[0]
+        if same and np.abs(a @ x - b).max() > 1e-9:
+            raise ValueError(
+                f"{label} at t = {t:g} s contradicts "
+                f"{', '.join(lab for _, _, lab in same)} at the same time"
+            )
+        if problem.floor and np.linalg.matrix_rank(a) == m.nq:  # the whole pose is fixed
+            z = np.array(sym.site_positions(x))[1]
+            if z.size and z.min() < -1e-9:
+                site = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, int(np.argmin(z)))
+                raise ValueError(
+                    f"the {label} at t = {t:g} s puts site '{site}' at "
+                    f"z = {z.min():.4g} m, below the floor (z >= 0)"
+                )
+
+
+def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = None) -> Solution:
+    """Solve the problem; never raises on a solver failure (the status says so).
+
+    Raises ValueError for a problem the model cannot carry out, and KeyboardInterrupt when
+    interrupted (SIGINT) so that no partial result is mistaken for an answer.
+    """
+    m = load_model(problem.model_path)
     sym = symbolic_model(planar_chain(m))
+    check_problem(problem, m, sym)
     tr = get_transcription(problem.transcription)
     lay = tr.layout(problem.duration, problem.partitions)
     dec = tr.decision(lay, m.nq, m.nu)
@@ -221,7 +282,10 @@ def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = Non
     opts.update({f"ipopt.{k}": v for k, v in problem.ipopt_options.items()})
     solver = ca.nlpsol("stc", "ipopt", {"x": dec.w, "f": f, "g": cons.g}, opts)
     start = time.perf_counter()
-    res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=cons.lower, ubg=cons.upper)
+    with _interruptible() as interrupted:
+        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=cons.lower, ubg=cons.upper)
+    if interrupted:
+        raise KeyboardInterrupt("solve interrupted")
     seconds = time.perf_counter() - start
     stats = solver.stats()
 

@@ -71,6 +71,27 @@ def get_example(name: str) -> Example:
     return table[name]
 
 
+def mode_settings(mode: str) -> dict:
+    """Problem fields a mode sets: stiffness bounds and guess (N.m/rad), resolution bounds."""
+    if mode not in MODES:
+        raise ValueError(f"unknown mode '{mode}'; accepted: {', '.join(MODES)}")
+    if mode == "thesis":
+        return dict(
+            ctrl_lower=(THESIS_STIFFNESS[0],) * 2,
+            ctrl_upper=(THESIS_STIFFNESS[1],) * 2,
+            ctrl_guess=(THESIS_STIFFNESS_GUESS,) * 2,
+            max_stiffness_omega_h=None,
+            max_angle_step=None,
+        )
+    return dict(
+        ctrl_lower=(THESIS_STIFFNESS[0],) * 2,
+        ctrl_upper=(THESIS_STIFFNESS[1],) * 2,
+        ctrl_guess=(0.0, 0.0),
+        max_stiffness_omega_h=RESOLVED_OMEGA_H,
+        max_angle_step=RESOLVED_ANGLE_STEP,
+    )
+
+
 def example_problem(
     name: str,
     *,
@@ -83,15 +104,11 @@ def example_problem(
 ) -> Problem:
     """The Problem of a thesis example in the given mode (see MODES and the README)."""
     ex = get_example(name)
-    if mode not in MODES:
-        raise ValueError(f"unknown mode '{mode}'; accepted: {', '.join(MODES)}")
-    common = dict(
+    return Problem(
         duration=DURATION,
         partitions=partitions if partitions is not None else ex.partitions,
         initial_qpos=tuple(thesis_to_qpos(np.array(ex.initial_pose))),
         final_qpos=tuple(thesis_to_qpos(np.array(FINAL_POSE))),
-        ctrl_lower=(THESIS_STIFFNESS[0],) * 2,
-        ctrl_upper=(THESIS_STIFFNESS[1],) * 2,
         name=name,
         objective=ex.objective,
         transcription=transcription,
@@ -99,12 +116,5 @@ def example_problem(
         mode=mode,
         max_iter=max_iter,
         tol=tol,
-    )
-    if mode == "thesis":
-        return Problem(ctrl_guess=(THESIS_STIFFNESS_GUESS,) * 2, **common)
-    return Problem(
-        ctrl_guess=(0.0, 0.0),
-        max_stiffness_omega_h=RESOLVED_OMEGA_H,
-        max_angle_step=RESOLVED_ANGLE_STEP,
-        **common,
+        **mode_settings(mode),
     )

@@ -11,11 +11,13 @@ A run folder holds:
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
 import shutil
 import tempfile
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -137,12 +139,12 @@ def write_run(
     """
     run_dir = Path(run_dir)
     check_writable(run_dir, overwrite=overwrite)
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.incomplete-", dir=run_dir.parent))
     try:
         tr = sol.trajectory
         np.savez(tmp / "solution.npz", **{k: getattr(tr, k) for k in ARRAYS})
-        summary = sol.summary() | (summary_extra or {})
+        digest = hashlib.sha256((tmp / "solution.npz").read_bytes()).hexdigest()
+        summary = sol.summary() | (summary_extra or {}) | {"solution_sha256": digest}
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         (tmp / "table.csv").write_text(table_csv(sol))
         if extra is not None:
@@ -166,6 +168,7 @@ def replace_dir(new: Path, target: Path) -> None:
 
 
 def check_writable(run_dir: Path, *, overwrite: bool) -> None:
+    """Refuse a folder that holds a result (unless overwrite) or that cannot be written."""
     run_dir = Path(run_dir)
     if run_dir.exists() and not run_dir.is_dir():
         raise FileExistsError(f"output path {run_dir} exists and is not a folder")
@@ -173,27 +176,89 @@ def check_writable(run_dir: Path, *, overwrite: bool) -> None:
         raise FileExistsError(
             f"output folder {run_dir} already holds a result; pass --overwrite to replace it"
         )
+    try:
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        probe = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.probe-", dir=run_dir.parent))
+        probe.rmdir()
+    except OSError as exc:
+        raise PermissionError(
+            f"output folder {run_dir} cannot be written: {exc.strerror or exc}"
+        ) from None
+
+
+def _damaged(path: Path, why: str) -> ValueError:
+    return ValueError(f"{path} is damaged or not a run file ({why})")
 
 
 def read_run(run_dir: str | Path) -> Solution:
-    """Load a run folder written by write_run (no pickle)."""
+    """Load a run folder written by write_run (no pickle); refuse a damaged or changed one."""
     run_dir = Path(run_dir)
-    summary = json.loads((run_dir / "summary.json").read_text())
-    with np.load(run_dir / "solution.npz", allow_pickle=False) as z:
-        missing = [k for k in ARRAYS if k not in z.files]
-        if missing:
-            raise ValueError(f"{run_dir / 'solution.npz'} lacks arrays {missing}")
-        tr = Trajectory(**{k: z[k] for k in ARRAYS})
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run folder not found: {run_dir}")
+    spath, npath = run_dir / "summary.json", run_dir / "solution.npz"
+    for f in (spath, npath):
+        if not f.is_file():
+            raise FileNotFoundError(f"{run_dir} is not a complete run folder: {f.name} missing")
+    try:
+        summary = json.loads(spath.read_text())
+        problem = Problem.from_dict(summary["problem"])
+        fields = {
+            k: summary[k]
+            for k in (
+                "status",
+                "ipopt_status",
+                "message",
+                "iterations",
+                "objective",
+                "max_constraint_violation",
+                "worst_constraint",
+                "max_dynamics_residual",
+                "solve_seconds",
+            )
+        }
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise _damaged(spath, f"not JSON: {exc}") from None
+    except KeyError as exc:
+        raise _damaged(spath, f"no field {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise _damaged(spath, str(exc)) from None
+    data = npath.read_bytes()
+    digest = summary.get("solution_sha256")
+    if digest is not None and hashlib.sha256(data).hexdigest() != digest:
+        raise _damaged(npath, "its checksum differs from summary.json's: changed after writing")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            missing = [k for k in ARRAYS if k not in z.files]
+            if missing:
+                raise _damaged(npath, f"arrays {missing} missing")
+            tr = Trajectory(**{k: z[k] for k in ARRAYS})
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise _damaged(npath, f"unreadable: {exc}") from None
+    n, nq, nu = tr.t.size, len(problem.initial_qpos), len(problem.ctrl_lower)
+    shapes = {
+        "qpos": (n, nq),
+        "qvel": (n, nq),
+        "qacc": (n, nq),
+        "ctrl": (n, nu),
+        "is_node": (n,),
+        "dynamics_enforced": (n,),
+    }
+    for k, shape in shapes.items():
+        if getattr(tr, k).shape != shape:
+            raise _damaged(npath, f"{k} has shape {getattr(tr, k).shape}, expected {shape}")
+    for k in ("t", "qpos", "qvel", "qacc", "ctrl"):
+        if not np.isfinite(getattr(tr, k)).all():
+            raise _damaged(npath, f"{k} holds NaN or inf")
     return Solution(
-        problem=Problem.from_dict(summary["problem"]),
-        status=summary["status"],
-        ipopt_status=summary["ipopt_status"],
-        message=summary["message"],
-        iterations=int(summary["iterations"]),
-        objective=float(summary["objective"]),
-        max_constraint_violation=float(summary["max_constraint_violation"]),
-        worst_constraint=summary["worst_constraint"],
-        max_dynamics_residual=float(summary["max_dynamics_residual"]),
-        solve_seconds=float(summary["solve_seconds"]),
+        problem=problem,
+        status=fields["status"],
+        ipopt_status=fields["ipopt_status"],
+        message=fields["message"],
+        iterations=int(fields["iterations"]),
+        objective=float(fields["objective"]),
+        max_constraint_violation=float(fields["max_constraint_violation"]),
+        worst_constraint=fields["worst_constraint"],
+        max_dynamics_residual=float(fields["max_dynamics_residual"]),
+        solve_seconds=float(fields["solve_seconds"]),
         trajectory=tr,
     )

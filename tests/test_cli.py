@@ -16,8 +16,14 @@ def test_solve_writes_a_run_folder(tmp_path, capsys):
     code = main(["solve", "--example", "MPA1a", "--out", str(out), "--backend", "symbolic"])
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == [
-        "deviation.png", "replay.npz", "replay.png", "solution.npz", "stiffness.png",
-        "summary.json", "table.csv", "validation.json",
+        "deviation.png",
+        "replay.npz",
+        "replay.png",
+        "solution.npz",
+        "stiffness.png",
+        "summary.json",
+        "table.csv",
+        "validation.json",
     ]  # solve validates by default
     summary = json.loads((out / "summary.json").read_text())
     assert summary["verdict"] == "realisable"

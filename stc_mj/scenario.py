@@ -1,0 +1,334 @@
+"""Scenario files (TOML): a problem written by a person, checked field by field at load.
+
+    name = "my jump"             # free text
+    model = "lamp.xml"           # optional; relative to this file; default the packaged lamp
+    duration = 2.0               # s, > 0
+    partitions = 32              # integer in [2, 4096]
+    objective = "power"          # power | base_path | com_path
+    transcription = "hermite_simpson"   # trapezoidal | hermite_simpson | thesis_fd
+    backend = "mujoco"           # mujoco | symbolic
+    mode = "default"             # default | thesis: sets [stiffness] and [resolution] defaults
+    floor = true                 # no site below z = 0 between the pose instants
+
+    [initial]                    # thesis units: x0, y0 in m; q1.. absolute angles in degrees
+    x0 = 0.0                     # (all coordinates), or: qpos = [...] in MuJoCo units
+    ...
+    [final]                      # as [initial]
+    [[keyframes]]                # any number; t in [0, duration] s and any subset of x0..qn
+    t = 1.0
+    y0 = 2.5
+    [stiffness]                  # N.m/rad: a number (every spring) or a list (one per spring)
+    lower = 0.0
+    upper = 1000.0
+    guess = 0.0
+    [resolution]                 # mesh-resolution bounds; false disables one
+    omega_h = 0.5
+    angle_step = 0.5             # rad per step
+    [path]                       # base_path / com_path: Bezier P1, P2 in m; P0, P3 are the poses
+    p1 = [1.0, 1.0]
+    p2 = [3.0, 1.5]
+    timing = "arc_length"        # arc_length | parameter
+    [solver]
+    max_iter = 1000
+    tol = 1e-6
+    [solver.ipopt]               # passed to IPOPT as given
+    mu_init = 1e-9
+
+Every error names the file, the field, what is accepted and the value received; an unknown key
+also names the closest valid one.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .examples import DURATION, FINAL_POSE, MODES, get_example, mode_settings
+from .model import load_model
+from .problem import BACKENDS, MAX_PARTITIONS, OBJECTIVES, PATH_TIMINGS, Keyframe, Problem
+from .transcription import TRANSCRIPTIONS
+from .units import thesis_coords, thesis_rows, thesis_values_si
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+TOP = (
+    "name",
+    "model",
+    "duration",
+    "partitions",
+    "objective",
+    "transcription",
+    "backend",
+    "mode",
+    "floor",
+    "initial",
+    "final",
+    "keyframes",
+    "stiffness",
+    "resolution",
+    "path",
+    "solver",
+)
+TABLES = {
+    "stiffness": ("lower", "upper", "guess"),
+    "resolution": ("omega_h", "angle_step"),
+    "path": ("p1", "p2", "timing"),
+    "solver": ("max_iter", "tol", "ipopt"),
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario field is wrong; the message is one line naming it."""
+
+
+class _Reader:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, field: str, accepted: str, got: Any) -> None:
+        raise ScenarioError(f"{self.source}: {field}: expected {accepted} (got {got!r})")
+
+    def keys(self, table: dict, allowed: tuple[str, ...], where: str) -> None:
+        for key in table:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f"; did you mean '{close[0]}'?" if close else ""
+                raise ScenarioError(
+                    f"{self.source}: unknown key '{where}{key}'{hint} "
+                    f"(accepted: {', '.join(allowed)})"
+                )
+
+    def number(self, value: Any, field: str, *, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(field, "a number", value)
+        if not math.isfinite(value):
+            self.fail(field, "a finite number", value)
+        if positive and value <= 0:
+            self.fail(field, "a number > 0", value)
+        return float(value)
+
+    def choice(self, value: Any, field: str, accepted: tuple[str, ...]) -> str:
+        if value not in accepted:
+            self.fail(field, "one of " + ", ".join(accepted), value)
+        return value
+
+    def per_spring(self, value: Any, field: str, nu: int) -> tuple[float, ...]:
+        if isinstance(value, list):
+            if len(value) != nu:
+                self.fail(field, f"a number or a list of {nu} numbers", value)
+            return tuple(self.number(v, f"{field}[{i}]") for i, v in enumerate(value))
+        return (self.number(value, field),) * nu
+
+
+def _pose(r: _Reader, table: Any, field: str, nq: int, *, full: bool) -> tuple[np.ndarray, list]:
+    """Rows and SI values of a pose table (thesis coordinates or qpos)."""
+    if not isinstance(table, dict):
+        r.fail(field, "a table of coordinates", table)
+    coords = thesis_coords(nq)
+    allowed = coords + ("qpos",) + (("t",) if not full else ())
+    r.keys(table, allowed, f"{field}.")
+    given = {k: v for k, v in table.items() if k != "t"}
+    if "qpos" in given:
+        if len(given) > 1:
+            raise ScenarioError(f"{r.source}: {field}: give either qpos or thesis coordinates")
+        q = given["qpos"]
+        if not isinstance(q, list) or len(q) != nq:
+            r.fail(f"{field}.qpos", f"a list of {nq} numbers (MuJoCo units)", q)
+        values = [r.number(v, f"{field}.qpos[{i}]") for i, v in enumerate(q)]
+        return np.eye(nq), values
+    names = tuple(c for c in coords if c in given)
+    if full and len(names) != nq:
+        missing = [c for c in coords if c not in given]
+        raise ScenarioError(
+            f"{r.source}: {field}: missing {', '.join(missing)} (a full pose "
+            f"needs {', '.join(coords)}, or qpos)"
+        )
+    if not names:
+        raise ScenarioError(f"{r.source}: {field}: constrains no coordinate")
+    values = [r.number(given[c], f"{field}.{c}") for c in names]
+    return thesis_rows(nq, names), list(thesis_values_si(names, tuple(values)))
+
+
+def load_scenario(path: str | Path) -> Problem:
+    """Read and check a scenario file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"scenario file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    return scenario_problem(data, source=str(path), base_dir=path.parent)
+
+
+def scenario_problem(
+    data: dict, *, source: str = "scenario", base_dir: Path | None = None
+) -> Problem:
+    r = _Reader(source)
+    r.keys(data, TOP, "")
+    for name, allowed in TABLES.items():
+        if name in data:
+            if not isinstance(data[name], dict):
+                r.fail(name, "a table", data[name])
+            r.keys(data[name], allowed, f"{name}.")
+    model_path = None
+    if "model" in data:
+        if not isinstance(data["model"], str):
+            r.fail("model", "a path to an MJCF file", data["model"])
+        model_path = str((base_dir or Path(".")) / data["model"])
+    m = load_model(model_path)
+    nq, nu = m.nq, m.nu
+
+    mode = r.choice(data.get("mode", "default"), "mode", MODES)
+    fields: dict[str, Any] = mode_settings(mode)
+    fields["ctrl_lower"], fields["ctrl_upper"], fields["ctrl_guess"] = (
+        (fields[k][0],) * nu for k in ("ctrl_lower", "ctrl_upper", "ctrl_guess")
+    )
+    stiff = data.get("stiffness", {})
+    for key, name in (("lower", "ctrl_lower"), ("upper", "ctrl_upper"), ("guess", "ctrl_guess")):
+        if key in stiff:
+            fields[name] = r.per_spring(stiff[key], f"stiffness.{key}", nu)
+    for key, name in (("omega_h", "max_stiffness_omega_h"), ("angle_step", "max_angle_step")):
+        if key in data.get("resolution", {}):
+            v = data["resolution"][key]
+            fields[name] = None if v is False else r.number(v, f"resolution.{key}", positive=True)
+
+    duration = r.number(data.get("duration", DURATION), "duration", positive=True)
+    partitions = data.get("partitions", 32)
+    if (
+        isinstance(partitions, bool)
+        or not isinstance(partitions, int)
+        or not (2 <= partitions <= MAX_PARTITIONS)
+    ):
+        r.fail("partitions", f"an integer in [2, {MAX_PARTITIONS}]", partitions)
+    for key in ("initial", "final"):
+        if key not in data:
+            raise ScenarioError(f"{source}: missing [{key}] pose (x0, y0, q1.. or qpos)")
+    poses = []
+    for key in ("initial", "final"):
+        rows, values = _pose(r, data[key], key, nq, full=True)
+        poses.append(tuple(np.linalg.solve(rows, values)))
+    keyframes = []
+    raw = data.get("keyframes", [])
+    if not isinstance(raw, list):
+        r.fail("keyframes", "an array of tables [[keyframes]]", raw)
+    for i, k in enumerate(raw):
+        field = f"keyframes[{i}]"
+        if not isinstance(k, dict) or "t" not in k:
+            r.fail(field, "a table with t (s) and coordinates", k)
+        t = r.number(k["t"], f"{field}.t")
+        if not 0 <= t <= duration:
+            r.fail(f"{field}.t", f"a time in [0, {duration}] s", t)
+        rows, values = _pose(r, k, field, nq, full=False)
+        label = ",".join(c for c in k if c != "t")
+        keyframes.append(Keyframe(t, tuple(map(tuple, rows)), tuple(values), label))
+
+    path = data.get("path", {})
+    bezier = tuple(
+        tuple(r.number(x, f"path.{key}[{j}]") for j, x in enumerate(_pair(r, path[key], key)))
+        if key in path
+        else default
+        for key, default in (("p1", (1.0, 1.0)), ("p2", (3.0, 1.5)))
+    )
+    solver = data.get("solver", {})
+    max_iter = solver.get("max_iter", 1000)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or not 1 <= max_iter <= 100000:
+        r.fail("solver.max_iter", "an integer in [1, 100000]", max_iter)
+    tol = r.number(solver.get("tol", 1e-6), "solver.tol", positive=True)
+    ipopt = solver.get("ipopt", {})
+    if not isinstance(ipopt, dict):
+        r.fail("solver.ipopt", "a table of IPOPT options", ipopt)
+    floor = data.get("floor", True)
+    if not isinstance(floor, bool):
+        r.fail("floor", "true or false", floor)
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        r.fail("name", "a string", name)
+    try:
+        return Problem(
+            duration=duration,
+            partitions=partitions,
+            initial_qpos=poses[0],
+            final_qpos=poses[1],
+            keyframes=tuple(keyframes),
+            name=name,
+            objective=r.choice(data.get("objective", "power"), "objective", OBJECTIVES),
+            transcription=r.choice(
+                data.get("transcription", "hermite_simpson"), "transcription", tuple(TRANSCRIPTIONS)
+            ),
+            backend=r.choice(data.get("backend", "mujoco"), "backend", BACKENDS),
+            mode=mode,
+            floor=floor,
+            model_path=model_path,
+            max_iter=max_iter,
+            tol=tol,
+            ipopt_options=dict(ipopt),
+            bezier=bezier,
+            path_timing=r.choice(path.get("timing", "arc_length"), "path.timing", PATH_TIMINGS),
+            **fields,
+        )
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+def _pair(r: _Reader, value: Any, key: str) -> list:
+    if not isinstance(value, list) or len(value) != 2:
+        r.fail(f"path.{key}", "[x, z] in metres", value)
+    return value
+
+
+def example_scenario(
+    name: str,
+    *,
+    mode: str = "default",
+    transcription: str = "hermite_simpson",
+    backend: str = "mujoco",
+) -> str:
+    """A thesis example written out as a scenario file (TOML text)."""
+    import tomli_w
+
+    ex = get_example(name)
+    settings = mode_settings(mode)
+    coords = thesis_coords(len(FINAL_POSE))
+    data: dict[str, Any] = {
+        "name": name,
+        "duration": DURATION,
+        "partitions": ex.partitions,
+        "objective": ex.objective,
+        "transcription": transcription,
+        "backend": backend,
+        "mode": mode,
+        "floor": True,
+        "initial": dict(zip(coords, map(float, ex.initial_pose), strict=True)),
+        "final": dict(zip(coords, map(float, FINAL_POSE), strict=True)),
+        "stiffness": {
+            "lower": settings["ctrl_lower"][0],
+            "upper": settings["ctrl_upper"][0],
+            "guess": settings["ctrl_guess"][0],
+        },
+        "resolution": {
+            "omega_h": settings["max_stiffness_omega_h"] or False,
+            "angle_step": settings["max_angle_step"] or False,
+        },
+        "solver": {"max_iter": 1000, "tol": 1e-6},
+    }
+    if ex.objective != "power":
+        data["path"] = {"p1": [1.0, 1.0], "p2": [3.0, 1.5], "timing": "arc_length"}
+    head = (
+        f"# Thesis example {name}: {ex.objective}, initial angles "
+        f"{', '.join(f'{a:g}' for a in ex.initial_angles_deg)} deg, {ex.partitions} "
+        f"partitions.\n# Units: x0, y0 in metres; q1..q3 absolute angles in degrees; "
+        "stiffness in N.m/rad.\n"
+    )
+    return head + tomli_w.dumps(data)
+
+
+__all__ = ["ScenarioError", "example_scenario", "load_scenario", "scenario_problem"]

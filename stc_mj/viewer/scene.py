@@ -1,0 +1,235 @@
+"""Extra geoms for an mjvScene: a translucent ghost lamp and base-point traces; the side camera.
+
+Shared by the interactive viewer (drawn into `Handle.user_scn`) and the offscreen renderer
+(appended to the renderer's scene after `mjv_updateScene`). All positions are world-frame metres
+(MuJoCo's x forward, z up; the lamp moves in the x-z plane at y = 0). Colours are RGBA in 0..1:
+blue is the optimised plan, orange the MuJoCo replay, in the ghost and the traces alike.
+
+The ghost is three capsules between the sites base, tip1, tip2 and tip3, placed with
+`mj_kinematics` on a scratch MjData (the scene's own MjData keeps the main lamp).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .playback import Run, planned_pose, simulated_pose
+
+SITES = ("base", "tip1", "tip2", "tip3")  # the lamp's chain, base point first
+PLAN_RGBA = (0.15, 0.45, 0.95, 1.0)
+REPLAY_RGBA = (1.0, 0.5, 0.1, 1.0)
+
+
+@dataclass(frozen=True)
+class Style:
+    """Sizes (m) and colours of the extra geoms."""
+
+    ghost_alpha: float = 0.4
+    ghost_radii: tuple[float, float, float] = (0.026, 0.011, 0.016)  # links 1, 2, 3
+    trace_radius: float = 0.005
+    trace_points: int = 200  # samples along each trace (segments = trace_points - 1)
+
+
+def site_ids(model: mujoco.MjModel, names: Sequence[str] = SITES) -> np.ndarray:
+    """Ids of the named sites; ValueError naming any the model lacks."""
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in names]
+    missing = [n for n, i in zip(names, ids, strict=True) if i < 0]
+    if missing:
+        raise ValueError(f"the model lacks the site(s) {missing}; the ghost needs {list(names)}")
+    return np.array(ids)
+
+
+def chain_points(
+    model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray, ids: np.ndarray
+) -> np.ndarray:
+    """World positions (len(ids), 3) of the sites at qpos; runs mj_kinematics on data."""
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    return data.site_xpos[ids].copy()
+
+
+def chain_paths(model: mujoco.MjModel, qpos_rows: np.ndarray) -> np.ndarray:
+    """Site positions (k, len(SITES), 3) for k poses (k, nq), on a scratch MjData.
+
+    Rows with non-finite qpos (a diverged replay) give NaN.
+    """
+    data, ids = mujoco.MjData(model), site_ids(model)
+    out = np.full((len(qpos_rows), len(ids), 3), np.nan)
+    for k, q in enumerate(qpos_rows):
+        if np.all(np.isfinite(q)):
+            out[k] = chain_points(model, data, q, ids)
+    return out
+
+
+def add_capsule(
+    scene: mujoco.MjvScene,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    radius: float,
+    rgba: Sequence[float],
+) -> bool:
+    """Append a capsule of `radius` m from p0 to p1; False (nothing added) if the scene is full."""
+    if scene.ngeom >= scene.maxgeom or not (np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))):
+        return False
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(
+        g,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        np.zeros(3),
+        np.zeros(3),
+        np.eye(3).ravel(),
+        np.asarray(rgba, np.float32),
+    )
+    mujoco.mjv_connector(
+        g, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, np.asarray(p0, float), np.asarray(p1, float)
+    )
+    g.category = mujoco.mjtCatBit.mjCAT_DECOR
+    scene.ngeom += 1
+    return True
+
+
+def add_ghost(
+    scene: mujoco.MjvScene, points: np.ndarray, rgba: Sequence[float], style: Style = Style()
+) -> int:
+    """Capsules between consecutive chain points (len(SITES), 3); returns how many were added."""
+    color = (*rgba[:3], style.ghost_alpha)
+    return sum(
+        add_capsule(scene, points[i], points[i + 1], style.ghost_radii[i], color)
+        for i in range(len(points) - 1)
+    )
+
+
+def add_polyline(
+    scene: mujoco.MjvScene, points: np.ndarray, radius: float, rgba: Sequence[float]
+) -> int:
+    """Capsule segments along points (k, 3), skipping non-finite ones; returns how many."""
+    return sum(
+        add_capsule(scene, points[i], points[i + 1], radius, rgba) for i in range(len(points) - 1)
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Overlay:
+    """What is drawn besides the model's own lamp, precomputed once per run.
+
+    planned_base / simulated_base: (k, 3) world positions of the base site along the plan and
+    along the replay (None without replay.npz). ghost_rgba: colour of the ghost lamp, which
+    shows the path the main lamp does not (the replay, or with --simulated the plan).
+    """
+
+    planned_base: np.ndarray
+    simulated_base: np.ndarray | None
+    ghost_rgba: tuple[float, float, float, float]
+    style: Style = Style()
+
+
+def make_overlay(
+    run: Run, model: mujoco.MjModel, *, simulated: bool = False, style: Style = Style()
+) -> Overlay:
+    """Base-point traces of the plan and the replay, sampled at style.trace_points times."""
+    times = np.linspace(0.0, run.duration, style.trace_points)
+    planned = chain_paths(model, planned_pose(run.solution, times)[0])[:, 0]
+    sim = None
+    if run.replay is not None:
+        sim = chain_paths(model, simulated_pose(run.replay, times))[:, 0]
+    return Overlay(planned, sim, PLAN_RGBA if simulated else REPLAY_RGBA, style)
+
+
+def draw_overlay(scene: mujoco.MjvScene, overlay: Overlay, ghost_points: np.ndarray | None) -> None:
+    """Append the traces and (if given, (len(SITES), 3)) the ghost lamp to scene."""
+    r = overlay.style.trace_radius
+    add_polyline(scene, overlay.planned_base, r, PLAN_RGBA)
+    if overlay.simulated_base is not None:
+        add_polyline(scene, overlay.simulated_base, r, REPLAY_RGBA)
+    if ghost_points is not None:
+        add_ghost(scene, ghost_points, overlay.ghost_rgba, overlay.style)
+
+
+def status_text(
+    t: float, ctrl: np.ndarray, actuators: Sequence[str] = ("k1", "k2")
+) -> tuple[str, str]:
+    """Overlay columns (labels, values): time in s and the planned stiffnesses in N.m/rad."""
+    labels = ["t"] + [f"{a}" for a in actuators]
+    values = [f"{t:6.3f} s"] + [f"{k:8.3f} N.m/rad" for k in ctrl]
+    return "\n".join(labels), "\n".join(values)
+
+
+def legend_text(*, simulated: bool, has_replay: bool) -> str:
+    """One line saying which lamp is which."""
+    if not has_replay:
+        return "lamp: optimised plan (blue trace); no replay.npz"
+    if simulated:
+        return "lamp: MuJoCo replay (orange trace)   ghost: optimised plan (blue)"
+    return "lamp: optimised plan (blue trace)   ghost: MuJoCo replay (orange)"
+
+
+# ----------------------------------------------------------------------------- camera
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """A free camera: lookat (world m), distance (m), azimuth and elevation (deg, MuJoCo's)."""
+
+    lookat: tuple[float, float, float]
+    distance: float
+    azimuth: float = 90.0  # looking along +y: world x runs left to right
+    elevation: float = -5.0  # slightly from above
+
+    def apply(self, cam: mujoco.MjvCamera) -> mujoco.MjvCamera:
+        """Make cam this free camera (in place) and return it."""
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.fixedcamid = -1
+        cam.trackbodyid = -1
+        cam.lookat[:] = self.lookat
+        cam.distance = self.distance
+        cam.azimuth = self.azimuth
+        cam.elevation = self.elevation
+        return cam
+
+
+def fit_camera(
+    points: np.ndarray,
+    aspect: float,
+    fovy_deg: float = 45.0,
+    *,
+    elevation: float = -5.0,
+    margin: float = 1.15,
+    min_half_extent: float = 0.3,
+    max_half_extent: float = 20.0,
+) -> CameraView:
+    """Side camera (azimuth 90) framing points (..., 3): lookat at their bounding box's centre.
+
+    aspect = width / height of the image; fovy_deg the model's vertical field of view
+    (model.vis.global_.fovy). Non-finite points are ignored; half extents are clamped to
+    [min_half_extent, max_half_extent] m so a single pose or a diverged replay still frames.
+    """
+    p = np.asarray(points, float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if p.size == 0:
+        p = np.zeros((1, 3))
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    centre = (lo + hi) / 2
+    hx, hy, hz = np.clip((hi - lo) / 2, min_half_extent, max_half_extent)
+    e = math.radians(elevation)
+    vertical = hz * math.cos(e) + hy * abs(math.sin(e))
+    depth = hy * math.cos(e) + hz * abs(math.sin(e))
+    tan_y = math.tan(math.radians(fovy_deg) / 2)
+    d = margin * max(hx / (aspect * tan_y), vertical / tan_y) + depth
+    return CameraView(tuple(float(c) for c in centre), float(d), 90.0, float(elevation))
+
+
+def run_camera(
+    run: Run, model: mujoco.MjModel, aspect: float, *, simulated: bool = False
+) -> CameraView:
+    """The default camera: frames every site of the main lamp over the whole motion."""
+    times = np.linspace(0.0, run.duration, 101)
+    if simulated and run.replay is not None:
+        rows = simulated_pose(run.replay, times)
+    else:
+        rows = planned_pose(run.solution, times)[0]
+    return fit_camera(chain_paths(model, rows), aspect, float(model.vis.global_.fovy))
