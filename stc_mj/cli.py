@@ -152,10 +152,11 @@ def _print_solution(sol, out) -> None:
         f"  max constraint violation {sol.max_constraint_violation:.3g} ({sol.worst_constraint}),"
         f" max dynamics residual {sol.max_dynamics_residual:.3g} N.m"
     )
-    print(
-        f"  stiffness range {sol.trajectory.ctrl.min():.4g} .. {sol.trajectory.ctrl.max():.4g} "
-        "N.m/rad"
-    )
+    if sol.trajectory.ctrl.size:
+        print(
+            f"  control range {sol.trajectory.ctrl.min():.4g} .. "
+            f"{sol.trajectory.ctrl.max():.4g} (stiffness, N.m/rad)"
+        )
     print(f"  written to {out}")
 
 

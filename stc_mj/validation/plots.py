@@ -48,7 +48,8 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
     ax.set_xlabel("t (s)")
     ax.set_ylabel("stiffness (N.m/rad)")
     ax.set_title("stiffness schedule as replayed")
-    ax.legend()
+    if v.resolution.actuator_names:
+        ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
     out["stiffness.png"] = _png(fig)

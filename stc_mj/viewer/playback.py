@@ -184,9 +184,13 @@ def frame_times(duration: float, fps: float) -> np.ndarray:
 
     So there are ceil(duration * fps) + 1 frames, the first at 0 and the last at duration.
     """
-    check_fps(fps)
-    n = math.ceil(duration * fps - 1e-9)
-    return np.minimum(np.arange(n + 1) / fps, duration)
+    return np.minimum(np.arange(frame_count(duration, fps)) / fps, duration)
+
+
+def frame_count(duration: float, fps: float) -> int:
+    """Number of video frames of a motion lasting duration s at fps: ceil(duration * fps) + 1."""
+    _check_duration(duration)
+    return math.ceil(duration * check_fps(fps) - 1e-9) + 1
 
 
 def check_fps(fps: float) -> float:

@@ -17,7 +17,6 @@ yuv420p), whose wheels ship an ffmpeg binary: `pip install 'stc_mj[media]'`.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import tempfile
@@ -27,7 +26,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ..model import actuator_names, load_model
+from ..model import load_model
 from .playback import Run, frame_times, load_run, poses_at
 from .scene import (
     CameraView,
@@ -245,7 +244,7 @@ class Offscreen:
 # ----------------------------------------------------------------------------- frames
 
 
-def _prepare(run_dir, size, simulated):
+def _prepare(run_dir, simulated):
     run = load_run(run_dir)
     if simulated and run.replay is None:
         raise FileNotFoundError(
@@ -256,7 +255,7 @@ def _prepare(run_dir, size, simulated):
 
 
 def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool) -> list:
-    left, right = status_text(t, ctrl, actuator_names(model))
+    left, right = status_text(t, ctrl, [f"k{j + 1}" for j in range(model.nu)])
     legend = legend_text(simulated=simulated, has_replay=run.replay is not None)
     return [
         (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), left, right),
@@ -280,7 +279,7 @@ def render_frames(
     Arguments are checked at once; the GL context lives while the iterator runs.
     """
     size = check_size(size)
-    run, model = _prepare(run_dir, size, simulated)
+    run, model = _prepare(run_dir, simulated)
     times = frame_times(run.duration, fps)
     return _frames(run, model, times, size, simulated, camera, text)
 
@@ -342,18 +341,19 @@ def write_mp4(
         ) from None
     frames = render_frames(run_dir, fps, size, simulated)
     out, tmp = _atomic_target(out, ".mp4")
+    writer = imageio_ffmpeg.write_frames(
+        str(tmp), size, fps=float(fps), codec="libx264", macro_block_size=2,
+        ffmpeg_log_level="error", output_params=["-movflags", "+faststart"],
+    )  # fmt: skip
     try:
-        writer = imageio_ffmpeg.write_frames(
-            str(tmp), size, fps=float(fps), codec="libx264", macro_block_size=2,
-            ffmpeg_log_level="error", output_params=["-movflags", "+faststart"],
-        )  # fmt: skip
-        writer.send(None)
+        writer.send(None)  # starts ffmpeg
         for frame in frames:
             writer.send(np.ascontiguousarray(frame))
         writer.close()
         os.replace(tmp, out)
     except BaseException:
         frames.close()
+        writer.close()
         tmp.unlink(missing_ok=True)
         raise
     return out
@@ -375,7 +375,7 @@ def strip_image(
             f"n_poses must be an integer in {N_POSES_MIN}..{N_POSES_MAX} (got {n_poses})"
         )
     size = check_size(size)
-    run, model = _prepare(run_dir, size, simulated)
+    run, model = _prepare(run_dir, simulated)
     times = np.linspace(0.0, run.duration, n_poses)
     poses = poses_at(run, times, simulated=simulated)
     overlay = make_overlay(run, model, simulated=simulated)
@@ -391,7 +391,7 @@ def strip_image(
         legend = legend_text(simulated=simulated, has_replay=run.replay is not None)
         label = f"{n_poses} poses, t = 0 .. {run.duration:g} s every {times[1]:.3g} s"
         grid = int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT)
-        return off.render([(grid, legend.split("   ")[0] + "\n" + label, "")])
+        return off.render([(grid, f"{label}\n{legend}", "")])
 
 
 def write_strip_png(
@@ -423,8 +423,3 @@ def mp4_info(path: str | Path) -> tuple[int, tuple[int, int], float]:
     meta = next(reader)
     count = sum(1 for _ in reader)
     return count, tuple(meta["size"]), float(meta["fps"])
-
-
-def frame_count(duration: float, fps: float) -> int:
-    """Number of video frames for a motion of duration s at fps: ceil(duration * fps) + 1."""
-    return math.ceil(duration * fps - 1e-9) + 1

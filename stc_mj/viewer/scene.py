@@ -3,10 +3,12 @@
 Shared by the interactive viewer (drawn into `Handle.user_scn`) and the offscreen renderer
 (appended to the renderer's scene after `mjv_updateScene`). All positions are world-frame metres
 (MuJoCo's x forward, z up; the lamp moves in the x-z plane at y = 0). Colours are RGBA in 0..1:
-blue is the optimised plan, orange the MuJoCo replay, in the ghost and the traces alike.
+green is the optimised plan, magenta the MuJoCo replay, in the ghost and the traces alike
+(colours the lamp's own red, blue and yellow links do not use).
 
 The ghost is three capsules between the sites base, tip1, tip2 and tip3, placed with
-`mj_kinematics` on a scratch MjData (the scene's own MjData keeps the main lamp).
+`mj_kinematics` on a scratch MjData (the scene's own MjData keeps the main lamp). The traces of
+the base point are line segments (widths in pixels).
 """
 
 from __future__ import annotations
@@ -21,17 +23,19 @@ import numpy as np
 from .playback import Run, planned_pose, simulated_pose
 
 SITES = ("base", "tip1", "tip2", "tip3")  # the lamp's chain, base point first
-PLAN_RGBA = (0.15, 0.45, 0.95, 1.0)
-REPLAY_RGBA = (1.0, 0.5, 0.1, 1.0)
+PLAN_RGBA = (0.1, 0.75, 0.25, 1.0)
+REPLAY_RGBA = (0.9, 0.15, 0.85, 1.0)
+LINE_GAIN = 0.5  # line geoms take the lights' full diffuse colour: ~2x with the lamp's lights
 
 
 @dataclass(frozen=True)
 class Style:
     """Sizes (m) and colours of the extra geoms."""
 
-    ghost_alpha: float = 0.4
-    ghost_radii: tuple[float, float, float] = (0.026, 0.011, 0.016)  # links 1, 2, 3
-    trace_radius: float = 0.005
+    ghost_alpha: float = 0.35
+    ghost_radii: tuple[float, float, float] = (0.03, 0.0105, 0.017)  # links 1, 2, 3
+    plan_trace_px: float = 5.0  # line widths in pixels: the plan's wider, so that where the
+    replay_trace_px: float = 2.0  # two coincide the plan shows as a border round the replay
     trace_points: int = 200  # samples along each trace (segments = trace_points - 1)
 
 
@@ -66,28 +70,27 @@ def chain_paths(model: mujoco.MjModel, qpos_rows: np.ndarray) -> np.ndarray:
     return out
 
 
-def add_capsule(
+def add_connector(
     scene: mujoco.MjvScene,
+    kind: mujoco.mjtGeom,
     p0: np.ndarray,
     p1: np.ndarray,
-    radius: float,
+    width: float,
     rgba: Sequence[float],
 ) -> bool:
-    """Append a capsule of `radius` m from p0 to p1; False (nothing added) if the scene is full."""
+    """Append a connector geom from p0 to p1 (world m); False (nothing added) if the scene is
+    full or a point is not finite.
+
+    kind: mjGEOM_CAPSULE (width = radius in m) or mjGEOM_LINE (width in pixels; lines are far
+    cheaper to render than hundreds of capsules, which also cast shadows).
+    """
     if scene.ngeom >= scene.maxgeom or not (np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))):
         return False
     g = scene.geoms[scene.ngeom]
     mujoco.mjv_initGeom(
-        g,
-        mujoco.mjtGeom.mjGEOM_CAPSULE,
-        np.zeros(3),
-        np.zeros(3),
-        np.eye(3).ravel(),
-        np.asarray(rgba, np.float32),
+        g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.asarray(rgba, np.float32)
     )
-    mujoco.mjv_connector(
-        g, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, np.asarray(p0, float), np.asarray(p1, float)
-    )
+    mujoco.mjv_connector(g, kind, width, np.asarray(p0, float), np.asarray(p1, float))
     g.category = mujoco.mjtCatBit.mjCAT_DECOR
     scene.ngeom += 1
     return True
@@ -98,18 +101,25 @@ def add_ghost(
 ) -> int:
     """Capsules between consecutive chain points (len(SITES), 3); returns how many were added."""
     color = (*rgba[:3], style.ghost_alpha)
+    capsule = mujoco.mjtGeom.mjGEOM_CAPSULE
     return sum(
-        add_capsule(scene, points[i], points[i + 1], style.ghost_radii[i], color)
+        add_connector(scene, capsule, points[i], points[i + 1], style.ghost_radii[i], color)
         for i in range(len(points) - 1)
     )
 
 
 def add_polyline(
-    scene: mujoco.MjvScene, points: np.ndarray, radius: float, rgba: Sequence[float]
+    scene: mujoco.MjvScene, points: np.ndarray, width_px: float, rgba: Sequence[float]
 ) -> int:
-    """Capsule segments along points (k, 3), skipping non-finite ones; returns how many."""
+    """Line segments (width in pixels) along points (k, 3), skipping non-finite ones.
+
+    The line's rgb is scaled by LINE_GAIN so that, lit, it shows about the colour asked for.
+    """
+    line = mujoco.mjtGeom.mjGEOM_LINE
+    lit = (*(LINE_GAIN * c for c in rgba[:3]), rgba[3])
     return sum(
-        add_capsule(scene, points[i], points[i + 1], radius, rgba) for i in range(len(points) - 1)
+        add_connector(scene, line, points[i], points[i + 1], width_px, lit)
+        for i in range(len(points) - 1)
     )
 
 
@@ -142,10 +152,10 @@ def make_overlay(
 
 def draw_overlay(scene: mujoco.MjvScene, overlay: Overlay, ghost_points: np.ndarray | None) -> None:
     """Append the traces and (if given, (len(SITES), 3)) the ghost lamp to scene."""
-    r = overlay.style.trace_radius
-    add_polyline(scene, overlay.planned_base, r, PLAN_RGBA)
+    style = overlay.style
+    add_polyline(scene, overlay.planned_base, style.plan_trace_px, PLAN_RGBA)
     if overlay.simulated_base is not None:
-        add_polyline(scene, overlay.simulated_base, r, REPLAY_RGBA)
+        add_polyline(scene, overlay.simulated_base, style.replay_trace_px, REPLAY_RGBA)
     if ghost_points is not None:
         add_ghost(scene, ghost_points, overlay.ghost_rgba, overlay.style)
 
@@ -162,10 +172,10 @@ def status_text(
 def legend_text(*, simulated: bool, has_replay: bool) -> str:
     """One line saying which lamp is which."""
     if not has_replay:
-        return "lamp: optimised plan (blue trace); no replay.npz"
+        return "lamp: optimised plan (green trace); no replay.npz"
     if simulated:
-        return "lamp: MuJoCo replay (orange trace)   ghost: optimised plan (blue)"
-    return "lamp: optimised plan (blue trace)   ghost: MuJoCo replay (orange)"
+        return "lamp: MuJoCo replay (magenta trace)   ghost: optimised plan (green)"
+    return "lamp: optimised plan (green trace)   ghost: MuJoCo replay (magenta)"
 
 
 # ----------------------------------------------------------------------------- camera
