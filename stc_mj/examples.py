@@ -23,8 +23,8 @@ FINAL_POSE = (4.0, 0.0, 90.0, 45.0, 0.0)  # thesis units: m, m, deg, deg, deg
 THESIS_STIFFNESS = (0.0, 1000.0)  # N.m/rad, the thesis's mechanical bounds
 THESIS_STIFFNESS_GUESS = 10.0  # N.m/rad
 MODES = ("default", "thesis")
-RESOLVED_OMEGA_H = 0.5  # default mode: spring natural frequency x step, at most (rad)
-RESOLVED_ANGLE_STEP = 0.5  # default mode: change of any absolute angle per step, at most (rad)
+RESOLVED_OMEGA_H = 0.25  # default mode: spring natural frequency x step, at most (rad)
+RESOLVED_ANGLE_STEP = 0.25  # default mode: change of any absolute angle per step, at most (rad)
 
 
 @dataclass(frozen=True)

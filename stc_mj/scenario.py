@@ -22,8 +22,8 @@
     upper = 1000.0
     guess = 0.0
     [resolution]                 # mesh-resolution bounds; false disables one
-    omega_h = 0.5
-    angle_step = 0.5             # rad per step
+    omega_h = 0.25
+    angle_step = 0.25             # rad per step
     [path]                       # base_path / com_path: Bezier P1, P2 in m; P0, P3 are the poses
     p1 = [1.0, 1.0]
     p2 = [3.0, 1.5]

@@ -32,11 +32,13 @@ LINE_GAIN = 0.5  # line geoms take the lights' full diffuse colour: ~2x with the
 class Style:
     """Sizes (m) and colours of the extra geoms."""
 
-    ghost_alpha: float = 0.35
+    ghost_alpha: float = 0.25
     ghost_radii: tuple[float, float, float] = (0.03, 0.0105, 0.017)  # links 1, 2, 3
     plan_trace_px: float = 5.0  # line widths in pixels: the plan's wider, so that where the
     replay_trace_px: float = 2.0  # two coincide the plan shows as a border round the replay
     trace_points: int = 200  # samples along each trace (segments = trace_points - 1)
+    replay_trace_dy: float = -0.01  # m: the replay's trace is drawn this far off the plane
+    # (towards the default camera) so that the plan's line does not hide it by depth fighting
 
 
 def site_ids(model: mujoco.MjModel, names: Sequence[str] = SITES) -> np.ndarray:
@@ -155,7 +157,8 @@ def draw_overlay(scene: mujoco.MjvScene, overlay: Overlay, ghost_points: np.ndar
     style = overlay.style
     add_polyline(scene, overlay.planned_base, style.plan_trace_px, PLAN_RGBA)
     if overlay.simulated_base is not None:
-        add_polyline(scene, overlay.simulated_base, style.replay_trace_px, REPLAY_RGBA)
+        shifted = overlay.simulated_base + np.array([0.0, style.replay_trace_dy, 0.0])
+        add_polyline(scene, shifted, style.replay_trace_px, REPLAY_RGBA)
     if ghost_points is not None:
         add_ghost(scene, ghost_points, overlay.ghost_rgba, overlay.style)
 

@@ -1,0 +1,127 @@
+"""Interactive playback of a run folder in MuJoCo's passive viewer (needs a display).
+
+The main lamp is the plan (or with simulated=True the MuJoCo replay); the ghost and the two
+base-point traces are drawn into the viewer's `user_scn` with `scene.py`. Playback runs in real
+time (trajectory seconds = wall seconds x speed) with the keys of `playback.KEYMAP`; the
+overlay shows t (s), k1, k2 (N.m/rad), the speed and whether it loops.
+
+mujoco.viewer's own shortcuts still act on the same keys where they overlap (space pauses its
+physics, which the passive viewer does not run; 'L' toggles its "additive" rendering flag,
+which this loop turns straight back off). Under no display, run it with
+`xvfb-run -a -s "-screen 0 1024x768x24" stc-mj view RUN_DIR`.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from pathlib import Path
+
+import mujoco
+
+from ..model import load_model
+from .playback import (
+    KEY_L,
+    PlaybackState,
+    advance,
+    handle_key,
+    keymap_text,
+    load_run,
+    poses_at,
+)
+from .scene import chain_points, draw_overlay, legend_text, make_overlay, run_camera, site_ids
+
+FRAME_SECONDS = 1.0 / 60.0  # wall-clock period of the loop
+
+
+def view(
+    run_dir: str | Path,
+    simulated: bool = False,
+    *,
+    max_seconds: float | None = None,
+    state: PlaybackState | None = None,
+) -> PlaybackState:
+    """Open the viewer on a run folder and play it until the window closes.
+
+    max_seconds: close it after that many wall-clock seconds (for tests and scripts).
+    state: the initial playback state (default: playing from t = 0, looping, speed 1).
+    Returns the last playback state.
+    """
+    import mujoco.viewer
+
+    if max_seconds is not None and not max_seconds > 0:
+        raise ValueError(f"max_seconds must be > 0 s (got {max_seconds})")
+    run = load_run(run_dir)
+    if simulated and run.replay is None:
+        raise FileNotFoundError(
+            f"{run.run_dir} has no replay.npz for --simulated; run `stc-mj validate {run_dir}`"
+        )
+    model = load_model(run.solution.problem.model_path)
+    data, scratch, ids = mujoco.MjData(model), mujoco.MjData(model), site_ids(model)
+    overlay = make_overlay(run, model, simulated=simulated)
+    legend = legend_text(simulated=simulated, has_replay=run.replay is not None)
+    duration = run.duration
+    state = state or PlaybackState()
+    keys: queue.SimpleQueue[int] = queue.SimpleQueue()  # filled on the viewer's thread
+
+    def show(t: float) -> list:
+        """Pose the lamp, refill user_scn (under the viewer's lock); the overlay texts."""
+        p = poses_at(run, t, simulated=simulated)
+        data.qpos[:] = p.main[0]
+        data.qvel[:] = 0.0
+        data.ctrl[:] = p.ctrl[0]
+        data.time = t
+        mujoco.mj_forward(model, data)
+        scn = handle.user_scn
+        scn.ngeom = 0
+        ghost = None if p.ghost is None else chain_points(model, scratch, p.ghost[0], ids)
+        draw_overlay(scn, overlay, ghost)
+        labels = ["t", *(f"k{j + 1}" for j in range(model.nu)), "speed", "loop"]
+        values = [f"{t:6.3f} s", *(f"{k:8.3f} N.m/rad" for k in p.ctrl[0])]
+        values += [f"{state.speed:g}x", "on" if state.loop else "off"]
+        if not state.playing:
+            values[-1] += "  (paused)"
+        return [
+            (None, mujoco.mjtGridPos.mjGRID_TOPLEFT, "\n".join(labels), "\n".join(values)),
+            (None, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, legend, ""),
+        ]
+
+    print(f"{run.solution.problem.name}: {duration:g} s of motion, {legend}")
+    print("keys:\n" + keymap_text())
+    before = set(threading.enumerate())
+    with mujoco.viewer.launch_passive(model, data, key_callback=keys.put) as handle:
+        with handle.lock():
+            aspect = _aspect(handle)
+            run_camera(run, model, aspect, simulated=simulated).apply(handle.cam)
+        start = last = time.perf_counter()
+        while handle.is_running():
+            now = time.perf_counter()
+            if max_seconds is not None and now - start >= max_seconds:
+                break
+            loop_toggled = False
+            while not keys.empty():
+                key = keys.get()
+                loop_toggled |= key == KEY_L
+                state = handle_key(state, key, duration)
+            state = advance(state, now - last, duration)
+            last = now
+            with handle.lock():
+                texts = show(state.t)
+                if loop_toggled:
+                    handle.user_scn.flags[mujoco.mjtRndFlag.mjRND_ADDITIVE] = 0
+            handle.set_texts(texts)
+            handle.sync()
+            time.sleep(max(0.0, FRAME_SECONDS - (time.perf_counter() - now)))
+    # Wait for the viewer's render thread to finish closing: leaving it to die at interpreter
+    # exit crashed mujoco 4.0.1 (segmentation fault) under Xvfb.
+    for thread in set(threading.enumerate()) - before:
+        thread.join(timeout=5.0)
+    return state
+
+
+def _aspect(handle) -> float:
+    vp = handle.viewport
+    if vp is not None and vp.height > 0:
+        return vp.width / vp.height
+    return 4 / 3
