@@ -173,12 +173,12 @@ def status_text(
 
 
 def legend_text(*, simulated: bool, has_replay: bool) -> str:
-    """One line saying which lamp is which."""
+    """Two lines saying which lamp is which."""
     if not has_replay:
-        return "lamp: optimised plan (green trace); no replay.npz"
+        return "lamp: optimised plan (green trace)\nno replay.npz: no ghost"
     if simulated:
-        return "lamp: MuJoCo replay (magenta trace)   ghost: optimised plan (green)"
-    return "lamp: optimised plan (green trace)   ghost: MuJoCo replay (magenta)"
+        return "lamp: MuJoCo replay (magenta trace)\nghost: optimised plan (green)"
+    return "lamp: optimised plan (green trace)\nghost: MuJoCo replay (magenta)"
 
 
 # ----------------------------------------------------------------------------- camera

@@ -7,18 +7,19 @@ overlay shows t (s), k1, k2 (N.m/rad), the speed and whether it loops.
 
 mujoco.viewer's own shortcuts still act on the same keys where they overlap (space pauses its
 physics, which the passive viewer does not run; 'L' toggles its "additive" rendering flag,
-which this loop turns straight back off). Under no display, run it with
+which this loop turns straight back off). The viewer's side panels start hidden: Tab and
+Shift+Tab show them. Under no display, run it with
 `xvfb-run -a -s "-screen 0 1024x768x24" stc-mj view RUN_DIR`.
 """
 
 from __future__ import annotations
 
+import os
 import queue
+import sys
 import threading
 import time
 from pathlib import Path
-
-import mujoco
 
 from ..model import load_model
 from .playback import (
@@ -30,6 +31,7 @@ from .playback import (
     load_run,
     poses_at,
 )
+from .render import GLUnavailableError
 from .scene import chain_points, draw_overlay, legend_text, make_overlay, run_camera, site_ids
 
 FRAME_SECONDS = 1.0 / 60.0  # wall-clock period of the loop
@@ -48,8 +50,6 @@ def view(
     state: the initial playback state (default: playing from t = 0, looping, speed 1).
     Returns the last playback state.
     """
-    import mujoco.viewer
-
     if max_seconds is not None and not max_seconds > 0:
         raise ValueError(f"max_seconds must be > 0 s (got {max_seconds})")
     run = load_run(run_dir)
@@ -57,6 +57,15 @@ def view(
         raise FileNotFoundError(
             f"{run.run_dir} has no replay.npz for --simulated; run `stc-mj validate {run_dir}`"
         )
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):  # without one, mujoco.viewer ends the process from C ("could not initialize GLFW")
+        raise GLUnavailableError(
+            "the interactive viewer needs a display and DISPLAY is not set; run it under "
+            "xvfb-run -a -s '-screen 0 1024x768x24', or use `stc-mj render` for video"
+        )
+    import mujoco.viewer
+
     model = load_model(run.solution.problem.model_path)
     data, scratch, ids = mujoco.MjData(model), mujoco.MjData(model), site_ids(model)
     overlay = make_overlay(run, model, simulated=simulated)
@@ -87,10 +96,12 @@ def view(
             (None, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, legend, ""),
         ]
 
-    print(f"{run.solution.problem.name}: {duration:g} s of motion, {legend}")
+    print(f"{run.solution.problem.name}: {duration:g} s of motion; " + legend.replace("\n", "; "))
     print("keys:\n" + keymap_text())
     before = set(threading.enumerate())
-    with mujoco.viewer.launch_passive(model, data, key_callback=keys.put) as handle:
+    with mujoco.viewer.launch_passive(
+        model, data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
+    ) as handle:
         with handle.lock():
             aspect = _aspect(handle)
             run_camera(run, model, aspect, simulated=simulated).apply(handle.cam)

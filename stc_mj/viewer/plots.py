@@ -1,0 +1,156 @@
+"""Figures of a run folder from its files alone (no solve, no replay is re-run).
+
+`plot_run` writes, into the run folder (or out_dir):
+  trajectory.png  the plan's degrees of freedom in thesis units (x0, y0 in m; absolute angles
+                  q1..q3 in deg) and its stiffness k1, k2 (N.m/rad) over time: the
+                  transcription's interpolant (`playback.planned_pose`) with the stored mesh
+                  points marked (filled: nodes; open: collocation midpoints), and, when the
+                  folder has replay.npz, the MuJoCo replay dashed and the stiffness as replayed.
+  replay.png, stiffness.png, deviation.png
+                  only with replay.npz: the validation's own figures
+                  (`stc_mj.validation.plots.plot_validation`), redrawn from replay.npz and
+                  validation.json rather than duplicated here.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..model import actuator_names, load_model
+from ..units import qpos_to_thesis, thesis_coords
+from ..validation.report import _atomic_write
+from ..validation.verdict import Thresholds
+from .playback import Run, load_run, planned_pose, simulated_pose
+
+
+@dataclass(frozen=True, eq=False)
+class StoredReplay:
+    """replay.npz's arrays that the validation figures use; thesis units (m, deg)."""
+
+    t: np.ndarray  # (n,) s
+    planned: np.ndarray  # (n, nq)
+    simulated: np.ndarray  # (n, nq)
+    ctrl: np.ndarray  # (n - 1, nu) control held over each physics step
+
+    @property
+    def deviation(self) -> np.ndarray:
+        return self.simulated - self.planned
+
+
+@dataclass(frozen=True)
+class StoredResolution:
+    actuator_names: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class StoredValidation:
+    """The part of a `Validation` that `plot_validation` reads, rebuilt from a run folder."""
+
+    verdict: str
+    thresholds: Thresholds
+    replay: StoredReplay
+    resolution: StoredResolution
+
+
+def stored_validation(run: Run) -> StoredValidation | None:
+    """From replay.npz and validation.json (verdict 'unknown' without it); None: no replay."""
+    path = run.run_dir / "replay.npz"
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as z:
+        missing = [k for k in ("t", "planned", "simulated", "ctrl") if k not in z.files]
+        if missing:
+            raise ValueError(f"{path} lacks arrays {missing}")
+        replay = StoredReplay(z["t"], z["planned"], z["simulated"], z["ctrl"])
+    report = run.run_dir / "validation.json"
+    info = json.loads(report.read_text()) if report.is_file() else {}
+    names = tuple(info.get("max_omega_h") or ())
+    if len(names) != replay.ctrl.shape[1]:
+        names = actuator_names(load_model(run.solution.problem.model_path))
+    thresholds = Thresholds(**info["thresholds"]) if "thresholds" in info else Thresholds()
+    return StoredValidation(
+        info.get("verdict", "unknown"), thresholds, replay, StoredResolution(names)
+    )
+
+
+def _png(fig) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    return buf.getvalue()
+
+
+def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes:
+    """trajectory.png (see module docstring) as PNG bytes; stored: its replayed stiffness."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sol, traj = run.solution, run.solution.trajectory
+    t = np.linspace(0.0, run.duration, 401)
+    q, ctrl = planned_pose(sol, t)
+    plan, mesh = qpos_to_thesis(q), qpos_to_thesis(traj.qpos)
+    nq, nu = plan.shape[1], ctrl.shape[1]
+    sim = None if run.replay is None else qpos_to_thesis(simulated_pose(run.replay, t))
+    nodes = traj.is_node
+    names = thesis_coords(nq)
+    fig, axes = plt.subplots(nq + 1, 1, figsize=(8, 1.7 * (nq + 1)), sharex=True)
+    for k, ax in enumerate(axes[:nq]):
+        ax.plot(t, plan[:, k], lw=2, label="optimised (interpolant)")
+        ax.plot(traj.t[nodes], mesh[nodes, k], "o", ms=3.5, color="C0", label="nodes")
+        if not nodes.all():
+            ax.plot(traj.t[~nodes], mesh[~nodes, k], "o", ms=3.5, mfc="none", color="C0",
+                    label="midpoints")  # fmt: skip
+        if sim is not None:
+            ax.plot(t, sim[:, k], "--", lw=1.5, color="C1", label="MuJoCo replay")
+        unit = "m" if names[k] in ("x0", "y0") else "deg"
+        ax.set_ylabel(f"{names[k]} ({unit})")
+        ax.grid(alpha=0.3)
+    ax = axes[-1]
+    for j in range(nu):
+        (line,) = ax.plot(t, ctrl[:, j], lw=2, label=f"k{j + 1} optimised")
+        ax.plot(traj.t[nodes], traj.ctrl[nodes, j], "o", ms=3.5, color=line.get_color())
+        if not nodes.all():
+            ax.plot(traj.t[~nodes], traj.ctrl[~nodes, j], "o", ms=3.5, mfc="none",
+                    color=line.get_color())  # fmt: skip
+        if stored is not None:
+            r = stored.replay
+            ax.step(r.t[:-1], r.ctrl[:, j], where="post", lw=1, ls="--", color=line.get_color(),
+                    label=f"k{j + 1} as replayed")  # fmt: skip
+    ax.set_ylabel("stiffness (N.m/rad)")
+    ax.set_xlabel("t (s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    axes[0].legend(fontsize=7, loc="best")
+    p = sol.problem
+    axes[0].set_title(
+        f"{p.name}: {sol.status}, {p.transcription}, {p.partitions} partitions, {p.backend}"
+    )
+    fig.tight_layout()
+    png = _png(fig)
+    plt.close(fig)
+    return png
+
+
+def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:
+    """Write the run folder's figures (see module docstring); returns the paths written."""
+    run = load_run(run_dir)
+    out = Path(out_dir) if out_dir is not None else run.run_dir
+    out.mkdir(parents=True, exist_ok=True)
+    stored = stored_validation(run)
+    figures = {"trajectory.png": trajectory_figure(run, stored)}
+    if stored is not None:
+        from ..validation.plots import plot_validation
+
+        figures |= plot_validation(stored)
+    written = []
+    for name, png in figures.items():
+        _atomic_write(out / name, png)
+        written.append(out / name)
+    return written
