@@ -43,6 +43,16 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--mode", choices=list(MODES), help="examples only; default 'default'")
     s.add_argument("--max-iter", type=int, help="IPOPT iterations at most (default 1000)")
     s.add_argument("--tol", type=float, help="IPOPT tolerance (default 1e-6)")
+    s.add_argument(
+        "--guess",
+        choices=["auto", "linear", "base_path", "com_path", "ballistic"],
+        help="initial guess (default auto: the thesis's for the objective)",
+    )
+    s.add_argument(
+        "--warm-start",
+        metavar="RUN_DIR",
+        help="start from an earlier run (any mesh: coarse-to-fine works)",
+    )
     s.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     s.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     s.add_argument("--no-validate", action="store_true", help="skip the MuJoCo replay verdict")
@@ -191,7 +201,14 @@ def _solve(args) -> int:
     out = args.out or f"runs/{problem.name}"
     check_writable(Path(out), overwrite=args.overwrite)
     _thresholds(args)  # bad thresholds are refused before the solve
-    sol = solve(problem, verbose=args.verbose)
+    warm = None
+    if args.warm_start:
+        from .solution import read_run
+
+        warm = read_run(args.warm_start)
+        if not warm.success:
+            print(f"stc-mj: note: warm start from a run that is {warm.status}", file=sys.stderr)
+    sol = solve(problem, verbose=args.verbose, warm=warm)
     v, extra = (None, None) if args.no_validate else _validate_into(sol, args, reference=True)
     write_run(
         sol,

@@ -20,8 +20,9 @@ import casadi as ca
 import mujoco
 import numpy as np
 
+from .guesses import initial_guess, warm_start
 from .model import actuator_names, joint_names, load_model
-from .objectives import objective_expression
+from .objectives import node_sum_expression, objective_expression
 from .planar import planar_chain
 from .problem import Problem
 from .residual import MujocoResidual
@@ -174,16 +175,6 @@ def _constraints(problem, m, sym, tr, lay, p: Points) -> _Constraints:
 _KEEP_ALIVE: list = []  # CasADi callbacks must outlive the solvers that call them
 
 
-def initial_guess(problem: Problem, t: np.ndarray, nu: int) -> Points:
-    """Linear interpolation of the poses (the thesis's guess), constant velocity, a = 0."""
-    q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
-    s = t / problem.duration
-    q = q0[:, None] + (q1 - q0)[:, None] * s[None, :]
-    v = np.repeat(((q1 - q0) / problem.duration)[:, None], t.size, axis=1)
-    ctrl = np.repeat(np.array(problem.ctrl_guess, float)[:, None], t.size, axis=1)
-    return Points(q, v, np.zeros_like(v), ctrl)
-
-
 @contextlib.contextmanager
 def _interruptible() -> Iterator[list]:
     """Record SIGINT during the solve: CasADi catches the KeyboardInterrupt and IPOPT returns
@@ -241,8 +232,11 @@ def check_problem(problem: Problem, m: mujoco.MjModel, sym: SymbolicModel) -> No
                 )
 
 
-def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = None) -> Solution:
+def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = None) -> Solution:
     """Solve the problem; never raises on a solver failure (the status says so).
+
+    warm: an earlier solution to start from (resampled onto this mesh; with the same
+    transcription and mesh its IPOPT multipliers are reused too), else problem.guess.
 
     Raises ValueError for a problem the model cannot carry out, and KeyboardInterrupt when
     interrupted (SIGINT) so that no partial result is mistaken for an answer.
@@ -268,8 +262,22 @@ def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = Non
             ubx[offset : offset + size] = np.tile(upper, lay.npts)
         offset += size
 
-    x0 = tr.pack(lay, guess if guess is not None else initial_guess(problem, lay.t, m.nu))
-    x0 = np.clip(x0, lbx, ubx)
+    start_points = (
+        warm_start(warm, lay.t)
+        if warm is not None
+        else initial_guess(problem, lay.t, sym, problem.guess)
+    )
+    x0 = np.clip(tr.pack(lay, start_points), lbx, ubx)
+    duals = {}
+    if (
+        warm is not None
+        and warm.nlp is not None
+        and warm.nlp["lam_g"].size == cons.lower.size
+        and warm.nlp["x"].size == x0.size
+        and warm.problem.transcription == tr.name
+    ):
+        x0 = np.clip(warm.nlp["x"], lbx, ubx)
+        duals = {"lam_x0": warm.nlp["lam_x"], "lam_g0": warm.nlp["lam_g"]}
     opts = {
         "ipopt.max_iter": problem.max_iter,
         "ipopt.tol": problem.tol,
@@ -279,19 +287,30 @@ def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = Non
         "print_time": False,
         "ipopt.hessian_approximation": "limited-memory" if problem.backend == "mujoco" else "exact",
     }
+    if duals:  # a converged point with its multipliers: start near the central path's end
+        opts.update(
+            {
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-7,
+                "ipopt.warm_start_bound_push": 1e-9,
+                "ipopt.warm_start_mult_bound_push": 1e-9,
+                "ipopt.warm_start_slack_bound_push": 1e-9,
+            }
+        )
     opts.update({f"ipopt.{k}": v for k, v in problem.ipopt_options.items()})
     solver = ca.nlpsol("stc", "ipopt", {"x": dec.w, "f": f, "g": cons.g}, opts)
     start = time.perf_counter()
     with _interruptible() as interrupted:
-        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=cons.lower, ubg=cons.upper)
+        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=cons.lower, ubg=cons.upper, **duals)
     if interrupted:
         raise KeyboardInterrupt("solve interrupted")
     seconds = time.perf_counter() - start
     stats = solver.stats()
 
     w = np.array(res["x"]).ravel()
-    unpack = ca.Function("unpack", [dec.w], [p.q, p.v, p.a, p.ctrl, cons.g])
-    q, v, a, ctrl, g = (np.array(x) for x in unpack(w))
+    node_sum = node_sum_expression(problem, sym, lay, p)
+    unpack = ca.Function("unpack", [dec.w], [p.q, p.v, p.a, p.ctrl, cons.g, node_sum])
+    q, v, a, ctrl, g, node_sum = (np.array(x) for x in unpack(w))
     g = g.ravel()
     viol_g = np.maximum(cons.lower - g, g - cons.upper).clip(min=0)
     viol_x = np.maximum(lbx - w, w - ubx).clip(min=0)
@@ -318,6 +337,12 @@ def solve(problem: Problem, *, verbose: bool = False, guess: Points | None = Non
         worst_constraint=worst_label,
         max_dynamics_residual=float(np.abs(g[cons.dynamics]).max(initial=0)),
         solve_seconds=seconds,
+        objective_node_sum=float(node_sum.item()),
+        nlp={
+            "x": w,
+            "lam_x": np.array(res["lam_x"]).ravel(),
+            "lam_g": np.array(res["lam_g"]).ravel(),
+        },
         trajectory=Trajectory(
             t=lay.t.copy(),
             qpos=q.T,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .problem import Problem
+from .problem import Problem, objective_terms
 from .symbolic import SymbolicModel
 from .transcription import Layout, Points
 
@@ -66,5 +66,18 @@ INTEGRANDS = {
 
 
 def objective_expression(problem: Problem, sym: SymbolicModel, lay: Layout, p: Points) -> ca.MX:
-    integrand = INTEGRANDS[problem.objective]
-    return ca.dot(ca.DM(lay.weights), ca.vec(integrand(problem, sym, lay, p)))
+    """Sum over the problem's terms of weight * (quadrature of the term's integrand)."""
+    total = 0
+    for w, name in objective_terms(problem.objective):
+        total += w * ca.dot(ca.DM(lay.weights), ca.vec(INTEGRANDS[name](problem, sym, lay, p)))
+    return total
+
+
+def node_sum_expression(problem: Problem, sym: SymbolicModel, lay: Layout, p: Points) -> ca.MX:
+    """The thesis-comparable value: the integrands summed over the nodes without time weights
+    (the thesis's path values grow in proportion to the partition count, as this does)."""
+    total = 0
+    nodes = ca.DM(lay.is_node.astype(float))
+    for w, name in objective_terms(problem.objective):
+        total += w * ca.dot(nodes, ca.vec(INTEGRANDS[name](problem, sym, lay, p)))
+    return total

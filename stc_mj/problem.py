@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, field
 
 MAX_PARTITIONS = 4096
 OBJECTIVES = ("power", "base_path", "com_path")
+GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")
 PATH_TIMINGS = ("arc_length", "parameter")
 BACKENDS = ("mujoco", "symbolic")
 
@@ -71,6 +72,7 @@ class Problem:
     ipopt_options: dict = field(default_factory=dict)
     bezier: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 1.0), (3.0, 1.5))
     path_timing: str = "arc_length"
+    guess: str = "auto"
 
     def __post_init__(self) -> None:
         _finite("duration", self.duration)
@@ -102,7 +104,8 @@ class Problem:
                 )
             if any(len(r) != nq for r in k.rows):
                 raise ValueError(f"keyframe '{k.label}': rows need {nq} entries")
-        _choice("objective", self.objective, OBJECTIVES)
+        objective_terms(self.objective)
+        _choice("guess", self.guess, GUESSES)
         _choice("backend", self.backend, BACKENDS)
         _choice("path_timing", self.path_timing, PATH_TIMINGS)
         if len(self.bezier) != 2 or any(len(b) != 2 for b in self.bezier):
@@ -138,6 +141,29 @@ class Problem:
         if "bezier" in d:
             d["bezier"] = tuple(tuple(b) for b in d["bezier"])
         return Problem(**d)
+
+
+def objective_terms(text: str) -> tuple[tuple[float, str], ...]:
+    """'power' or a weighted sum like 'com_path + 0.1*power' -> ((weight, name), ...)."""
+    terms = []
+    for part in str(text).split("+"):
+        weight, _, name = part.strip().rpartition("*")
+        name = name.strip()
+        if name not in OBJECTIVES:
+            raise ValueError(
+                f"unknown objective '{name}' in '{text}'; accepted: "
+                f"{', '.join(OBJECTIVES)}, or a sum like 'com_path + 0.1*power'"
+            )
+        try:
+            w = float(weight) if weight.strip() else 1.0
+        except ValueError:
+            raise ValueError(
+                f"objective weight '{weight.strip()}' in '{text}' is not a number"
+            ) from None
+        if not math.isfinite(w) or w <= 0:
+            raise ValueError(f"objective weight {w} in '{text}' must be > 0 and finite")
+        terms.append((w, name))
+    return tuple(terms)
 
 
 def _finite(name: str, x: float, allow_inf: bool = False) -> None:

@@ -4,7 +4,8 @@
     model = "lamp.xml"           # optional; relative to this file; default the packaged lamp
     duration = 2.0               # s, > 0
     partitions = 32              # integer in [2, 4096]
-    objective = "power"          # power | base_path | com_path
+    objective = "power"          # power | base_path | com_path | "com_path + 0.1*power"
+    guess = "auto"               # auto | linear | base_path | com_path | ballistic
     transcription = "hermite_simpson"   # trapezoidal | hermite_simpson | thesis_fd
     backend = "mujoco"           # mujoco | symbolic
     mode = "default"             # default | thesis: sets [stiffness] and [resolution] defaults
@@ -50,7 +51,16 @@ import numpy as np
 
 from .examples import DURATION, FINAL_POSE, MODES, get_example, mode_settings
 from .model import load_model
-from .problem import BACKENDS, MAX_PARTITIONS, OBJECTIVES, PATH_TIMINGS, Keyframe, Problem
+from .problem import (
+    BACKENDS,
+    GUESSES,
+    MAX_PARTITIONS,
+    OBJECTIVES,
+    PATH_TIMINGS,
+    Keyframe,
+    Problem,
+    objective_terms,
+)
 from .transcription import TRANSCRIPTIONS
 from .units import thesis_coords, thesis_rows, thesis_values_si
 
@@ -260,7 +270,7 @@ def scenario_problem(
             final_qpos=poses[1],
             keyframes=tuple(keyframes),
             name=name,
-            objective=r.choice(data.get("objective", "power"), "objective", OBJECTIVES),
+            objective=_objective(r, data.get("objective", "power")),
             transcription=r.choice(
                 data.get("transcription", "hermite_simpson"), "transcription", tuple(TRANSCRIPTIONS)
             ),
@@ -273,10 +283,27 @@ def scenario_problem(
             ipopt_options=dict(ipopt),
             bezier=bezier,
             path_timing=r.choice(path.get("timing", "arc_length"), "path.timing", PATH_TIMINGS),
+            guess=r.choice(data.get("guess", "auto"), "guess", GUESSES),
             **fields,
         )
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+
+
+def _objective(r: _Reader, value: Any) -> str:
+    """A name, a sum string like 'com_path + 0.1*power', or a table {name = weight}."""
+    if isinstance(value, dict):
+        r.keys(value, OBJECTIVES, "objective.")
+        value = " + ".join(
+            f"{r.number(w, f'objective.{k}', positive=True):g}*{k}" for k, w in value.items()
+        )
+    if not isinstance(value, str):
+        r.fail("objective", "one of " + ", ".join(OBJECTIVES) + " or a table of weights", value)
+    try:
+        objective_terms(value)
+    except ValueError:
+        r.fail("objective", "one of " + ", ".join(OBJECTIVES) + " or a weighted sum", value)
+    return value
 
 
 def _pair(r: _Reader, value: Any, key: str) -> list:

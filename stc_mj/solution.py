@@ -70,6 +70,8 @@ class Solution:
     max_dynamics_residual: float  # N or N.m, largest |qfrc_inverse - qfrc_actuator|
     solve_seconds: float
     trajectory: Trajectory
+    objective_node_sum: float = float("nan")  # integrands summed over nodes (thesis-comparable)
+    nlp: dict | None = None  # IPOPT's x, lam_x, lam_g: warm starts on the same mesh
 
     @property
     def success(self) -> bool:
@@ -89,6 +91,7 @@ class Solution:
             "message": self.message,
             "iterations": self.iterations,
             "objective": self.objective,
+            "objective_node_sum": self.objective_node_sum,
             "max_constraint_violation": self.max_constraint_violation,
             "worst_constraint": self.worst_constraint,
             "max_dynamics_residual": self.max_dynamics_residual,
@@ -142,7 +145,9 @@ def write_run(
     tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.incomplete-", dir=run_dir.parent))
     try:
         tr = sol.trajectory
-        np.savez(tmp / "solution.npz", **{k: getattr(tr, k) for k in ARRAYS})
+        arrays = {k: getattr(tr, k) for k in ARRAYS}
+        arrays.update({f"nlp_{k}": v for k, v in (sol.nlp or {}).items()})
+        np.savez(tmp / "solution.npz", **arrays)
         digest = hashlib.sha256((tmp / "solution.npz").read_bytes()).hexdigest()
         summary = sol.summary() | (summary_extra or {}) | {"solution_sha256": digest}
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -232,6 +237,7 @@ def read_run(run_dir: str | Path) -> Solution:
             if missing:
                 raise _damaged(npath, f"arrays {missing} missing")
             tr = Trajectory(**{k: z[k] for k in ARRAYS})
+            nlp = {k[4:]: z[k] for k in z.files if k.startswith("nlp_")} or None
     except (zipfile.BadZipFile, EOFError, OSError) as exc:
         raise _damaged(npath, f"unreadable: {exc}") from None
     n, nq, nu = tr.t.size, len(problem.initial_qpos), len(problem.ctrl_lower)
@@ -261,4 +267,6 @@ def read_run(run_dir: str | Path) -> Solution:
         max_dynamics_residual=float(fields["max_dynamics_residual"]),
         solve_seconds=float(fields["solve_seconds"]),
         trajectory=tr,
+        objective_node_sum=float(summary.get("objective_node_sum", float("nan"))),
+        nlp=nlp,
     )

@@ -36,6 +36,7 @@ class SymbolicModel:
     mass_matrix: ca.Function  # (q) -> (nv, nv)
     nq: int
     nu: int
+    gravity: float  # m/s^2, downwards
 
 
 def _rot(theta: ca.SX) -> ca.SX:
@@ -111,4 +112,5 @@ def symbolic_model(chain: PlanarChain) -> SymbolicModel:
         mass_matrix=ca.Function("mass_matrix", [q], [ca.jacobian(momentum, v)]),
         nq=nq,
         nu=nu,
+        gravity=chain.gravity,
     )

@@ -210,8 +210,11 @@ class Offscreen:
         return np.flipud(self._rgb).copy()
 
     def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixel (column, row) of world points (..., 3) under the scene's current camera."""
-        cam = self.scene.camera[0]
+        """Pixel (column, row) of world points (..., 3) under the scene's current camera.
+
+        Mono rendering uses the average of the scene's two eye cameras (mjr_render does too).
+        """
+        cam = mujoco.mjv_averageCamera(self.scene.camera[0], self.scene.camera[1])
         fwd, up = np.array(cam.forward, float), np.array(cam.up, float)
         right = np.cross(fwd, up)
         r = np.asarray(points, float) - np.array(cam.pos, float)
@@ -309,16 +312,21 @@ def _set_pose(model, data, qpos, ctrl, t) -> None:
     mujoco.mj_forward(model, data)
 
 
-def _atomic_target(out: str | Path, suffix: str) -> tuple[Path, Path]:
+def _check_output(out: str | Path, suffix: str) -> Path:
     out = Path(out)
     if out.suffix.lower() != suffix:
         raise ValueError(f"output file must end in {suffix} (got {out})")
     if out.is_dir():
         raise ValueError(f"output path {out} is a folder; give a {suffix} file name")
+    return out
+
+
+def _temporary_beside(out: Path) -> Path:
+    """An empty file next to out, to be renamed over it when complete."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.incomplete-", suffix=suffix, dir=out.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.incomplete-", suffix=out.suffix, dir=out.parent)
     os.close(fd)
-    return out, Path(tmp)
+    return Path(tmp)
 
 
 def write_mp4(
@@ -333,14 +341,15 @@ def write_mp4(
     The file is written under a temporary name beside out and renamed when complete.
     """
     size = check_size(size, even=True)
+    out = _check_output(out, ".mp4")
+    frames = render_frames(run_dir, fps, size, simulated)  # checks the rest before any work
     try:
         import imageio_ffmpeg
     except ImportError:
         raise ModuleNotFoundError(
             "writing MP4 needs imageio-ffmpeg: pip install 'stc_mj[media]'"
         ) from None
-    frames = render_frames(run_dir, fps, size, simulated)
-    out, tmp = _atomic_target(out, ".mp4")
+    tmp = _temporary_beside(out)
     writer = imageio_ffmpeg.write_frames(
         str(tmp), size, fps=float(fps), codec="libx264", macro_block_size=2,
         ffmpeg_log_level="error", output_params=["-movflags", "+faststart"],
@@ -388,7 +397,7 @@ def strip_image(
             _set_pose(model, data, poses.main[k], poses.ctrl[k], times[k])
             off.add_pose(data, alpha=0.35 + 0.65 * k / (n_poses - 1))
         draw_overlay(off.scene, overlay, None)
-        legend = legend_text(simulated=simulated, has_replay=run.replay is not None)
+        legend = legend_text(simulated=simulated, has_replay=run.replay is not None, ghost=False)
         label = f"{n_poses} poses, t = 0 .. {run.duration:g} s every {times[1]:.3g} s"
         grid = int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT)
         return off.render([(grid, f"{label}\n{legend}", "")])
@@ -404,8 +413,9 @@ def write_strip_png(
     """Write `strip_image` as a PNG (atomically); returns out."""
     from PIL import Image  # Pillow: a dependency of matplotlib
 
+    out = _check_output(out, ".png")
     image = strip_image(run_dir, n_poses, size, simulated)
-    out, tmp = _atomic_target(out, ".png")
+    tmp = _temporary_beside(out)
     try:
         Image.fromarray(image).save(tmp, format="PNG")
         os.replace(tmp, out)

@@ -32,11 +32,12 @@ LINE_GAIN = 0.5  # line geoms take the lights' full diffuse colour: ~2x with the
 class Style:
     """Sizes (m) and colours of the extra geoms."""
 
-    ghost_alpha: float = 0.25
+    ghost_alpha: float = 0.35
     ghost_radii: tuple[float, float, float] = (0.03, 0.0105, 0.017)  # links 1, 2, 3
     plan_trace_px: float = 5.0  # line widths in pixels: the plan's wider, so that where the
     replay_trace_px: float = 2.0  # two coincide the plan shows as a border round the replay
-    trace_points: int = 200  # samples along each trace (segments = trace_points - 1)
+    trace_points: int = 200  # samples along the plan's trace (segments = trace_points - 1)
+    max_replay_points: int = 2100  # the replay's trace uses its physics steps, thinned to this
     replay_trace_dy: float = -0.01  # m: the replay's trace is drawn this far off the plane
     # (towards the default camera) so that the plan's line does not hide it by depth fighting
 
@@ -143,12 +144,17 @@ class Overlay:
 def make_overlay(
     run: Run, model: mujoco.MjModel, *, simulated: bool = False, style: Style = Style()
 ) -> Overlay:
-    """Base-point traces of the plan and the replay, sampled at style.trace_points times."""
+    """Base-point traces: the plan at style.trace_points times, the replay at its own physics
+    steps (every k-th, so at most style.max_replay_points, the last always kept) so that
+    fast oscillations of an unresolved replay are not aliased away."""
     times = np.linspace(0.0, run.duration, style.trace_points)
     planned = chain_paths(model, planned_pose(run.solution, times)[0])[:, 0]
     sim = None
     if run.replay is not None:
-        sim = chain_paths(model, simulated_pose(run.replay, times))[:, 0]
+        q = run.replay.qpos
+        k = -(-len(q) // style.max_replay_points)
+        rows = np.unique(np.r_[np.arange(0, len(q), k), len(q) - 1])
+        sim = chain_paths(model, q[rows])[:, 0]
     return Overlay(planned, sim, PLAN_RGBA if simulated else REPLAY_RGBA, style)
 
 
@@ -172,13 +178,15 @@ def status_text(
     return "\n".join(labels), "\n".join(values)
 
 
-def legend_text(*, simulated: bool, has_replay: bool) -> str:
-    """Two lines saying which lamp is which."""
+def legend_text(*, simulated: bool, has_replay: bool, ghost: bool = True) -> str:
+    """Two lines saying which lamp and which trace is which."""
+    plan, replay = "optimised plan (green", "MuJoCo replay (magenta"
     if not has_replay:
-        return "lamp: optimised plan (green trace)\nno replay.npz: no ghost"
-    if simulated:
-        return "lamp: MuJoCo replay (magenta trace)\nghost: optimised plan (green)"
-    return "lamp: optimised plan (green trace)\nghost: MuJoCo replay (magenta)"
+        return f"lamp: {plan} trace)\nno replay.npz: no MuJoCo replay shown"
+    main, other = (replay, plan) if simulated else (plan, replay)
+    if ghost:
+        return f"lamp: {main} trace)\nghost: {other})"
+    return f"lamp: {main} trace)\n{other} trace)"
 
 
 # ----------------------------------------------------------------------------- camera

@@ -1,0 +1,88 @@
+"""Initial guesses for the solver: the thesis's, a ballistic one, and warm starts.
+
+All return Points at the given times (MuJoCo units): q, v, a consistent with each other by
+finite differences of the guessed q (except the thesis's linear guess, which has v constant and
+a = 0 as the thesis had it), ctrl constant at the problem's ctrl_guess.
+
+  linear      angles and base interpolated linearly between the poses (thesis, power)
+  base_path   base point on the Bezier curve, angles linear (thesis, base_path)
+  com_path    centre of mass on the curve, angles linear (thesis, com_path)
+  ballistic   centre of mass on the free-flight parabola between the poses' centres of mass,
+              angles linear: the motion every unpowered flight follows
+  auto        the thesis's choice for the objective (linear, base_path or com_path)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .objectives import path_targets
+from .problem import Problem
+from .solution import Solution
+from .symbolic import SymbolicModel
+from .transcription import Points, get_transcription
+
+GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")
+THESIS_GUESS = {"power": "linear", "base_path": "base_path", "com_path": "com_path"}
+
+
+def _linear_q(problem: Problem, t: np.ndarray) -> np.ndarray:
+    q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
+    return q0[:, None] + (q1 - q0)[:, None] * (t / problem.duration)[None, :]
+
+
+def _with_derivatives(q: np.ndarray, t: np.ndarray, ctrl: np.ndarray) -> Points:
+    v = np.gradient(q, t, axis=1, edge_order=2)
+    a = np.gradient(v, t, axis=1, edge_order=2)
+    return Points(q, v, a, ctrl)
+
+
+def _com_offset(sym: SymbolicModel, q: np.ndarray) -> np.ndarray:
+    """Centre of mass minus base point (2, n) for each column of q."""
+    return np.array(sym.centre_of_mass.map(q.shape[1])(q)) - q[0:2, :]
+
+
+def initial_guess(
+    problem: Problem, t: np.ndarray, sym: SymbolicModel, kind: str = "auto"
+) -> Points:
+    """Guess at times t (npts,) of the given kind (see module docstring)."""
+    if kind not in GUESSES:
+        raise ValueError(f"unknown guess '{kind}'; accepted: {', '.join(GUESSES)}")
+    kind = (
+        THESIS_GUESS.get(problem.objective.split("*")[-1].strip(), "linear")
+        if kind == "auto"
+        else kind
+    )
+    nu = len(problem.ctrl_guess)
+    ctrl = np.repeat(np.array(problem.ctrl_guess, float)[:, None], t.size, axis=1)
+    q = _linear_q(problem, t)
+    if kind == "linear":
+        q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
+        v = np.repeat(((q1 - q0) / problem.duration)[:, None], t.size, axis=1)
+        return Points(q, v, np.zeros_like(v), ctrl.reshape(nu, t.size))
+    if kind == "base_path":
+        q[0:2, :] = path_targets(problem, t).T
+    elif kind == "com_path":
+        q[0:2, :] = path_targets(problem, t).T - _com_offset(sym, q)
+    else:  # ballistic
+        ends = np.array([problem.initial_qpos, problem.final_qpos]).T
+        c0, c1 = np.array(sym.centre_of_mass.map(2)(ends)).T
+        s = t / problem.duration
+        com = c0[:, None] + (c1 - c0)[:, None] * s[None, :]
+        com[1] += 0.5 * sym.gravity * t * (problem.duration - t)
+        q[0:2, :] = com - _com_offset(sym, q)
+    return _with_derivatives(q, t, ctrl)
+
+
+def warm_start(previous: Solution, t: np.ndarray) -> Points:
+    """An earlier solution resampled at times t with its own transcription's interpolant (any
+    mesh: coarse-to-fine included); accelerations linear between its points."""
+    p = previous.problem
+    tr = get_transcription(p.transcription)
+    lay = tr.layout(p.duration, p.partitions)
+    if abs(t[-1] - p.duration) > 1e-9:
+        raise ValueError(f"warm start: the earlier run lasts {p.duration} s, this one {t[-1]} s")
+    q, v, ctrl = tr.sample(lay, previous.trajectory.points(), t)
+    traj = previous.trajectory
+    a = np.array([np.interp(t, traj.t, traj.qacc[:, j]) for j in range(traj.qacc.shape[1])])
+    return Points(q.T, v.T, a, ctrl.T)
