@@ -72,6 +72,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     _threshold_args(v)
 
+    w = sub.add_parser("sweep", help="solve and validate many examples; write a report")
+    pick = w.add_mutually_exclusive_group(required=True)
+    pick.add_argument("--examples", help="comma-separated names, e.g. MPA1a,MTB2c")
+    pick.add_argument("--all", action="store_true", help="all 27 examples (+ MPA1 at N=64, 128)")
+    w.add_argument("--mode", choices=list(MODES), default="default")
+    w.add_argument("--out", required=True, help="sweep folder: one run folder per example")
+    w.add_argument("--transcription", choices=list(TRANSCRIPTIONS), default="hermite_simpson")
+    w.add_argument("--backend", choices=list(BACKENDS), default="mujoco")
+    w.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    w.add_argument("--dask-scheduler", metavar="ADDRESS", help="run on this Dask cluster")
+    w.add_argument("--no-scaling", action="store_true", help="skip the MPA1 N=64,128 runs")
+    w.add_argument("--overwrite", action="store_true")
+
     e = sub.add_parser("examples", help="list the thesis's examples, or export one as a scenario")
     e.add_argument("--export", metavar="NAME", help="print example NAME as a scenario file")
     e.add_argument("--mode", choices=list(MODES), default="default")
@@ -246,6 +259,60 @@ def _validate(args) -> int:
     return 0 if v.verdict == "realisable" else EXIT_NOT_REALISABLE
 
 
+def _sweep(args) -> int:
+    import time
+
+    from .report import figures, markdown, write_csv
+    from .sweep import run_sweep, tasks_for
+
+    out = Path(args.out)
+    if not 1 <= args.workers <= 64:
+        raise ValueError(f"--workers must be in [1, 64] (got {args.workers})")
+    check_writable(out, overwrite=args.overwrite)
+    names = list(examples()) if args.all else [n.strip() for n in args.examples.split(",")]
+    tasks = tasks_for(
+        names,
+        args.mode,
+        out,
+        scaling=args.all and not args.no_scaling,
+        transcription=args.transcription,
+        backend=args.backend,
+    )
+    out.mkdir(parents=True, exist_ok=True)
+
+    def progress(done, total, row):
+        print(
+            f"[{done}/{total}] {row['name']}: {row.get('status')} "
+            f"{row.get('verdict') or row.get('error', '')} ({row['wall_s']:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    start = time.perf_counter()
+    rows = run_sweep(
+        tasks, workers=args.workers, dask_scheduler=args.dask_scheduler, progress=progress
+    )
+    wall = time.perf_counter() - start
+    write_csv(rows, out / "results.csv")
+    figs = figures(rows, out)
+    where = f"Dask at {args.dask_scheduler}" if args.dask_scheduler else f"{args.workers} processes"
+    command = (
+        "stc-mj " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("stc-mj") else "stc-mj sweep"
+    )
+    (out / "report.md").write_text(
+        markdown(
+            rows, mode=args.mode, wall_s=wall, workers=where, command=command, figure_paths=figs
+        )
+    )
+    conv = sum(r.get("status") == "converged" for r in rows)
+    real = sum(r.get("verdict") == "realisable" for r in rows)
+    print(
+        f"sweep: {len(rows)} runs in {wall:.1f} s; {conv} converged, {real} realisable; "
+        f"report {out / 'report.md'}"
+    )
+    return 0 if all(r.get("status") != "error" for r in rows) else EXIT["failed"]
+
+
 def _examples(args) -> int:
     if args.export:
         from .scenario import example_scenario
@@ -268,7 +335,7 @@ def _examples(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"solve": _solve, "validate": _validate, "examples": _examples}
+    handlers = {"solve": _solve, "validate": _validate, "sweep": _sweep, "examples": _examples}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

@@ -1,0 +1,172 @@
+"""Sweeps: solve and validate many examples, each in its own run folder, on a local process
+pool or a Dask cluster. One failing example never stops the others: its row says why.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from .examples import get_example
+
+SCALING_PARTITIONS = (64, 128)  # extra MPA1 meshes for the time-vs-partitions figure
+
+
+@dataclass(frozen=True)
+class Task:
+    """One example to solve: the run folder is out_dir / label."""
+
+    example: str
+    mode: str
+    out_dir: str
+    transcription: str = "hermite_simpson"
+    backend: str = "mujoco"
+    partitions: int | None = None
+
+    @property
+    def label(self) -> str:
+        return self.example if self.partitions is None else f"{self.example}-N{self.partitions}"
+
+
+def tasks_for(
+    names: Iterable[str],
+    mode: str,
+    out_dir: str | Path,
+    *,
+    scaling: bool = False,
+    transcription: str = "hermite_simpson",
+    backend: str = "mujoco",
+) -> list[Task]:
+    names = list(names)
+    for n in names:
+        get_example(n)  # unknown names fail here, before anything runs
+    out = [Task(n, mode, str(out_dir), transcription, backend) for n in names]
+    if scaling:
+        out += [
+            Task("MPA1c", mode, str(out_dir), transcription, backend, n) for n in SCALING_PARTITIONS
+        ]
+    return out
+
+
+def run_task(task: Task) -> dict:
+    """Solve, validate and write one run folder; never raises (an error becomes the row)."""
+    from .collocation import solve
+    from .examples import example_problem
+    from .solution import write_run
+    from .validation import table_names, table_solution, validate, write_validation
+
+    ex = get_example(task.example)
+    row: dict = {
+        "name": task.label,
+        "example": task.example,
+        "objective": ex.objective,
+        "mode": task.mode,
+        "transcription": task.transcription,
+        "backend": task.backend,
+        "thesis_status": ex.thesis_status,
+        "thesis_objective": ex.thesis_objective,
+        "thesis_cpu_s": ex.thesis_cpu_s,
+        "thesis_iterations": ex.thesis_iterations,
+    }
+    start = time.perf_counter()
+    try:
+        problem = example_problem(
+            task.example,
+            mode=task.mode,
+            transcription=task.transcription,
+            backend=task.backend,
+            partitions=task.partitions,
+        )
+        row["partitions"] = problem.partitions
+        sol = solve(problem)
+        v = validate(sol, reference=task.partitions is None)
+        folder = Path(task.out_dir) / task.label
+        write_run(
+            sol,
+            folder,
+            overwrite=True,
+            extra=lambda d: write_validation(v, d, plots=False),
+            summary_extra={"verdict": v.verdict},
+        )
+        row.update(
+            status=sol.status,
+            ipopt_status=sol.ipopt_status,
+            iterations=sol.iterations,
+            objective_value=sol.objective,
+            objective_node_sum=sol.objective_node_sum,
+            max_violation=sol.max_constraint_violation,
+            solve_s=sol.solve_seconds,
+            verdict=v.verdict,
+            max_base_dev_m=v.max_base_deviation_m,
+            max_angle_dev_deg=v.max_angle_deviation_deg,
+            interval_base_m=v.max_interval_error["base_m"],
+            interval_angle_deg=v.max_interval_error["angle_deg"],
+            amplification=v.amplification,
+            max_stiffness=float(sol.trajectory.ctrl.max()),
+            unpowered_exists=(v.reference or {}).get("status") == "converged"
+            if v.reference
+            else "",
+            run_dir=str(folder),
+            error="",
+        )
+        if task.partitions is None and task.example in table_names():
+            ts = table_solution(task.example)
+            tv = validate(ts)
+            row.update(
+                thesis_verdict=tv.verdict,
+                thesis_base_dev_m=tv.max_base_deviation_m,
+                thesis_angle_dev_deg=tv.max_angle_deviation_deg,
+                thesis_max_omega_h=float(tv.resolution.omega_h.max()),
+                thesis_residual=ts.max_dynamics_residual,
+                thesis_max_stiffness=float(ts.trajectory.ctrl.max()),
+            )
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # noqa: BLE001 - one example's failure is its row, not the sweep's
+        row.update(
+            status="error",
+            verdict="",
+            error=f"{type(exc).__name__}: {exc}",
+            traceback=traceback.format_exc(limit=3),
+        )
+    row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+def run_sweep(
+    tasks: list[Task],
+    *,
+    workers: int = 2,
+    dask_scheduler: str | None = None,
+    progress: Callable[[int, int, dict], None] | None = None,
+) -> list[dict]:
+    """Run tasks in parallel; rows come back in the order of tasks."""
+    rows: dict[int, dict] = {}
+
+    def done(i: int, row: dict) -> None:
+        rows[i] = row
+        if progress:
+            progress(len(rows), len(tasks), row)
+
+    if dask_scheduler:
+        from dask.distributed import Client, as_completed
+
+        with Client(dask_scheduler) as client:
+            futures = {client.submit(run_task, t, pure=False): i for i, t in enumerate(tasks)}
+            for f in as_completed(futures):
+                done(futures[f], f.result())
+    elif workers <= 1:
+        for i, t in enumerate(tasks):
+            done(i, run_task(t))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
+            for f in cf.as_completed(futures):
+                done(futures[f], f.result())
+    return [rows[i] for i in range(len(tasks))]

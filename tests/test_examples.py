@@ -1,0 +1,159 @@
+"""The 27 examples, objectives against independent evaluation, Bezier timing, warm starts,
+sweeps on a local pool and on a Dask cluster, and the report."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import solved
+from scipy.integrate import quad
+
+from stc_mj import example_problem, examples, solve
+from stc_mj.cli import main
+from stc_mj.objectives import path_targets
+from stc_mj.sweep import Task, run_sweep, run_task, tasks_for
+
+EIGHT = [n for n, e in examples().items() if e.partitions == 8]
+
+
+def test_all_27_examples_build_in_both_modes():
+    assert len(examples()) == 27
+    for name in examples():
+        for mode in ("default", "thesis"):
+            p = example_problem(name, mode=mode)
+            assert p.partitions == {"a": 8, "b": 16, "c": 32}[name[-1]]
+            assert p.objective == {"MPA": "power", "MTB": "base_path", "MTC": "com_path"}[name[:3]]
+
+
+@pytest.mark.parametrize("name", EIGHT)
+def test_eight_partition_examples_solve_and_validate(tmp_path, name):
+    row = run_task(Task(name, "default", str(tmp_path)))
+    assert row["status"] == "converged", row
+    assert row["verdict"] == "realisable", row
+    assert row["thesis_verdict"] in ("not_realisable", "diverged")
+
+
+def _bezier_de_casteljau(p, u):
+    pts = [np.asarray(x, float) for x in p]
+    while len(pts) > 1:
+        pts = [(1 - u) * a + u * b for a, b in zip(pts[:-1], pts[1:], strict=True)]
+    return pts[0]
+
+
+def test_bezier_timing_is_uniform_in_arc_length():
+    p = example_problem("MTB1a")
+    control = [p.initial_qpos[:2], *p.bezier, p.final_qpos[:2]]
+
+    def speed(u):  # |dB/du| by central differences of de Casteljau's evaluation
+        e = 1e-6
+        return np.linalg.norm(
+            _bezier_de_casteljau(control, u + e) - _bezier_de_casteljau(control, u - e)
+        ) / (2 * e)
+
+    total = quad(speed, 0, 1, epsabs=1e-12)[0]
+    t = np.linspace(0, p.duration, 21)
+    targets = path_targets(p, t)
+    # Invert arc length independently (bisection on the quadrature) and compare points.
+    for ti, c in zip(t, targets, strict=True):
+        goal, lo, hi = ti / p.duration * total, 0.0, 1.0
+        for _ in range(50):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if quad(speed, 0, mid, epsabs=1e-12)[0] < goal else (lo, mid)
+        # Our table has 4001 samples: chord-length error ~(du)^2, well below 1e-6 m.
+        assert np.linalg.norm(c - _bezier_de_casteljau(control, lo)) < 1e-6
+    assert np.allclose(targets[[0, -1]], [p.initial_qpos[:2], p.final_qpos[:2]], atol=1e-12)
+    param = path_targets(dataclasses.replace(p, path_timing="parameter"), t)
+    assert np.allclose(param[10], _bezier_de_casteljau(control, 0.5), atol=1e-12)
+
+
+def _simpson_weights(n_points: int, h: float) -> np.ndarray:
+    w = np.where(np.arange(n_points) % 2 == 0, h / 3, 2 * h / 3)
+    w[[0, -1]] = h / 6
+    return w
+
+
+@pytest.mark.parametrize("name", ["MPA2b", "MTB2b", "MTC2b"])
+def test_objective_matches_independent_evaluation(model, name):
+    sol = solved(name, "hermite_simpson", "symbolic")
+    p, tr = sol.problem, sol.trajectory
+    d = mujoco.MjData(model)
+    values = []
+    targets = path_targets(p, tr.t)
+    for i in range(tr.t.size):
+        d.qpos[:], d.qvel[:], d.ctrl[:] = tr.qpos[i], tr.qvel[i], tr.ctrl[i]
+        mujoco.mj_forward(model, d)
+        if p.objective == "power":  # MuJoCo's actuator force times actuator velocity
+            values.append(np.dot(d.actuator_force, d.actuator_velocity) ** 2)
+        elif p.objective == "base_path":
+            values.append(np.sum((d.site_xpos[0, [0, 2]] - targets[i]) ** 2))
+        else:
+            values.append(np.sum((d.subtree_com[1, [0, 2]] - targets[i]) ** 2))
+    values = np.array(values)
+    expected = np.dot(_simpson_weights(tr.t.size, p.h), values)
+    assert sol.objective == pytest.approx(expected, rel=1e-9, abs=1e-15)  # same formula
+    assert sol.objective_node_sum == pytest.approx(values[tr.is_node].sum(), rel=1e-9, abs=1e-15)
+
+
+def test_warm_start_from_itself_takes_very_few_iterations():
+    first = solved("MTB2b", "hermite_simpson", "mujoco")
+    again = solve(first.problem, warm=first)
+    assert again.status == "converged"
+    assert again.iterations <= 3
+    assert np.abs(again.trajectory.qpos - first.trajectory.qpos).max() < 1e-6
+
+
+def test_coarse_to_fine_warm_start_converges():
+    coarse = solved("MPA3a", "hermite_simpson", "mujoco")
+    fine = solve(example_problem("MPA3c"), warm=coarse)
+    assert fine.status == "converged"
+
+
+def test_failing_example_does_not_stop_the_sweep(tmp_path):
+    tasks = [
+        Task("MPA1a", "default", str(tmp_path)),
+        Task("MPA2a", "default", str(tmp_path), transcription="no_such_scheme"),
+    ]
+    rows = run_sweep(tasks, workers=1)
+    assert rows[0]["status"] == "converged"
+    assert rows[1]["status"] == "error" and "no_such_scheme" in rows[1]["error"]
+
+
+def test_dask_gives_the_same_results_as_the_local_pool(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    names = ["MPA1a", "MTB3a"]
+    local = run_sweep(tasks_for(names, "default", tmp_path / "local"), workers=2)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        remote = run_sweep(
+            tasks_for(names, "default", tmp_path / "dask"),
+            workers=1,
+            dask_scheduler=cluster.scheduler_address,
+        )
+    for a, b in zip(local, remote, strict=True):
+        for key in ("status", "iterations", "objective_value", "verdict", "max_base_dev_m"):
+            assert a[key] == b[key], key  # deterministic solves: bit-identical numbers
+    with (
+        np.load(tmp_path / "local" / "MTB3a" / "solution.npz") as x,
+        np.load(tmp_path / "dask" / "MTB3a" / "solution.npz") as y,
+    ):
+        assert np.array_equal(x["qpos"], y["qpos"])
+
+
+def test_sweep_cli_writes_report(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--examples", "MPA1a,MTC3a", "--out", str(out), "--workers", "1"]) == 0
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert [r["name"] for r in rows] == ["MPA1a", "MTC3a"]
+    assert all(r["verdict"] == "realisable" for r in rows)
+    report = (out / "report.md").read_text()
+    assert "## Where we differ from the thesis, and why" in report
+    assert "| MTC3a | 8 | converged |" in report
+    assert (out / "figures" / "MPA1_meshes.png").exists()
+    assert "[2/2]" in capsys.readouterr().err  # progress
+    assert main(["sweep", "--examples", "MPA1a", "--out", str(out)]) == 5  # refuses to overwrite
+    assert main(["sweep", "--examples", "MPA9z", "--out", str(tmp_path / "x")]) == 2
