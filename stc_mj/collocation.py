@@ -232,15 +232,28 @@ def check_problem(problem: Problem, m: mujoco.MjModel, sym: SymbolicModel) -> No
                 )
 
 
-def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = None) -> Solution:
-    """Solve the problem; never raises on a solver failure (the status says so).
+@dataclass(frozen=True, eq=False)
+class Nlp:
+    """The transcribed problem: min f(w) s.t. lbg <= g(w) <= ubg, lbx <= w <= ubx (CasADi MX)."""
 
-    warm: an earlier solution to start from (resampled onto this mesh; with the same
-    transcription and mesh its IPOPT multipliers are reused too), else problem.guess.
+    w: ca.MX
+    f: ca.MX
+    g: ca.MX
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    x0: np.ndarray
+    labels: tuple[str, ...]
+    dynamics: np.ndarray  # bool mask of the equation-of-motion rows of g
+    points: Points  # q, v, a, ctrl as expressions of w
+    layout: object
+    model: mujoco.MjModel
+    symbolic: SymbolicModel
 
-    Raises ValueError for a problem the model cannot carry out, and KeyboardInterrupt when
-    interrupted (SIGINT) so that no partial result is mistaken for an answer.
-    """
+
+def build_nlp(problem: Problem, *, warm: Solution | None = None) -> Nlp:
+    """Transcribe the problem (checked first) into an NLP with its starting point."""
     m = load_model(problem.model_path)
     sym = symbolic_model(planar_chain(m))
     check_problem(problem, m, sym)
@@ -268,6 +281,39 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
         else initial_guess(problem, lay.t, sym, problem.guess)
     )
     x0 = np.clip(tr.pack(lay, start_points), lbx, ubx)
+    return Nlp(
+        dec.w,
+        f,
+        cons.g,
+        lbx,
+        ubx,
+        cons.lower,
+        cons.upper,
+        x0,
+        cons.labels,
+        cons.dynamics,
+        p,
+        lay,
+        m,
+        sym,
+    )
+
+
+def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = None) -> Solution:
+    """Solve the problem; never raises on a solver failure (the status says so).
+
+    warm: an earlier solution to start from (resampled onto this mesh; with the same
+    transcription and mesh its IPOPT multipliers are reused too), else problem.guess.
+
+    Raises ValueError for a problem the model cannot carry out, and KeyboardInterrupt when
+    interrupted (SIGINT) so that no partial result is mistaken for an answer.
+    """
+    nlp = build_nlp(problem, warm=warm)
+    sym, lay, p = nlp.symbolic, nlp.layout, nlp.points
+    tr = get_transcription(problem.transcription)
+    lbx, ubx, x0 = nlp.lbx, nlp.ubx, nlp.x0
+    cons = _Constraints(nlp.g, nlp.lbg, nlp.ubg, nlp.labels, nlp.dynamics)
+    dec_w, f = nlp.w, nlp.f
     duals = {}
     if (
         warm is not None
@@ -298,7 +344,7 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
             }
         )
     opts.update({f"ipopt.{k}": v for k, v in problem.ipopt_options.items()})
-    solver = ca.nlpsol("stc", "ipopt", {"x": dec.w, "f": f, "g": cons.g}, opts)
+    solver = ca.nlpsol("stc", "ipopt", {"x": dec_w, "f": f, "g": cons.g}, opts)
     start = time.perf_counter()
     with _interruptible() as interrupted:
         res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=cons.lower, ubg=cons.upper, **duals)
@@ -309,7 +355,7 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
 
     w = np.array(res["x"]).ravel()
     node_sum = node_sum_expression(problem, sym, lay, p)
-    unpack = ca.Function("unpack", [dec.w], [p.q, p.v, p.a, p.ctrl, cons.g, node_sum])
+    unpack = ca.Function("unpack", [dec_w], [p.q, p.v, p.a, p.ctrl, cons.g, node_sum])
     q, v, a, ctrl, g, node_sum = (np.array(x) for x in unpack(w))
     g = g.ravel()
     viol_g = np.maximum(cons.lower - g, g - cons.upper).clip(min=0)
