@@ -1,8 +1,9 @@
-"""Command line: `stc-mj solve | validate | examples`.
+"""Command line: `stc-mj solve | validate | sweep | examples | view | render | plot`.
 
 Exit codes: solve: 0 converged; 1 suboptimal; 3 infeasible; 4 failed (the verdict is printed and
 saved, not folded into the code). validate: 0 realisable; 6 not realisable or diverged. Both:
-2 bad command line or input; 5 output folder refused; 130 interrupted.
+2 bad command line or input; 5 output folder refused; 7 no graphics (view/render: no OpenGL
+context or display, or the media extra missing); 130 interrupted.
 Errors are one line on stderr (traceback with --debug).
 """
 
@@ -17,6 +18,8 @@ from .examples import MODES, example_problem, examples
 from .problem import BACKENDS
 from .solution import check_writable, write_run
 from .transcription import TRANSCRIPTIONS
+from .viewer.commands import HANDLERS as VIEWER_HANDLERS
+from .viewer.commands import add_commands as add_viewer_commands
 
 EXIT = {"converged": 0, "suboptimal": 1, "infeasible": 3, "failed": 4}
 EXIT_INPUT, EXIT_OUTPUT, EXIT_NOT_REALISABLE, EXIT_INTERRUPTED = 2, 5, 6, 130
@@ -84,6 +87,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--dask-scheduler", metavar="ADDRESS", help="run on this Dask cluster")
     w.add_argument("--no-scaling", action="store_true", help="skip the MPA1 N=64,128 runs")
     w.add_argument("--overwrite", action="store_true")
+
+    add_viewer_commands(sub)
 
     e = sub.add_parser("examples", help="list the thesis's examples, or export one as a scenario")
     e.add_argument("--export", metavar="NAME", help="print example NAME as a scenario file")
@@ -335,7 +340,12 @@ def _examples(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"solve": _solve, "validate": _validate, "sweep": _sweep, "examples": _examples}
+    handlers = {
+        "solve": _solve,
+        "validate": _validate,
+        "sweep": _sweep,
+        "examples": _examples,
+    } | VIEWER_HANDLERS
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

@@ -12,6 +12,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import shutil  # noqa: E402
 import sys  # noqa: E402
 
@@ -130,6 +131,20 @@ def test_poses_put_the_plan_or_the_replay_in_front(run_dir, plan_only_dir):
         playback.poses_at(bare, t, simulated=True)
 
 
+def test_a_diverged_replay_holds_its_last_finite_pose_as_the_main_lamp(run_dir):
+    run = playback.load_run(run_dir)
+    q = run.replay.qpos.copy()
+    q[1000:] = np.nan  # diverged from t = 1000 steps on
+    bad = dataclasses.replace(run, replay=playback.ReplayPath(run.replay.t, q))
+    t = np.array([0.5, run.replay.t[999], 1.5, 2.0])
+    p = playback.poses_at(bad, t, simulated=True)
+    assert p.held.tolist() == [False, False, True, True]
+    assert np.array_equal(p.main[2], q[999]) and np.array_equal(p.main[3], q[999])
+    ghost = playback.poses_at(bad, t).ghost
+    assert np.isnan(ghost[2:]).all()  # as the ghost it is not drawn there
+    assert "diverged" in scene.status_text(1.5, p.ctrl[2], held=True)[1]
+
+
 def test_frame_times_count_and_ends():
     t = playback.frame_times(2.0, 60)
     assert t.size == 121 == playback.frame_count(2.0, 60) and t[0] == 0 and t[-1] == 2.0
@@ -200,7 +215,7 @@ def test_overlay_adds_traces_and_ghost_and_respects_a_full_scene(run_dir):
     ov = scene.make_overlay(run, model)
     n, m = ov.style.trace_points, len(ov.simulated_base)
     assert ov.planned_base.shape == (n, 3) and ov.simulated_base.shape == (m, 3)
-    assert len(run.replay.t) // 2 <= m <= ov.style.max_replay_points  # 2049 steps, every 2nd
+    assert len(run.replay.t) // 2 <= m <= ov.style.max_replay_points  # all 2049 steps here
     np.testing.assert_allclose(ov.planned_base[[0, -1], 0], [0.0, 4.0], atol=1e-9)
     np.testing.assert_allclose(
         ov.simulated_base[-1], scene.chain_paths(model, run.replay.qpos[-1:])[0, 0]

@@ -157,26 +157,39 @@ def simulated_pose(replay: ReplayPath, t: float | np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Poses:
-    """What is shown at times t: the main lamp, the ghost (None: no replay) and the controls."""
+    """What is shown at times t: the main lamp, the ghost (None: no replay) and the controls.
+
+    A diverged replay has non-finite rows. As the main lamp, the last finite pose is held there
+    (held is True); as the ghost, the rows stay non-finite and the ghost is not drawn.
+    """
 
     t: np.ndarray  # (k,) s
-    main: np.ndarray  # (k, nq) qpos of the main lamp
+    main: np.ndarray  # (k, nq) qpos of the main lamp, finite
     ghost: np.ndarray | None  # (k, nq) qpos of the translucent lamp, the other path
     ctrl: np.ndarray  # (k, nu) planned controls
+    held: np.ndarray  # (k,) bool: main holds an earlier pose (the replay is not finite here)
 
 
 def poses_at(run: Run, t: float | np.ndarray, *, simulated: bool = False) -> Poses:
     """Main and ghost poses at times t: plan main + replay ghost, or (simulated) the reverse."""
     times = np.atleast_1d(np.asarray(t, float))
     plan, ctrl = planned_pose(run.solution, times)
+    none = np.zeros(times.size, bool)
     if run.replay is None:
         if simulated:
             raise FileNotFoundError(
                 f"{run.run_dir} has no replay.npz to show; run `stc-mj validate {run.run_dir}`"
             )
-        return Poses(times, plan, None, ctrl)
+        return Poses(times, plan, None, ctrl, none)
     sim = simulated_pose(run.replay, times)
-    return Poses(times, sim, plan, ctrl) if simulated else Poses(times, plan, sim, ctrl)
+    if not simulated:
+        return Poses(times, plan, sim, ctrl, none)
+    held = ~np.all(np.isfinite(sim), axis=1)
+    if held.any():
+        last = np.maximum.accumulate(np.where(held, -1, np.arange(times.size)))
+        sim = np.where(held[:, None], sim[np.maximum(last, 0)], sim)
+        sim[last < 0] = run.replay.qpos[0]  # no finite time before: the replay's start
+    return Poses(times, sim, plan, ctrl, held)
 
 
 def frame_times(duration: float, fps: float) -> np.ndarray:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -257,8 +256,8 @@ def _prepare(run_dir, simulated):
     return run, model
 
 
-def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool) -> list:
-    left, right = status_text(t, ctrl, [f"k{j + 1}" for j in range(model.nu)])
+def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool, held: bool) -> list:
+    left, right = status_text(t, ctrl, [f"k{j + 1}" for j in range(model.nu)], held=held)
     legend = legend_text(simulated=simulated, has_replay=run.replay is not None)
     return [
         (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), left, right),
@@ -300,12 +299,16 @@ def _frames(run, model, times, size, simulated, camera, text) -> Iterator[np.nda
             if poses.ghost is not None and np.all(np.isfinite(poses.ghost[k])):
                 ghost = chain_points(model, scratch, poses.ghost[k], ids)
             draw_overlay(off.scene, overlay, ghost)
-            texts = _texts(run, model, t, poses.ctrl[k], simulated=simulated) if text else ()
+            texts = ()
+            if text:
+                texts = _texts(
+                    run, model, t, poses.ctrl[k], simulated=simulated, held=poses.held[k]
+                )
             yield off.render(texts)
 
 
 def _set_pose(model, data, qpos, ctrl, t) -> None:
-    data.qpos[:] = np.nan_to_num(qpos, nan=0.0, posinf=0.0, neginf=0.0)
+    data.qpos[:] = qpos
     data.qvel[:] = 0.0
     data.ctrl[:] = ctrl
     data.time = t
@@ -322,11 +325,9 @@ def _check_output(out: str | Path, suffix: str) -> Path:
 
 
 def _temporary_beside(out: Path) -> Path:
-    """An empty file next to out, to be renamed over it when complete."""
+    """A hidden name next to out, to be renamed over it when complete (default permissions)."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.incomplete-", suffix=out.suffix, dir=out.parent)
-    os.close(fd)
-    return Path(tmp)
+    return out.with_name(f".{out.stem}.incomplete-{os.getpid()}{out.suffix}")
 
 
 def write_mp4(

@@ -170,11 +170,17 @@ def draw_overlay(scene: mujoco.MjvScene, overlay: Overlay, ghost_points: np.ndar
 
 
 def status_text(
-    t: float, ctrl: np.ndarray, actuators: Sequence[str] = ("k1", "k2")
+    t: float, ctrl: np.ndarray, actuators: Sequence[str] = ("k1", "k2"), *, held: bool = False
 ) -> tuple[str, str]:
-    """Overlay columns (labels, values): time in s and the planned stiffnesses in N.m/rad."""
+    """Overlay columns (labels, values): time in s and the planned stiffnesses in N.m/rad.
+
+    held: the replay is not finite at t (it diverged) and the lamp shows an earlier pose.
+    """
     labels = ["t"] + [f"{a}" for a in actuators]
     values = [f"{t:6.3f} s"] + [f"{k:8.3f} N.m/rad" for k in ctrl]
+    if held:
+        labels.append("replay")
+        values.append("not finite (diverged): last finite pose held")
     return "\n".join(labels), "\n".join(values)
 
 

@@ -21,6 +21,9 @@ import threading
 import time
 from pathlib import Path
 
+import mujoco
+import numpy as np
+
 from ..model import load_model
 from .playback import (
     KEY_L,
@@ -32,7 +35,15 @@ from .playback import (
     poses_at,
 )
 from .render import GLUnavailableError
-from .scene import chain_points, draw_overlay, legend_text, make_overlay, run_camera, site_ids
+from .scene import (
+    chain_points,
+    draw_overlay,
+    legend_text,
+    make_overlay,
+    run_camera,
+    site_ids,
+    status_text,
+)
 
 FRAME_SECONDS = 1.0 / 60.0  # wall-clock period of the loop
 
@@ -64,7 +75,7 @@ def view(
             "the interactive viewer needs a display and DISPLAY is not set; run it under "
             "xvfb-run -a -s '-screen 0 1024x768x24', or use `stc-mj render` for video"
         )
-    import mujoco.viewer
+    import mujoco.viewer as mj_viewer  # needs glfw and a display: imported only here
 
     model = load_model(run.solution.problem.model_path)
     data, scratch, ids = mujoco.MjData(model), mujoco.MjData(model), site_ids(model)
@@ -84,11 +95,15 @@ def view(
         mujoco.mj_forward(model, data)
         scn = handle.user_scn
         scn.ngeom = 0
-        ghost = None if p.ghost is None else chain_points(model, scratch, p.ghost[0], ids)
+        ghost = None
+        if p.ghost is not None and np.all(np.isfinite(p.ghost[0])):
+            ghost = chain_points(model, scratch, p.ghost[0], ids)
         draw_overlay(scn, overlay, ghost)
-        labels = ["t", *(f"k{j + 1}" for j in range(model.nu)), "speed", "loop"]
-        values = [f"{t:6.3f} s", *(f"{k:8.3f} N.m/rad" for k in p.ctrl[0])]
-        values += [f"{state.speed:g}x", "on" if state.loop else "off"]
+        left, right = status_text(
+            t, p.ctrl[0], [f"k{j + 1}" for j in range(model.nu)], held=bool(p.held[0])
+        )
+        labels = [left, "speed", "loop"]
+        values = [right, f"{state.speed:g}x", "on" if state.loop else "off"]
         if not state.playing:
             values[-1] += "  (paused)"
         return [
@@ -99,7 +114,7 @@ def view(
     print(f"{run.solution.problem.name}: {duration:g} s of motion; " + legend.replace("\n", "; "))
     print("keys:\n" + keymap_text())
     before = set(threading.enumerate())
-    with mujoco.viewer.launch_passive(
+    with mj_viewer.launch_passive(
         model, data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
     ) as handle:
         with handle.lock():
