@@ -21,8 +21,8 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
-        raise ValueError(f"model {path} does not compile: {first}") from None
+        text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        raise ValueError(f"model {path} does not compile: {text or 'unknown error'}") from None
 
 
 def names(m: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> tuple[str, ...]:

@@ -286,6 +286,8 @@ def scenario_problem(
             guess=r.choice(data.get("guess", "auto"), "guess", GUESSES),
             **fields,
         )
+    except ScenarioError:
+        raise
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
 

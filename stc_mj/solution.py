@@ -181,6 +181,12 @@ def check_writable(run_dir: Path, *, overwrite: bool) -> None:
         raise FileExistsError(
             f"output folder {run_dir} already holds a result; pass --overwrite to replace it"
         )
+    for ancestor in run_dir.parents:
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise PermissionError(f"output folder {run_dir} cannot be written: {ancestor} "
+                                      "is a file, not a folder")
+            break
     try:
         run_dir.parent.mkdir(parents=True, exist_ok=True)
         probe = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.probe-", dir=run_dir.parent))
