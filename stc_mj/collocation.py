@@ -55,6 +55,15 @@ class _Constraints:
     dynamics: np.ndarray  # bool mask of the equation-of-motion rows
 
 
+def hessian_kind(problem: Problem) -> str:
+    """IPOPT's hessian_approximation. "auto" is "exact" for both backends: automatic
+    differentiation (symbolic) or central differences of MuJoCo's Jacobians (mujoco). Measured
+    on the 27 examples, IPOPT's L-BFGS ("limited-memory") is 2x faster per solve on the power
+    examples but stops at 1000 iterations on the centre-of-mass-path ones, and starting exact
+    steps from where L-BFGS stopped was slower than exact from the start."""
+    return "exact" if problem.hessian == "auto" else problem.hessian
+
+
 def classify(ipopt_status: str, violation: float) -> tuple[str, str]:
     """(status, message) from IPOPT's return status and the measured max violation."""
     if ipopt_status == "Solve_Succeeded":
@@ -82,12 +91,10 @@ def min_effective_inertia(sym: SymbolicModel, nq: int, dofs: list[int]) -> np.nd
         rel = rng.uniform(-np.pi, np.pi, size=(4000, hinges))
     q = np.zeros((rel.shape[0], nq))
     q[:, 3:] = rel
-    out = np.full(len(dofs), np.inf)
-    fm = sym.mass_matrix
-    for row in q:
-        minv = np.linalg.inv(np.array(fm(row)))
-        out = np.minimum(out, [1.0 / minv[j, j] for j in dofs])
-    return out
+    blocks = np.array(sym.mass_matrix.map(q.shape[0])(q.T)).reshape(nq, q.shape[0], nq)
+    m_all = np.transpose(blocks, (1, 0, 2))  # (poses, nv, nv)
+    diag_inv = np.diagonal(np.linalg.inv(m_all), axis1=1, axis2=2)  # (poses, nv)
+    return 1.0 / diag_inv[:, dofs].max(axis=0)
 
 
 def resolution_ctrl_bounds(problem: Problem, sym: SymbolicModel, m: mujoco.MjModel) -> np.ndarray:
@@ -126,7 +133,9 @@ def _constraints(problem, m, sym, tr, lay, p: Points) -> _Constraints:
     idx = np.flatnonzero(lay.dynamics)
     z = ca.vertcat(p.q, p.v, p.a, p.ctrl)[:, idx.tolist()]
     if problem.backend == "mujoco":
-        residual = MujocoResidual("mujoco_residual", m, idx.size)
+        residual = MujocoResidual(
+            "mujoco_residual", m, idx.size, second_order=hessian_kind(problem) == "exact"
+        )
         _KEEP_ALIVE.append(residual)
         r = residual(z)
     else:
@@ -323,7 +332,8 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
         and warm.problem.transcription == tr.name
     ):
         x0 = np.clip(warm.nlp["x"], lbx, ubx)
-        duals = {"lam_x0": warm.nlp["lam_x"], "lam_g0": warm.nlp["lam_g"]}
+        if warm.success:  # multipliers of an unconverged point would mislead the barrier
+            duals = {"lam_x0": warm.nlp["lam_x"], "lam_g0": warm.nlp["lam_g"]}
     opts = {
         "ipopt.max_iter": problem.max_iter,
         "ipopt.tol": problem.tol,
@@ -331,7 +341,7 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
         "ipopt.print_level": 5 if verbose else 0,
         "ipopt.sb": "yes",
         "print_time": False,
-        "ipopt.hessian_approximation": "limited-memory" if problem.backend == "mujoco" else "exact",
+        "ipopt.hessian_approximation": hessian_kind(problem),
     }
     if duals:  # a converged point with its multipliers: start near the central path's end
         opts.update(

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 MAX_PARTITIONS = 4096
 OBJECTIVES = ("power", "base_path", "com_path")
 GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")
+HESSIANS = ("auto", "exact", "limited-memory")
 PATH_TIMINGS = ("arc_length", "parameter")
 BACKENDS = ("mujoco", "symbolic")
 
@@ -46,6 +47,8 @@ class Problem:
     Velocities at both ends are free (take-off and landing speeds are part of the answer).
     ctrl_lower/upper bound every control at every point; ctrl_guess starts the solver.
     floor: no site of the model below z = 0 at any point but the two pose instants.
+    hessian: "exact" (symbolic: automatic differentiation; mujoco: central differences of
+    MuJoCo's Jacobians), "limited-memory" (IPOPT's L-BFGS) or "auto" (see collocation.py).
     max_stiffness_omega_h / max_angle_step are the mesh-resolution bounds (None: off): the
     springs' natural frequency times the step, and the change of any absolute angle per step.
     """
@@ -73,6 +76,7 @@ class Problem:
     bezier: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 1.0), (3.0, 1.5))
     path_timing: str = "arc_length"
     guess: str = "auto"
+    hessian: str = "auto"
 
     def __post_init__(self) -> None:
         _finite("duration", self.duration)
@@ -106,6 +110,7 @@ class Problem:
                 raise ValueError(f"keyframe '{k.label}': rows need {nq} entries")
         objective_terms(self.objective)
         _choice("guess", self.guess, GUESSES)
+        _choice("hessian", self.hessian, HESSIANS)
         _choice("backend", self.backend, BACKENDS)
         _choice("path_timing", self.path_timing, PATH_TIMINGS)
         if len(self.bezier) != 2 or any(len(b) != 2 for b in self.bezier):

@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 FD_EPS = 1e-6  # forward-difference step of mjd_inverseFD; ~1e-7..2e-6 relative error (notes)
+HESSIAN_STEP = 1e-4  # central-difference step on the Jacobian blocks: error ~1e-5 relative
 
 
 def derivative_model(m: mujoco.MjModel) -> mujoco.MjModel:
@@ -75,11 +76,97 @@ def residual_jacobian_blocks(m: mujoco.MjModel, d: mujoco.MjData, z: np.ndarray)
     return blocks
 
 
+def second_order_variables(m: mujoco.MjModel, d: mujoco.MjData, seed: int = 0) -> np.ndarray:
+    """Indices k among q and v (z[:nq + nv]) on which the Jacobian blocks depend.
+
+    Probed at random states: a free base's translation and its linear velocity drop out of the
+    equations of motion (Galilean invariance), so they need no second derivatives. a and ctrl
+    never do: the residual is linear in both.
+    """
+    rng = np.random.default_rng(seed)
+    nq, nv, nu = m.nq, m.nv, m.nu
+    z = np.vstack(
+        [
+            rng.uniform(-2, 2, (nq, 2)),
+            rng.normal(0, 2, (nv, 2)),
+            rng.normal(0, 10, (nv, 2)),
+            rng.uniform(0, 10, (nu, 2)),
+        ]
+    )
+    base = residual_jacobian_blocks(m, d, z)
+    scale = np.abs(base).max()
+    keep = []
+    for k in range(nq + nv):
+        zk = z.copy()
+        zk[k] += 1e-3
+        if np.abs(residual_jacobian_blocks(m, d, zk) - base).max() > 1e-7 * scale:
+            keep.append(k)
+    return np.array(keep, int)
+
+
+def residual_hessian_blocks(
+    m: mujoco.MjModel, d: mujoco.MjData, z: np.ndarray, vary: np.ndarray
+) -> np.ndarray:
+    """(npts, nz, nv, nz): D[p, i, j, k] = d^2 r_j / dz_i dz_k at point p.
+
+    Central differences of MuJoCo's Jacobian blocks over the variables `vary` (from
+    second_order_variables), step HESSIAN_STEP: ~1e-5 relative error against exact second
+    derivatives (forward differences gave 4e-4 and doubled IPOPT's iterations on the com_path
+    examples). The a and ctrl rows follow by symmetry, since d^2 r / da^2, d^2 r / dctrl^2 and
+    their cross terms vanish (r is linear in a and ctrl).
+    """
+    nz = z.shape[0]
+    npts = z.shape[1]
+    out = np.zeros((npts, nz, m.nv, nz))
+    for k in vary:
+        step = HESSIAN_STEP * np.maximum(1.0, np.abs(z[k]))
+        zp, zm = z.copy(), z.copy()
+        zp[k] += step
+        zm[k] -= step
+        diff = residual_jacobian_blocks(m, d, zp) - residual_jacobian_blocks(m, d, zm)
+        out[:, :, :, k] = diff / (2 * step)[:, None, None]
+    linear = np.setdiff1d(np.arange(nz), vary)
+    # d/dz_l of column i for l in the linear set equals d/dz_i of column l (symmetry).
+    for i in vary:
+        out[:, i][:, :, linear] = np.transpose(out[:, linear][:, :, :, i], (0, 2, 1))
+    return out
+
+
 def _set(d: mujoco.MjData, zp: np.ndarray, nq: int, nv: int, nu: int) -> None:
     d.qpos[:] = zp[:nq]
     d.qvel[:] = zp[nq : nq + nv]
     d.qacc[:] = zp[nq + nv : nq + 2 * nv]
     d.ctrl[:] = zp[nq + 2 * nv : nq + 2 * nv + nu]
+
+
+def _hessian_sparsity(npts: int, nz: int, nv: int) -> ca.Sparsity:
+    """Pattern of d vec(J) / d vec(Z) for the block-diagonal J: entry (p, k, i, j) in CCS order
+    sits in column p*nz + k and row (p*nz + i) * nv*npts + p*nv + j."""
+    p, k, i, j = np.meshgrid(
+        np.arange(npts), np.arange(nz), np.arange(nz), np.arange(nv), indexing="ij"
+    )
+    rows = ((p * nz + i) * (nv * npts) + p * nv + j).ravel()
+    cols = (p * nz + k).ravel()
+    return ca.Sparsity.triplet(nv * npts * nz * npts, nz * npts, rows.tolist(), cols.tolist())
+
+
+class _LastValue:
+    """Remember the last result by its input's bytes: CasADi evaluates a callback several times
+    at the same point (g and its Jacobian; one call per batch of Hessian directions)."""
+
+    def __init__(self, compute):
+        self._compute = compute
+        self._key: bytes | None = None
+        self._value = None
+        self.computed = 0
+
+    def __call__(self, z: np.ndarray):
+        key = z.tobytes()
+        if key != self._key:
+            self._value = self._compute(z)
+            self._key = key
+            self.computed += 1
+        return self._value
 
 
 class _Jacobian(ca.Callback):
@@ -101,18 +188,93 @@ class _Jacobian(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return self._owner.jacobian_sparsity
 
+    def has_jacobian(self) -> bool:
+        return self._owner.second_order
+
+    def has_jac_sparsity(self, oind: int, iind: int) -> bool:
+        return self._owner.second_order
+
+    def get_jac_sparsity(self, oind: int, iind: int, symmetric: bool) -> ca.Sparsity:
+        # Undeclared, CasADi assumes every entry of J depends on every input and spends
+        # seconds building a dense Hessian pattern.
+        o = self._owner
+        if iind == 0:
+            return o.hessian_sparsity
+        return ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts)
+
+    def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
+        h = _JacobianDerivative(self._owner, opts)
+        self._owner._jacobians.append(h)
+        return h
+
     def eval(self, args: list) -> list:
         o = self._owner
-        blocks = residual_jacobian_blocks(o.m, o.d, np.array(args[0]))
+        blocks = o.jacobian_blocks(np.array(args[0]))
         # Column-major storage of the block-diagonal matrix visits, for each point and each z_i,
         # the nv residual rows: exactly MuJoCo's transposed block layout, flattened row-major.
         return [ca.DM(o.jacobian_sparsity, blocks.ravel())]
 
 
-class MujocoResidual(ca.Callback):
-    """CasADi Function Z (nz, npts) -> R (nv, npts) evaluated by MuJoCo (see module docstring)."""
+class _JacobianDerivative(ca.Callback):
+    """d vec(J) / d vec(Z): what CasADi differentiates for exact Hessians of the Lagrangian.
 
-    def __init__(self, name: str, m: mujoco.MjModel, npts: int, opts: dict | None = None):
+    CasADi indexes the rows by the dense column-major position of each entry of J; the
+    nonzeros are the per-point 4-index blocks of residual_hessian_blocks.
+    """
+
+    def __init__(self, owner: MujocoResidual, opts: dict):
+        ca.Callback.__init__(self)
+        self._owner = owner
+        o = owner
+        self._sparsity = o.hessian_sparsity
+        self.evaluations = 0
+        self.construct(owner.name() + "_hess", opts)
+
+    def get_n_in(self) -> int:
+        return 3
+
+    def get_n_out(self) -> int:
+        return 2
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        o = self._owner
+        return [
+            ca.Sparsity.dense(o.nz, o.npts),
+            ca.Sparsity.dense(o.nv, o.npts),
+            o.jacobian_sparsity,
+        ][i]
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        o = self._owner
+        if i == 0:
+            return self._sparsity
+        return ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts)
+
+    def eval(self, args: list) -> list:
+        o = self._owner
+        self.evaluations += 1
+        blocks = o.hessian_blocks(np.array(args[0]))
+        # CCS order: for each point p and variable k, the column's rows run over (i, j).
+        data = np.transpose(blocks, (0, 3, 1, 2)).ravel()
+        zero = ca.DM(ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts))
+        return [ca.DM(self._sparsity, data), zero]
+
+
+class MujocoResidual(ca.Callback):
+    """CasADi Function Z (nz, npts) -> R (nv, npts) evaluated by MuJoCo (see module docstring).
+
+    second_order=True also provides finite-difference second derivatives (central differences
+    of the Jacobian blocks), so IPOPT can use exact-Hessian steps with MuJoCo's dynamics.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        m: mujoco.MjModel,
+        npts: int,
+        opts: dict | None = None,
+        second_order: bool = False,
+    ):
         ca.Callback.__init__(self)
         _check_affine_in_ctrl(m)
         self.m = derivative_model(m)
@@ -121,8 +283,16 @@ class MujocoResidual(ca.Callback):
         self.nv = m.nv
         self.nz = m.nq + 2 * m.nv + m.nu
         self.jacobian_sparsity = ca.diagcat(*([ca.Sparsity.dense(self.nv, self.nz)] * npts))
-        self._jacobians: list[_Jacobian] = []  # CasADi holds no Python reference: keep them
+        self._jacobians: list[ca.Callback] = []  # CasADi holds no Python reference: keep them
         self.evaluations = 0
+        self.second_order = second_order
+        self.vary = second_order_variables(self.m, self.d) if second_order else np.zeros(0, int)
+        self.hessian_sparsity = _hessian_sparsity(npts, self.nz, self.nv) if second_order else None
+        self.values = _LastValue(lambda z: residuals(self.m, self.d, z))
+        self.jacobian_blocks = _LastValue(lambda z: residual_jacobian_blocks(self.m, self.d, z))
+        self.hessian_blocks = _LastValue(
+            lambda z: residual_hessian_blocks(self.m, self.d, z, self.vary)
+        )
         self.construct(name, opts or {})
 
     def get_n_in(self) -> int:
@@ -139,7 +309,7 @@ class MujocoResidual(ca.Callback):
 
     def eval(self, args: list) -> list:
         self.evaluations += 1
-        return [ca.DM(residuals(self.m, self.d, np.array(args[0])))]
+        return [ca.DM(self.values(np.array(args[0])))]
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
         return True

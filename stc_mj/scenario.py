@@ -32,6 +32,7 @@
     [solver]
     max_iter = 1000
     tol = 1e-6
+    hessian = "auto"             # auto (= exact) | exact | limited-memory
     [solver.ipopt]               # passed to IPOPT as given
     mu_init = 1e-9
 
@@ -54,6 +55,7 @@ from .model import load_model
 from .problem import (
     BACKENDS,
     GUESSES,
+    HESSIANS,
     MAX_PARTITIONS,
     OBJECTIVES,
     PATH_TIMINGS,
@@ -91,7 +93,7 @@ TABLES = {
     "stiffness": ("lower", "upper", "guess"),
     "resolution": ("omega_h", "angle_step"),
     "path": ("p1", "p2", "timing"),
-    "solver": ("max_iter", "tol", "ipopt"),
+    "solver": ("max_iter", "tol", "hessian", "ipopt"),
 }
 
 
@@ -284,6 +286,7 @@ def scenario_problem(
             bezier=bezier,
             path_timing=r.choice(path.get("timing", "arc_length"), "path.timing", PATH_TIMINGS),
             guess=r.choice(data.get("guess", "auto"), "guess", GUESSES),
+            hessian=r.choice(solver.get("hessian", "auto"), "solver.hessian", HESSIANS),
             **fields,
         )
     except ScenarioError:
