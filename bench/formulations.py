@@ -19,9 +19,24 @@ import time
 from stc_mj import example_problem, solve
 from stc_mj.validation import validate
 
-FIELDS = ["example", "formulation", "transcription", "backend", "status", "iterations",
-          "objective", "max_violation", "solve_s", "verdict", "base_dev_m", "angle_dev_deg",
-          "interval_base_m", "interval_angle_deg", "amplification", "validate_s"]
+FIELDS = [
+    "example",
+    "formulation",
+    "transcription",
+    "backend",
+    "status",
+    "iterations",
+    "objective",
+    "max_violation",
+    "solve_s",
+    "verdict",
+    "base_dev_m",
+    "angle_dev_deg",
+    "interval_base_m",
+    "interval_angle_deg",
+    "amplification",
+    "validate_s",
+]
 
 
 def problem(name, formulation, transcription, backend):
@@ -51,11 +66,16 @@ def main() -> int:
                     t0 = time.perf_counter()
                     v = validate(sol)
                     row = dict(
-                        example=name, formulation=form, transcription=tr, backend=be,
-                        status=sol.status, iterations=sol.iterations,
+                        example=name,
+                        formulation=form,
+                        transcription=tr,
+                        backend=be,
+                        status=sol.status,
+                        iterations=sol.iterations,
                         objective=f"{sol.objective:.4g}",
                         max_violation=f"{sol.max_constraint_violation:.2g}",
-                        solve_s=f"{sol.solve_seconds:.2f}", verdict=v.verdict,
+                        solve_s=f"{sol.solve_seconds:.2f}",
+                        verdict=v.verdict,
                         base_dev_m=f"{v.max_base_deviation_m:.3g}",
                         angle_dev_deg=f"{v.max_angle_deviation_deg:.3g}",
                         interval_base_m=f"{v.max_interval_error['base_m']:.3g}",
