@@ -184,8 +184,9 @@ def check_writable(run_dir: Path, *, overwrite: bool) -> None:
     for ancestor in run_dir.parents:
         if ancestor.exists():
             if not ancestor.is_dir():
-                raise PermissionError(f"output folder {run_dir} cannot be written: {ancestor} "
-                                      "is a file, not a folder")
+                raise PermissionError(
+                    f"output folder {run_dir} cannot be written: {ancestor} is a file, not a folder"
+                )
             break
     try:
         run_dir.parent.mkdir(parents=True, exist_ok=True)
