@@ -44,6 +44,11 @@ FIELDS = [
     "backend",
     "wall_s",
     "error",
+    "example",
+    "thesis_max_omega_h",
+    "thesis_residual",
+    "thesis_max_stiffness",
+    "run_dir",
 ]
 COORDS = ("x0 (m)", "y0 (m)", "q1 (deg)", "q2 (deg)", "q3 (deg)")
 
@@ -52,7 +57,7 @@ def _fmt(x, spec=".4g") -> str:
     if x is None or x == "":
         return ""
     if isinstance(x, float):
-        return "inf" if math.isinf(x) else ("" if math.isnan(x) else format(x, spec))
+        return "inf" if math.isinf(x) else ("n/a" if math.isnan(x) else format(x, spec))
     return str(x)
 
 
@@ -331,14 +336,22 @@ def _differences(rows: list[dict], mode: str) -> list[str]:
     if paths:
         ratio = np.array([r["objective_node_sum"] / r["thesis_objective"] for r in paths])
         rise, peak = _free_flight_rise_and_curve_peak()
-        out.append(
+        real = sum(r.get("verdict") == "realisable" for r in paths)
+        text = (
             f"- **Paths (MTB, MTC)**: our objective is a time integral (m^2 s); summed over the "
-            f"nodes like the thesis's values it is {ratio.min():.2f}-{ratio.max():.2f} times the "
-            "thesis's. Both are large because the path cannot be followed: in free flight the "
-            f"centre of mass follows a parabola rising {rise:.2f} m above its end points, while "
-            f"the Bezier curve peaks at {peak:.2f} m; only the figure's configuration can move "
-            "the base relative to it."
-        )
+            f"nodes like the thesis's values it is {ratio.min():.2g}-{ratio.max():.3g} times the "
+            f"thesis's. In free flight the centre of mass follows a parabola rising {rise:.2f} m "
+            f"above its end points, while the Bezier curve peaks at {peak:.2f} m, and only the "
+            "figure's configuration can move the base relative to it: a motion that obeys "
+            "Newton's laws cannot follow the curve closely. ")
+        if real >= len(paths) / 2:
+            text += (f"{real}/{len(paths)} of these solutions are realisable, so their large "
+                     "values are the physics, not the solver.")
+        else:
+            text += (f"Only {real}/{len(paths)} of these solutions are realisable: the small "
+                     "values come from motions the mesh cannot represent (unresolved springs "
+                     "let the discrete motion leave the parabola between points).")
+        out.append(text)
     bad = [r for r in rows if r.get("thesis_verdict")]
     if bad:
         dev = [r["thesis_base_dev_m"] for r in bad if math.isfinite(r["thesis_base_dev_m"])]
