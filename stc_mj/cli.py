@@ -90,6 +90,15 @@ def _parser() -> argparse.ArgumentParser:
 
     add_viewer_commands(sub)
 
+    f = sub.add_parser("model", help="write the MJCF of a chain of cylinders (a figure)")
+    f.add_argument("--links", type=int, required=True, help="number of links, >= 1")
+    f.add_argument("--length", required=True, help="m, comma-separated, one per link")
+    f.add_argument("--radius", required=True, help="m, one per link (or one for all)")
+    f.add_argument("--density", help="kg/m^3, one per link (or one for all)")
+    f.add_argument("--mass", help="kg, one per link (instead of --density)")
+    f.add_argument("--no-spring", default="", help="comma-separated joint numbers without spring")
+    f.add_argument("--out", required=True, help="MJCF file to write")
+
     e = sub.add_parser("examples", help="list the thesis's examples, or export one as a scenario")
     e.add_argument("--export", metavar="NAME", help="print example NAME as a scenario file")
     e.add_argument("--mode", choices=list(MODES), default="default")
@@ -318,6 +327,48 @@ def _sweep(args) -> int:
     return 0 if all(r.get("status") != "error" for r in rows) else EXIT["failed"]
 
 
+def _floats(text: str, name: str, n: int) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--{name} must be comma-separated numbers (got '{text}')") from None
+    if len(values) == 1:
+        values = values * n
+    if len(values) != n:
+        raise ValueError(
+            f"--{name} has {len(values)} values; --links is {n} (one per link, or one for all)"
+        )
+    return values
+
+
+def _model(args) -> int:
+    from .figure import Figure, write_model
+
+    n = args.links
+    if not 1 <= n <= 64:
+        raise ValueError(f"--links must be an integer in [1, 64] (got {n})")
+    if (args.density is None) == (args.mass is None):
+        raise ValueError("give --density (kg/m^3) or --mass (kg), one of the two")
+    lengths = _floats(args.length, "length", n)
+    radii = _floats(args.radius, "radius", n)
+    try:
+        off = {int(x) for x in args.no_spring.split(",") if x.strip()}
+    except ValueError:
+        raise ValueError(
+            f"--no-spring must list joint numbers 2..{n} (got '{args.no_spring}')"
+        ) from None
+    if any(not 2 <= j <= n for j in off):
+        raise ValueError(f"--no-spring joints must be in 2..{n} (got {sorted(off)})")
+    springs = tuple(j not in off for j in range(2, n + 1)) if n > 1 else None
+    if args.mass is not None:
+        fig = Figure.from_masses(lengths, radii, _floats(args.mass, "mass", n), springs=springs)
+    else:
+        fig = Figure(lengths, radii, _floats(args.density, "density", n), springs=springs)
+    out = write_model(fig, args.out)
+    print(f"wrote {out}: {n} links, {sum(springs or ())} springs")
+    return 0
+
+
 def _examples(args) -> int:
     if args.export:
         from .scenario import example_scenario
@@ -345,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:
         "validate": _validate,
         "sweep": _sweep,
         "examples": _examples,
+        "model": _model,
     } | VIEWER_HANDLERS
     try:
         return handlers[args.command](args)

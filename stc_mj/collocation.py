@@ -164,6 +164,24 @@ def _constraints(problem, m, sym, tr, lay, p: Points) -> _Constraints:
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in range(m.nsite)]
         add("floor z", z_sites, 0.0, np.inf, names, [pts[i] for i in inner])
 
+    limited = [
+        j
+        for j in range(m.njnt)
+        if m.jnt_limited[j]
+        and int(m.jnt_type[j])
+        in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    ]
+    if limited:  # the model's joint ranges hold at every point (MuJoCo enforces them in replay)
+        adr = [int(m.jnt_qposadr[j]) for j in limited]
+        add(
+            "joint range",
+            p.q[adr, :],
+            m.jnt_range[limited, 0][:, None],
+            m.jnt_range[limited, 1][:, None],
+            [dof[a] for a in adr],
+            pts,
+        )
+
     if problem.max_angle_step is not None:
         a = absolute_from_qpos_matrix(m.nq)[2:]
         w_max = problem.max_angle_step / problem.h

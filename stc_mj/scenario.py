@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -74,6 +75,7 @@ else:  # pragma: no cover
 TOP = (
     "name",
     "model",
+    "figure",
     "duration",
     "partitions",
     "objective",
@@ -81,6 +83,7 @@ TOP = (
     "backend",
     "mode",
     "floor",
+    "guess",
     "initial",
     "final",
     "keyframes",
@@ -94,6 +97,17 @@ TABLES = {
     "resolution": ("omega_h", "angle_step"),
     "path": ("p1", "p2", "timing"),
     "solver": ("max_iter", "tol", "hessian", "ipopt"),
+    "figure": (
+        "lengths",
+        "radii",
+        "densities",
+        "masses",
+        "springs",
+        "rest_angles",
+        "stiffness_lower",
+        "stiffness_upper",
+        "limits",
+    ),
 }
 
 
@@ -192,6 +206,10 @@ def scenario_problem(
                 r.fail(name, "a table", data[name])
             r.keys(data[name], allowed, f"{name}.")
     model_path = None
+    if "model" in data and "figure" in data:
+        raise ScenarioError(f"{source}: give either model (an MJCF file) or [figure], not both")
+    if "figure" in data:
+        model_path = str(_figure_model(r, data["figure"]))
     if "model" in data:
         if not isinstance(data["model"], str):
             r.fail("model", "a path to an MJCF file", data["model"])
@@ -293,6 +311,68 @@ def scenario_problem(
         raise
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+
+
+def _figure_model(r: _Reader, table: dict) -> Path:
+    """Build the [figure] table's MJCF into a content-addressed cache file (stable across runs,
+    so run folders that name it stay valid)."""
+    import hashlib
+
+    from .figure import Figure, build_xml
+
+    def numbers(key, positive=True):
+        v = table[key]
+        if not isinstance(v, list) or not v:
+            r.fail(f"figure.{key}", "a non-empty list of numbers, one per link", v)
+        return tuple(r.number(x, f"figure.{key}[{i}]", positive=positive) for i, x in enumerate(v))
+
+    for key in ("lengths", "radii"):
+        if key not in table:
+            raise ScenarioError(f"{r.source}: [figure] needs {key} (m, one per link)")
+    if ("densities" in table) == ("masses" in table):
+        raise ScenarioError(f"{r.source}: [figure] needs densities (kg/m^3) or masses (kg)")
+    lengths, radii = numbers("lengths"), numbers("radii")
+    n = len(lengths)
+    kw: dict[str, Any] = {}
+    if "springs" in table:
+        sp = table["springs"]
+        if not isinstance(sp, list) or any(not isinstance(x, bool) for x in sp):
+            r.fail("figure.springs", f"a list of {n - 1} true/false, one per joint", sp)
+        kw["springs"] = tuple(sp)
+    if "rest_angles" in table:
+        kw["rest_angles"] = tuple(math.radians(x) for x in numbers("rest_angles", False))
+    if "stiffness_lower" in table or "stiffness_upper" in table:
+        lo = table.get("stiffness_lower", 0.0)
+        hi = table.get("stiffness_upper", 1000.0)
+        lo = r.number(lo, "figure.stiffness_lower")
+        hi = r.number(hi, "figure.stiffness_upper", positive=True)
+        kw["stiffness_bounds"] = ((lo, hi),) * (n - 1)
+    if "limits" in table:
+        lim = table["limits"]
+        if not isinstance(lim, list):
+            r.fail("figure.limits", f"a list of {n - 1} [low, high] pairs in degrees or false", lim)
+        kw["limits"] = tuple(
+            None
+            if x is False
+            else tuple(math.radians(r.number(y, f"figure.limits[{i}]", positive=False)) for y in x)
+            for i, x in enumerate(lim)
+        )
+    try:
+        if "masses" in table:
+            fig = Figure.from_masses(lengths, radii, numbers("masses"), **kw)
+        else:
+            fig = Figure(lengths, radii, numbers("densities"), **kw)
+        xml = build_xml(fig)
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{r.source}: [figure]: {exc}") from None
+    cache = Path(os.environ.get("STC_MJ_CACHE", Path.home() / ".cache" / "stc_mj")) / "figures"
+    cache.mkdir(parents=True, exist_ok=True)
+    path = cache / f"{hashlib.sha256(xml.encode()).hexdigest()[:16]}.xml"
+    if not path.exists():
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(xml)
+        os.replace(tmp, path)
+    return path
 
 
 def _objective(r: _Reader, value: Any) -> str:
