@@ -17,7 +17,8 @@ import numpy as np
 from .verdict import Validation
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write bytes to path via a temporary file in the same folder, renamed when complete."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -48,13 +49,13 @@ def write_validation(v: Validation, run_dir: str | Path, *, plots: bool = True) 
     run_dir = Path(run_dir)
     buf = io.BytesIO()
     np.savez(buf, **replay_arrays(v))
-    _atomic_write(run_dir / "replay.npz", buf.getvalue())
-    _atomic_write(run_dir / "validation.json", (json.dumps(v.to_dict(), indent=2) + "\n").encode())
+    atomic_write(run_dir / "replay.npz", buf.getvalue())
+    atomic_write(run_dir / "validation.json", (json.dumps(v.to_dict(), indent=2) + "\n").encode())
     written = [run_dir / "validation.json", run_dir / "replay.npz"]
     if plots:
         from .plots import plot_validation
 
         for name, png in plot_validation(v).items():
-            _atomic_write(run_dir / name, png)
+            atomic_write(run_dir / name, png)
             written.append(run_dir / name)
     return written

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..model import actuator_names, load_model
 from ..units import qpos_to_thesis, thesis_coords
-from ..validation.report import _atomic_write
+from ..validation.report import atomic_write
 from ..validation.verdict import Thresholds
 from .playback import Run, load_run, planned_pose, simulated_pose
 
@@ -151,6 +151,6 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Pat
         figures |= plot_validation(stored)
     written = []
     for name, png in figures.items():
-        _atomic_write(out / name, png)
+        atomic_write(out / name, png)
         written.append(out / name)
     return written
