@@ -73,11 +73,18 @@ def physics_timestep(
     return max(1, int(np.ceil(h / dt_max - 1e-9)))
 
 
-def schedule(sol: Solution, model: mujoco.MjModel, timestep: float | None = None) -> Schedule:
+def schedule(
+    sol: Solution,
+    model: mujoco.MjModel,
+    timestep: float | None = None,
+    omega: np.ndarray | None = None,
+) -> Schedule:
+    """Controls per physics step; omega: spring_omega at the solution's points, if known."""
     p = sol.problem
     tr = get_transcription(p.transcription)
     lay = tr.layout(p.duration, p.partitions)
-    omega = spring_omega(model, sol.trajectory.qpos, sol.trajectory.ctrl)
+    if omega is None:
+        omega = spring_omega(model, sol.trajectory.qpos, sol.trajectory.ctrl)
     n = physics_timestep(lay.h, model.opt.timestep, timestep, float(np.nanmax(omega, initial=0)))
     dt = lay.h / n
     nstep = n * p.partitions
@@ -194,10 +201,12 @@ def _divergence(m, times: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, dt: fl
     return ""
 
 
-def replay(sol: Solution, *, timestep: float | None = None) -> Replay:
-    """Simulate the whole flight open-loop from the first point (see module docstring)."""
-    m0 = load_model(sol.problem.model_path)
-    sch = schedule(sol, m0, timestep)
+def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None = None) -> Replay:
+    """Simulate the whole flight open-loop from the first point (see module docstring).
+
+    sch: the schedule, if already computed (validate shares one between both replays)."""
+    if sch is None:
+        sch = schedule(sol, load_model(sol.problem.model_path), timestep)
     m = replay_model(sol, sch.timestep)
     tr = sol.trajectory
     s0 = initial_state(m, tr.qpos[0], tr.qvel[0])
@@ -232,10 +241,12 @@ class IntervalErrors:
     diverged: bool
 
 
-def interval_replay(sol: Solution, *, timestep: float | None = None) -> IntervalErrors:
+def interval_replay(
+    sol: Solution, *, timestep: float | None = None, sch: Schedule | None = None
+) -> IntervalErrors:
     """Restart at every node from the optimised (qpos, qvel) and simulate one interval."""
-    m0 = load_model(sol.problem.model_path)
-    sch = schedule(sol, m0, timestep)
+    if sch is None:
+        sch = schedule(sol, load_model(sol.problem.model_path), timestep)
     m = replay_model(sol, sch.timestep)
     tr = sol.trajectory
     nodes = np.flatnonzero(tr.is_node)

@@ -24,7 +24,14 @@ from ..problem import Problem
 from ..solution import Solution
 from ..units import qpos_to_thesis, thesis_coords
 from .checks import Invariants, Resolution, invariants, resolution
-from .replay import IntervalErrors, Replay, interval_replay, replay, spring_omega
+from .replay import (
+    IntervalErrors,
+    Replay,
+    interval_replay,
+    replay,
+    schedule,
+    spring_omega,
+)
 
 VERDICTS = ("realisable", "not_realisable", "diverged")
 MAX_INVARIANT_SAMPLES = 4000  # replay states used for the replay's own invariant drifts
@@ -121,8 +128,10 @@ def validate(
     th = thresholds or Thresholds()
     m = load_model(sol.problem.model_path)
     tr = sol.trajectory
-    rep = replay(sol, timestep=timestep)
-    loc = interval_replay(sol, timestep=timestep)
+    omega = spring_omega(m, tr.qpos, tr.ctrl)
+    sch = schedule(sol, m, timestep, omega)
+    rep = replay(sol, sch=sch)
+    loc = interval_replay(sol, sch=sch)
     dev = rep.deviation
     coords = thesis_coords(m.nq)
     base = np.hypot(dev[:, 0], dev[:, 1])
@@ -145,7 +154,6 @@ def validate(
         "angle_t_s": i_angle * h,
     }
 
-    omega = spring_omega(m, tr.qpos, tr.ctrl)
     res = resolution(omega, tr.t, sol.problem.partitions, h, th.max_omega_h, actuator_names(m))
     inv = invariants(m, tr.t, tr.qpos, tr.qvel)
     stride = max(1, len(rep.t) // MAX_INVARIANT_SAMPLES)
