@@ -337,17 +337,14 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
     """
     nlp = build_nlp(problem, warm=warm)
     sym, lay, p = nlp.symbolic, nlp.layout, nlp.points
-    tr = get_transcription(problem.transcription)
     lbx, ubx, x0 = nlp.lbx, nlp.ubx, nlp.x0
-    cons = _Constraints(nlp.g, nlp.lbg, nlp.ubg, nlp.labels, nlp.dynamics)
-    dec_w, f = nlp.w, nlp.f
     duals = {}
     if (
         warm is not None
         and warm.nlp is not None
-        and warm.nlp["lam_g"].size == cons.lower.size
+        and warm.nlp["lam_g"].size == nlp.lbg.size
         and warm.nlp["x"].size == x0.size
-        and warm.problem.transcription == tr.name
+        and warm.problem.transcription == problem.transcription
     ):
         x0 = np.clip(warm.nlp["x"], lbx, ubx)
         if warm.success:  # multipliers of an unconverged point would mislead the barrier
@@ -372,10 +369,10 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
             }
         )
     opts.update({f"ipopt.{k}": v for k, v in problem.ipopt_options.items()})
-    solver = ca.nlpsol("stc", "ipopt", {"x": dec_w, "f": f, "g": cons.g}, opts)
+    solver = ca.nlpsol("stc", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, opts)
     start = time.perf_counter()
     with _interruptible() as interrupted:
-        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=cons.lower, ubg=cons.upper, **duals)
+        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, **duals)
     if interrupted:
         raise KeyboardInterrupt("solve interrupted")
     seconds = time.perf_counter() - start
@@ -383,15 +380,15 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
 
     w = np.array(res["x"]).ravel()
     node_sum = node_sum_expression(problem, sym, lay, p)
-    unpack = ca.Function("unpack", [dec_w], [p.q, p.v, p.a, p.ctrl, cons.g, node_sum])
+    unpack = ca.Function("unpack", [nlp.w], [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum])
     q, v, a, ctrl, g, node_sum = (np.array(x) for x in unpack(w))
     g = g.ravel()
-    viol_g = np.maximum(cons.lower - g, g - cons.upper).clip(min=0)
+    viol_g = np.maximum(nlp.lbg - g, g - nlp.ubg).clip(min=0)
     viol_x = np.maximum(lbx - w, w - ubx).clip(min=0)
     worst = int(np.argmax(viol_g)) if viol_g.size else 0
     violation = float(max(viol_g.max(initial=0), viol_x.max(initial=0)))
     worst_label = (
-        cons.labels[worst]
+        nlp.labels[worst]
         if viol_g.size and viol_g[worst] >= viol_x.max(initial=0)
         else "control bounds"
     )
@@ -409,7 +406,7 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
         objective=objective,
         max_constraint_violation=violation,
         worst_constraint=worst_label,
-        max_dynamics_residual=float(np.abs(g[cons.dynamics]).max(initial=0)),
+        max_dynamics_residual=float(np.abs(g[nlp.dynamics]).max(initial=0)),
         solve_seconds=seconds,
         objective_node_sum=float(node_sum.item()),
         nlp={

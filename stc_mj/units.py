@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-THESIS_COORDS = ("x0", "y0", "q1", "q2", "q3")
-
 
 def thesis_coords(nq: int) -> tuple[str, ...]:
     """Names of the thesis coordinates for a chain with nq = 2 + number of links."""
@@ -44,11 +42,6 @@ def thesis_to_qpos(s: np.ndarray) -> np.ndarray:
     qpos = s.copy()
     qpos[..., 3:] = np.diff(s[..., 2:], axis=-1)
     return qpos
-
-
-def qvel_to_thesis(qvel: np.ndarray) -> np.ndarray:
-    """qvel (..., nv) -> thesis rates (..., nv): m/s and deg/s of the absolute angles."""
-    return qpos_to_thesis(qvel)
 
 
 def thesis_rows(nq: int, coords: tuple[str, ...]) -> np.ndarray:
