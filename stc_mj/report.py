@@ -343,14 +343,19 @@ def _differences(rows: list[dict], mode: str) -> list[str]:
             f"thesis's. In free flight the centre of mass follows a parabola rising {rise:.2f} m "
             f"above its end points, while the Bezier curve peaks at {peak:.2f} m, and only the "
             "figure's configuration can move the base relative to it: a motion that obeys "
-            "Newton's laws cannot follow the curve closely. ")
+            "Newton's laws cannot follow the curve closely. "
+        )
         if real >= len(paths) / 2:
-            text += (f"{real}/{len(paths)} of these solutions are realisable, so their large "
-                     "values are the physics, not the solver.")
+            text += (
+                f"{real}/{len(paths)} of these solutions are realisable, so their large "
+                "values are the physics, not the solver."
+            )
         else:
-            text += (f"Only {real}/{len(paths)} of these solutions are realisable: the small "
-                     "values come from motions the mesh cannot represent (unresolved springs "
-                     "let the discrete motion leave the parabola between points).")
+            text += (
+                f"Only {real}/{len(paths)} of these solutions are realisable: the small "
+                "values come from motions the mesh cannot represent (unresolved springs "
+                "let the discrete motion leave the parabola between points)."
+            )
         out.append(text)
     bad = [r for r in rows if r.get("thesis_verdict")]
     if bad:

@@ -126,6 +126,27 @@ def table_csv(sol: Solution) -> str:
     return out.getvalue()
 
 
+def default_mode(directory: bool = False) -> int:
+    """The permissions a plain open() or mkdir() would give under the current umask
+    (tempfile's mkstemp/mkdtemp use owner-only 0600/0700, which would hide results)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return (0o777 if directory else 0o666) & ~umask
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write bytes to path via a temporary file in the same folder, renamed when complete."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, default_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def write_run(
     sol: Solution,
     run_dir: str | Path,
@@ -144,6 +165,7 @@ def write_run(
     check_writable(run_dir, overwrite=overwrite)
     tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.incomplete-", dir=run_dir.parent))
     try:
+        os.chmod(tmp, default_mode(directory=True))  # mkdtemp's 0700 would hide the result
         tr = sol.trajectory
         arrays = {k: getattr(tr, k) for k in ARRAYS}
         arrays.update({f"nlp_{k}": v for k, v in (sol.nlp or {}).items()})

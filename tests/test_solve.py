@@ -187,3 +187,21 @@ def test_keyframe_is_met():
     assert sol.status == "converged", sol.message
     q = tr.interpolate(lay, sol.trajectory.points(), t_key)[0]
     assert rows @ q == pytest.approx(target, abs=1e-6)  # IPOPT tolerance
+
+
+def test_results_get_the_umasks_permissions(tmp_path):
+    """Temporary names (mkdtemp 0700, mkstemp 0600) must not leave results owner-only."""
+    import os
+
+    from stc_mj.validation import validate, write_validation
+
+    old = os.umask(0o022)
+    try:
+        sol = solved("MPA1a", "hermite_simpson", "mujoco")
+        run = write_run(sol, tmp_path / "r")
+        write_validation(validate(sol), run, plots=False)
+    finally:
+        os.umask(old)
+    assert run.stat().st_mode & 0o777 == 0o755
+    for name in ("solution.npz", "summary.json", "validation.json", "replay.npz"):
+        assert (run / name).stat().st_mode & 0o777 == 0o644, name

@@ -8,25 +8,12 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..solution import atomic_write
 from .verdict import Validation
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write bytes to path via a temporary file in the same folder, renamed when complete."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def replay_arrays(v: Validation) -> dict[str, np.ndarray]:

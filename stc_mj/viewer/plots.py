@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from ..model import actuator_names, load_model
+from ..solution import atomic_write
 from ..units import qpos_to_thesis, thesis_coords
-from ..validation.report import atomic_write
 from ..validation.verdict import Thresholds
 from .playback import Run, load_run, planned_pose, simulated_pose
 

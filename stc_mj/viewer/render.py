@@ -17,6 +17,7 @@ yuv420p), whose wheels ship an ffmpeg binary: `pip install 'stc_mj[media]'`.
 
 from __future__ import annotations
 
+import io
 import os
 import re
 from collections.abc import Iterator, Sequence
@@ -26,6 +27,7 @@ import mujoco
 import numpy as np
 
 from ..model import load_model
+from ..solution import atomic_write
 from .playback import Run, frame_times, load_run, poses_at
 from .scene import (
     CameraView,
@@ -416,13 +418,10 @@ def write_strip_png(
 
     out = _check_output(out, ".png")
     image = strip_image(run_dir, n_poses, size, simulated)
-    tmp = _temporary_beside(out)
-    try:
-        Image.fromarray(image).save(tmp, format="PNG")
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(out, buf.getvalue())
     return out
 
 
