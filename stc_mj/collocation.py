@@ -25,7 +25,7 @@ from .model import actuator_names, joint_names, load_model
 from .objectives import node_sum_expression, objective_expression
 from .planar import planar_chain
 from .problem import Problem
-from .residual import MujocoResidual
+from .residual import STOP, MujocoResidual
 from .solution import Solution, Trajectory
 from .symbolic import SymbolicModel, symbolic_model
 from .transcription import Points, get_transcription
@@ -213,13 +213,16 @@ def _interruptible() -> Iterator[list]:
 
     def handler(signum, frame):
         hits.append(True)
+        STOP.set()  # MuJoCo callbacks return NaN from now on (no traceback from CasADi)
         raise KeyboardInterrupt
 
+    STOP.clear()
     previous = signal.signal(signal.SIGINT, handler)
     try:
         yield hits
     finally:
         signal.signal(signal.SIGINT, previous)
+        STOP.clear()
 
 
 def check_problem(problem: Problem, m: mujoco.MjModel, sym: SymbolicModel) -> None:

@@ -13,6 +13,7 @@ construction). One Python-level call per evaluation covers every point.
 from __future__ import annotations
 
 import copy
+import threading
 
 import casadi as ca
 import mujoco
@@ -150,6 +151,24 @@ def _hessian_sparsity(npts: int, nz: int, nv: int) -> ca.Sparsity:
     return ca.Sparsity.triplet(nv * npts * nz * npts, nz * npts, rows.tolist(), cols.tolist())
 
 
+STOP = threading.Event()  # set on SIGINT during a solve (collocation._interruptible)
+
+
+def _stopped_or(compute, nan_output):
+    """compute(), or nan_output() once the solve is being interrupted.
+
+    A KeyboardInterrupt escaping a callback makes CasADi print a Python traceback; returning
+    NaN instead ends IPOPT at once (invalid number), and the solve then reports the interrupt.
+    """
+    if STOP.is_set():
+        return nan_output()
+    try:
+        return compute()
+    except KeyboardInterrupt:
+        STOP.set()
+        return nan_output()
+
+
 class _LastValue:
     """Remember the last result by its input's bytes: CasADi evaluates a callback several times
     at the same point (g and its Jacobian; one call per batch of Hessian directions)."""
@@ -209,10 +228,14 @@ class _Jacobian(ca.Callback):
 
     def eval(self, args: list) -> list:
         o = self._owner
-        blocks = o.jacobian_blocks(np.array(args[0]))
-        # Column-major storage of the block-diagonal matrix visits, for each point and each z_i,
-        # the nv residual rows: exactly MuJoCo's transposed block layout, flattened row-major.
-        return [ca.DM(o.jacobian_sparsity, blocks.ravel())]
+
+        def compute():
+            blocks = o.jacobian_blocks(np.array(args[0]))
+            # Column-major storage of the block-diagonal matrix visits, for each point and each
+            # z_i, the nv residual rows: MuJoCo's transposed block layout, flattened row-major.
+            return [ca.DM(o.jacobian_sparsity, blocks.ravel())]
+
+        return _stopped_or(compute, lambda: [ca.DM(o.jacobian_sparsity, np.nan)])
 
 
 class _JacobianDerivative(ca.Callback):
@@ -253,11 +276,15 @@ class _JacobianDerivative(ca.Callback):
     def eval(self, args: list) -> list:
         o = self._owner
         self.evaluations += 1
-        blocks = o.hessian_blocks(np.array(args[0]))
-        # CCS order: for each point p and variable k, the column's rows run over (i, j).
-        data = np.transpose(blocks, (0, 3, 1, 2)).ravel()
         zero = ca.DM(ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts))
-        return [ca.DM(self._sparsity, data), zero]
+
+        def compute():
+            blocks = o.hessian_blocks(np.array(args[0]))
+            # CCS order: for each point p and variable k, the column's rows run over (i, j).
+            data = np.transpose(blocks, (0, 3, 1, 2)).ravel()
+            return [ca.DM(self._sparsity, data), zero]
+
+        return _stopped_or(compute, lambda: [ca.DM(self._sparsity, np.nan), zero])
 
 
 class MujocoResidual(ca.Callback):
@@ -309,7 +336,10 @@ class MujocoResidual(ca.Callback):
 
     def eval(self, args: list) -> list:
         self.evaluations += 1
-        return [ca.DM(self.values(np.array(args[0])))]
+        return _stopped_or(
+            lambda: [ca.DM(self.values(np.array(args[0])))],
+            lambda: [ca.DM(np.full((self.nv, self.npts), np.nan))],
+        )
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
         return True
