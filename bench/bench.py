@@ -3,11 +3,12 @@
 Run on demand (not in CI; tests/test_bench.py runs only --quick as a smoke test):
     .venv/bin/python bench/bench.py [--quick] [--repeats R] [--out DIR] [--sweep] [--drake]
         [--scaling-backends mujoco,symbolic] [--sections 1,2,3,4,5,6,7]
-Sections: 1 MuJoCo vs symbolic backend; 2 IPOPT vs scipy SLSQP on the same NLP; 3 mesh scaling
-with fitted growth exponents; 4 coarse-to-fine warm start vs cold start; 5 breakdown of one
-solve (residual / Jacobian evaluations, IPOPT's own time, validation); 6 Drake (optional);
-7 the 27-example sweep (--sweep). Every configuration runs R times in this one process, the
-configurations compared in a ratio interleaved repeat by repeat; medians and min-max spreads.
+Sections: 1 MuJoCo vs symbolic backend, and the MuJoCo backend's C kernel vs its Python loops;
+2 IPOPT vs scipy SLSQP on the same NLP; 3 mesh scaling with fitted growth exponents;
+4 coarse-to-fine warm start vs cold start; 5 breakdown of one solve (residual / Jacobian
+evaluations, IPOPT's own time, validation); 6 Drake (optional); 7 the 27-example sweep (--sweep).
+Every configuration runs R times in this one process, the configurations compared in a ratio
+interleaved repeat by repeat; medians and min-max spreads.
 All times are wall-clock seconds (time.perf_counter). Writes bench.csv (one row per measured
 run), bench.json (raw rows, summary, targets) and bench_scaling.png into --out.
 """
@@ -38,8 +39,9 @@ from typing import Any  # noqa: E402
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
+import stc_mj.native as native_module  # noqa: E402
 import stc_mj.residual as residual_module  # noqa: E402
-from stc_mj import example_problem, solve  # noqa: E402
+from stc_mj import example_problem, load_model, solve  # noqa: E402
 from stc_mj.collocation import build_nlp  # noqa: E402
 from stc_mj.problem import Problem  # noqa: E402
 from stc_mj.solution import Solution  # noqa: E402
@@ -106,6 +108,25 @@ def table(title: str, header: list[str], rows: list[list[str]]) -> str:
 
 
 # ----------------------------------------------------------------------------- measuring
+@contextlib.contextmanager
+def python_kernel() -> Iterator[None]:
+    """MujocoResidual built inside uses stc_mj.residual's Python loops (STC_MJ_NATIVE=0)."""
+    before = os.environ.get("STC_MJ_NATIVE")
+    os.environ["STC_MJ_NATIVE"] = "0"
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["STC_MJ_NATIVE"]
+        else:
+            os.environ["STC_MJ_NATIVE"] = before
+
+
+def mujoco_kernel() -> str:
+    """What a MuJoCo-backend solve evaluates with: "native, 2 threads" or "python: <reason>"."""
+    return residual_module.MujocoResidual("probe", load_model(), 1).implementation
+
+
 def timed_solve(problem: Problem, warm: Solution | None = None) -> tuple[Solution, float]:
     """(solution, wall s of the whole solve() call: NLP build + IPOPT + unpacking)."""
     start = time.perf_counter()
@@ -157,21 +178,32 @@ class Bench:
 
     # ------------------------------------------------------------------ 1 backends
     def backends(self) -> None:
-        """MuJoCo vs symbolic backend, default mode, Hermite-Simpson, MPA1c (quick: MPA1a)."""
+        """MuJoCo vs symbolic backend, default mode, Hermite-Simpson, MPA1c (quick: MPA1a); the
+        MuJoCo backend also with its Python loops instead of the C kernel (mujoco_python)."""
         name = "MPA1a" if self.quick else "MPA1c"
-        per: dict[str, list[Row]] = {"mujoco": [], "symbolic": []}
+        kernel = mujoco_kernel()
+        with python_kernel():
+            python = mujoco_kernel()
+        per: dict[str, list[Row]] = {"mujoco": [], "symbolic": [], "mujoco_python": []}
         for rep in range(self.repeats):
-            order = ("mujoco", "symbolic") if rep % 2 == 0 else ("symbolic", "mujoco")
-            for be in order:
-                sol, wall = timed_solve(example_problem(name, backend=be))
+            order = list(per) if rep % 2 == 0 else list(reversed(per))
+            for config in order:
+                be = "symbolic" if config == "symbolic" else "mujoco"
+                with python_kernel() if config == "mujoco_python" else contextlib.nullcontext():
+                    sol, wall = timed_solve(example_problem(name, backend=be))
                 t0 = time.perf_counter()
                 v = validate(sol)
                 vs = time.perf_counter() - t0
-                row = solve_row("1_backends", be, rep, sol, wall, validate_s=vs, verdict=v.verdict)
-                per[be].append(row)
+                how = {"mujoco": kernel, "mujoco_python": python}.get(config, "")
+                row = solve_row(
+                    "1_backends", config, rep, sol, wall, validate_s=vs, verdict=v.verdict
+                )
+                row["kernel"] = how
+                per[config].append(row)
                 self.rows.append(row)
             self.progress(f"backends repeat {rep + 1}/{self.repeats}")
-        summ: dict[str, Any] = {"example": name}
+        summ: dict[str, Any] = {"example": name, "kernel": kernel, "python_kernel": python}
+        labels = {"mujoco": f"mujoco ({kernel})", "mujoco_python": f"mujoco ({python})"}
         out_rows = []
         for be, rows in per.items():
             s = {
@@ -185,7 +217,7 @@ class Bench:
             summ[be] = s
             out_rows.append(
                 [
-                    be,
+                    labels.get(be, be),
                     fmt(s["solve_s"]),
                     fmt(s["wall_s"]),
                     fmt(s["validate_s"]),
@@ -219,6 +251,24 @@ class Bench:
                 "",
                 fmt(ratios["iterations"]),
                 fmt(ratios["solve_per_iter_s"]),
+                "",
+                "",
+            ]
+        )
+        pair = list(zip(per["mujoco"], per["mujoco_python"], strict=True))
+        kernels = {
+            k: spread([a[k] / b[k] for a, b in pair]) for k in ("solve_s", "wall_s", "iterations")
+        }
+        summ["ratio_native_over_python"] = kernels
+        out_rows.append(
+            [
+                "ratio native/python",
+                fmt(kernels["solve_s"]),
+                fmt(kernels["wall_s"]),
+                "",
+                "",
+                fmt(kernels["iterations"]),
+                "",
                 "",
                 "",
             ]
@@ -570,6 +620,7 @@ class Bench:
         """Where one MPA1c MuJoCo-backend solve spends its time (quick: MPA1a)."""
         name = "MPA1a" if self.quick else "MPA1c"
         problem = example_problem(name)
+        kernel = mujoco_kernel()
         reps: list[Row] = []
         for rep in range(self.repeats):
             with profiled_solve() as (prof, solvers):
@@ -618,12 +669,15 @@ class Bench:
         for fn in sorted(k[: -len("_nested")] for k in keys if k.endswith("_nested")):
             calls, secs = med.get(f"{fn}_calls", 0), med.get(f"{fn}_s", 0.0)
             pts = med.get(f"{fn}_points", 0)
-            per = f", {1e6 * secs / pts:.1f} us/point" if pts else ""
             nested = med.get(f"{fn}_nested", 0)
+            if not (calls or nested or med.get(f"{fn}_outside_calls", 0)):
+                continue  # the implementation not in use (C kernel or Python loops)
+            per = f", {1e6 * secs / pts:.1f} us/point" if pts else ""
             extra = f" (+{nested:.0f} nested, time in caller)" if nested else ""
+            where = f"C kernel, {kernel}" if fn.startswith("native_") else "Python"
             out_rows.append(
                 [
-                    f"  MuJoCo {fn} (Python)",
+                    f"  MuJoCo {fn} ({where})",
                     f"{calls:.0f} calls{per}{extra}",
                     fmt(summ[f"{fn}_s"]),
                     share(secs),
@@ -961,7 +1015,8 @@ def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
     """Time stc_mj.residual's evaluation functions and keep the solvers casadi.nlpsol builds.
 
     MujocoResidual looks these functions up in its module at call time, so replacing the module
-    attributes is enough; public functions named like a Hessian are wrapped too. Per function:
+    attributes is enough; public functions named like a Hessian are wrapped too, and the C
+    kernel's methods (stc_mj.native.Kernel, recorded as native_<method>). Per function:
     calls / seconds / points for outermost calls made inside the IPOPT call, nested_calls for
     calls made from another wrapped function (their time is in the caller's), outside_calls /
     outside_s for calls elsewhere in solve() (NLP build, unpacking).
@@ -976,8 +1031,12 @@ def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
         and not isinstance(getattr(residual_module, n), type)
     ]
     originals = {n: getattr(residual_module, n) for n in names if hasattr(residual_module, n)}
+    methods = ("residuals", "jacobian_blocks", "hessian_blocks")
+    kernel_methods = {m: getattr(native_module.Kernel, m) for m in methods}
     keys = ("calls", "seconds", "points", "nested_calls", "outside_calls", "outside_s")
-    record: dict[str, dict[str, float]] = {n: dict.fromkeys(keys, 0) for n in originals}
+    record: dict[str, dict[str, float]] = {
+        n: dict.fromkeys(keys, 0) for n in [*originals, *(f"native_{m}" for m in methods)]
+    }
     state = {"depth": 0, "in_ipopt": False}
 
     def wrap(name: str, fn: Callable) -> Callable:
@@ -1000,8 +1059,9 @@ def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
                 else:
                     rec["calls"] += 1
                     rec["seconds"] += elapsed
-                    z = args[2] if len(args) > 2 else None
-                    if hasattr(z, "shape") and z.ndim == 2:
+                    # z (nz, npts): the first 2-D array (after m, d; or after the kernel)
+                    z = next((a for a in args if isinstance(a, np.ndarray) and a.ndim == 2), None)
+                    if z is not None:
                         rec["points"] += int(z.shape[1])
 
         return timed
@@ -1032,6 +1092,8 @@ def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
 
     for n, fn in originals.items():
         setattr(residual_module, n, wrap(n, fn))
+    for n, fn in kernel_methods.items():
+        setattr(native_module.Kernel, n, wrap(f"native_{n}", fn))
     ca.nlpsol = capture
     try:
         yield record, built
@@ -1039,6 +1101,8 @@ def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
         ca.nlpsol = original_nlpsol
         for n, fn in originals.items():
             setattr(residual_module, n, fn)
+        for n, fn in kernel_methods.items():
+            setattr(native_module.Kernel, n, fn)
 
 
 # ----------------------------------------------------------------------------- main

@@ -19,6 +19,8 @@ import casadi as ca
 import mujoco
 import numpy as np
 
+from . import native
+
 FD_EPS = 1e-6  # forward-difference step of mjd_inverseFD; ~1e-7..2e-6 relative error (notes)
 HESSIAN_STEP = 1e-4  # central-difference step on the Jacobian blocks: error ~1e-5 relative
 
@@ -315,11 +317,21 @@ class MujocoResidual(ca.Callback):
         self.second_order = second_order
         self.vary = second_order_variables(self.m, self.d) if second_order else np.zeros(0, int)
         self.hessian_sparsity = _hessian_sparsity(npts, self.nz, self.nv) if second_order else None
-        self.values = _LastValue(lambda z: residuals(self.m, self.d, z))
-        self.jacobian_blocks = _LastValue(lambda z: residual_jacobian_blocks(self.m, self.d, z))
-        self.hessian_blocks = _LastValue(
-            lambda z: residual_hessian_blocks(self.m, self.d, z, self.vary)
-        )
+        # The C kernel (stc_mj/native.py) when it builds, else the Python loops of this module;
+        # implementation says which: "native, 2 threads" or "python: <reason>".
+        self.native, self.implementation = native.kernel(self.m)
+        if self.native is not None:
+            self.values = _LastValue(lambda z: self.native.residuals(z))
+            self.jacobian_blocks = _LastValue(lambda z: self.native.jacobian_blocks(z, FD_EPS))
+            self.hessian_blocks = _LastValue(
+                lambda z: self.native.hessian_blocks(z, self.vary, FD_EPS, HESSIAN_STEP)
+            )
+        else:
+            self.values = _LastValue(lambda z: residuals(self.m, self.d, z))
+            self.jacobian_blocks = _LastValue(lambda z: residual_jacobian_blocks(self.m, self.d, z))
+            self.hessian_blocks = _LastValue(
+                lambda z: residual_hessian_blocks(self.m, self.d, z, self.vary)
+            )
         self.construct(name, opts or {})
 
     def get_n_in(self) -> int:
