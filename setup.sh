@@ -24,5 +24,5 @@ fi
 PY=${PYTHON:-python3}
 "$PY" -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e '.[test,media]'
+.venv/bin/python -m pip install --quiet -e '.[test,media,thirdparty]'
 echo "stc_mj installed in $(pwd)/.venv"

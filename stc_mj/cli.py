@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import __version__
 from .examples import MODES, example_problem, examples
+from .model import model_notes
 from .problem import BACKENDS
 from .solution import check_writable, write_run
 from .transcription import TRANSCRIPTIONS
@@ -99,6 +100,11 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--no-spring", default="", help="comma-separated joint numbers without spring")
     f.add_argument("--out", required=True, help="MJCF file to write")
 
+    i = sub.add_parser(
+        "inspect", help="what stc_mj reads from an MJCF model: joints, actuators, sites, notes"
+    )
+    i.add_argument("model", help="MJCF file, or pkg:PACKAGE/path/in/it.xml")
+
     e = sub.add_parser("examples", help="list the thesis's examples, or export one as a scenario")
     e.add_argument("--export", metavar="NAME", help="print example NAME as a scenario file")
     e.add_argument("--mode", choices=list(MODES), default="default")
@@ -162,7 +168,8 @@ def _validate_into(sol, args, *, reference: bool):
 def _print_validation(v) -> None:
     print(
         f"  verdict: {v.verdict} (replay {v.replay.integrator}, dt {v.replay.timestep:.4g} s; "
-        f"max base {v.max_base_deviation_m:.3g} m, max angle {v.max_angle_deviation_deg:.3g} "
+        f"max {'base' if 'x0' in v.max_abs_deviation else 'position'} "
+        f"{v.max_base_deviation_m:.3g} m, max angle {v.max_angle_deviation_deg:.3g} "
         f"deg, amplification {v.amplification:.3g}x)".replace("nanx", "n/a")
     )
     for r in v.reasons:
@@ -173,6 +180,57 @@ def _verdict_keys(v) -> dict:
     d = v.to_dict()
     keys = ("verdict", "max_base_deviation_m", "max_angle_deviation_deg", "amplification")
     return {k: d[k] for k in keys} | {"verdict_reasons": d["reasons"]}
+
+
+def _inspect(args) -> int:
+    """Print the model as stc_mj sees it, and whether it can be used (exit 2 if not)."""
+    import mujoco
+    import numpy as np
+
+    from .collocation import check_model
+    from .kinematics import kinematics
+    from .model import compile_model, load_model
+    from .scenario import resolve_model_path
+    from .units import coordinates
+
+    path = resolve_model_path(args.model, Path("."))
+    raw = compile_model(path)
+    m = load_model(path)
+    integrator = mujoco.mjtIntegrator(raw.opt.integrator).name.removeprefix("mjINT_")
+    print(f"{path}: nq={m.nq}, nv={m.nv}, nu={m.nu}, timestep {raw.opt.timestep:g} s, {integrator}")
+    for j in range(m.njnt):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
+        kind = mujoco.mjtJoint(int(m.jnt_type[j])).name.removeprefix("mjJNT_").lower()
+        dof = int(m.jnt_dofadr[j])
+        rng = f", range {m.jnt_range[j][0]:g}..{m.jnt_range[j][1]:g}" if m.jnt_limited[j] else ""
+        passive = [
+            f"{label} {x:g}"
+            for label, x in (
+                ("damping", m.dof_damping[dof]),
+                ("stiffness", m.jnt_stiffness[j]),
+                ("armature", m.dof_armature[dof]),
+            )
+            if x
+        ]
+        print(f"  joint {name}: {kind}{rng}" + (f"; {', '.join(passive)}" if passive else ""))
+    for a in range(m.nu):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+        lo, hi = m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else (-np.inf, np.inf)
+        print(f"  actuator {name}: gear {m.actuator_gear[a][0]:g}, ctrl in [{lo:g}, {hi:g}]")
+    kin = None
+    try:
+        check_model(m, "mujoco")
+        kin = kinematics(m)
+    except ValueError as exc:
+        print(f"  cannot be used: {exc}")
+    if kin is not None:
+        print(f"  sites: {', '.join(kin.site_names) or 'none'}")
+        print(f"  pose coordinates: {', '.join(coordinates(m).names)} (m, deg)")
+        if kin.unmodelled_actuators:
+            print(f"  objectives power/force unavailable: {kin.unmodelled_actuators}")
+    for note in model_notes(path):
+        print(f"  note: {note}")
+    return 0 if kin is not None else EXIT_INPUT
 
 
 def _print_solution(sol, out) -> None:
@@ -190,9 +248,10 @@ def _print_solution(sol, out) -> None:
         f" max dynamics residual {sol.max_dynamics_residual:.3g} N.m"
     )
     if sol.trajectory.ctrl.size:
+        unit = "stiffness, N.m/rad" if p.model_path is None or p.mode == "thesis" else "ctrl"
         print(
             f"  control range {sol.trajectory.ctrl.min():.4g} .. "
-            f"{sol.trajectory.ctrl.max():.4g} (stiffness, N.m/rad)"
+            f"{sol.trajectory.ctrl.max():.4g} ({unit})"
         )
     print(f"  written to {out}")
 
@@ -235,6 +294,9 @@ def _solve(args) -> int:
         warm = read_run(args.warm_start)
         if not warm.success:
             print(f"stc-mj: note: warm start from a run that is {warm.status}", file=sys.stderr)
+    notes = model_notes(problem.model_path)
+    for note in notes:
+        print(f"stc-mj: note: {note}", file=sys.stderr)
     sol = solve(problem, verbose=args.verbose, warm=warm)
     v, extra = (None, None) if args.no_validate else _validate_into(sol, args, reference=True)
     write_run(
@@ -242,7 +304,7 @@ def _solve(args) -> int:
         out,
         overwrite=args.overwrite,
         extra=extra,
-        summary_extra=_verdict_keys(v) if v else None,
+        summary_extra=(_verdict_keys(v) if v else {}) | {"model_notes": notes},
     )
     _print_solution(sol, out)
     if v is not None:
@@ -397,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
         "sweep": _sweep,
         "examples": _examples,
         "model": _model,
+        "inspect": _inspect,
     } | VIEWER_HANDLERS
     try:
         return handlers[args.command](args)

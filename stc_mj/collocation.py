@@ -2,8 +2,12 @@
 
 Constraints (all in MuJoCo units): the transcription's defects; the equations of motion at the
 transcription's dynamics points, qfrc_inverse - qfrc_actuator = 0 (N, N.m), from the chosen
-backend; the initial and final pose and any keyframes; the floor (every site's z >= 0 m at every
-point but the two pose instants); control bounds; optionally the mesh-resolution bounds.
+backend; the initial and final pose and any keyframes (poses or velocities); the floor (every
+moving site's z >= 0 m at every point but the two pose instants); the model's joint ranges;
+control bounds; optionally the mesh-resolution bounds.
+
+Any MJCF model with hinge and slide joints works (see `check_model` for what is refused); the
+optimisation is contact-free (`model.load_model` disables contacts, in the replay too).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import mujoco
 import numpy as np
 
 from .guesses import initial_guess, warm_start
+from .kinematics import Kinematics, check_joints, kinematics
 from .model import actuator_names, joint_names, load_model
 from .objectives import node_sum_expression, objective_expression
 from .planar import planar_chain
@@ -29,7 +34,7 @@ from .residual import STOP, MujocoResidual
 from .solution import Solution, Trajectory
 from .symbolic import SymbolicModel, symbolic_model
 from .transcription import Points, get_transcription
-from .units import absolute_from_qpos_matrix
+from .units import coordinates
 
 # IPOPT return statuses that mean "stopped before convergence, the point may still be usable".
 _STOPPED_EARLY = {
@@ -79,42 +84,83 @@ def classify(ipopt_status: str, violation: float) -> tuple[str, str]:
     return "failed", f"IPOPT failed: {ipopt_status}"
 
 
-def min_effective_inertia(sym: SymbolicModel, nq: int, dofs: list[int]) -> np.ndarray:
-    """Smallest 1/(M^-1)_jj over poses for each dof j (kg.m^2); M depends on the hinges only."""
-    hinges = nq - 3
+def inverse_mass_diagonal(m: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    """(M^-1)_jj from MuJoCo's inertia at every pose qpos (n, nq); (n, nv), 1/kg or 1/(kg.m^2)."""
+    d = mujoco.MjData(m)
+    out = np.empty((qpos.shape[0], m.nv))
+    full = np.empty((m.nv, m.nv))
+    for i, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)
+        mujoco.mj_fullM(m, d, full)
+        out[i] = np.diag(np.linalg.inv(full))
+    return out
+
+
+def _inertia_coordinates(m: mujoco.MjModel) -> list[int]:
+    """The qpos entries the inertia depends on (probed at random poses): a free base's
+    translations and rotation, and a fixed base's first hinge, drop out."""
     rng = np.random.default_rng(0)
-    if hinges <= 2:
-        grid = np.linspace(-np.pi, np.pi, 73)
-        mesh = np.meshgrid(*([grid] * hinges), indexing="ij")
-        rel = np.column_stack([x.ravel() for x in mesh]) if hinges else np.zeros((1, 0))
+    q = rng.uniform(-2, 2, (3, m.nq))
+    base = inverse_mass_diagonal(m, q)
+    keep = []
+    for k in range(m.nq):
+        qk = q.copy()
+        qk[:, k] += 0.3
+        if np.abs(inverse_mass_diagonal(m, qk) - base).max() > 1e-9 * np.abs(base).max():
+            keep.append(k)
+    return keep
+
+
+def min_effective_inertia(m: mujoco.MjModel, dofs: list[int]) -> np.ndarray:
+    """Smallest 1/(M^-1)_jj over poses for each dof j (kg.m^2 or kg): a grid of 73 values per
+    coordinate the inertia depends on (hinges over a turn, slides over their range or +-1 m)
+    when there are at most two, else 4000 random poses."""
+    vary = _inertia_coordinates(m)
+    spans = []
+    for k in vary:
+        j = int(np.flatnonzero(m.jnt_qposadr == k)[0])
+        if m.jnt_limited[j]:
+            spans.append(tuple(m.jnt_range[j]))
+        elif int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE):
+            spans.append((-np.pi, np.pi))
+        else:
+            spans.append((-1.0, 1.0))
+    if len(vary) <= 2:
+        grids = [np.linspace(lo, hi, 73) for lo, hi in spans]
+        mesh = np.meshgrid(*grids, indexing="ij")
+        values = np.column_stack([x.ravel() for x in mesh]) if vary else np.zeros((1, 0))
     else:
-        rel = rng.uniform(-np.pi, np.pi, size=(4000, hinges))
-    q = np.zeros((rel.shape[0], nq))
-    q[:, 3:] = rel
-    blocks = np.array(sym.mass_matrix.map(q.shape[0])(q.T)).reshape(nq, q.shape[0], nq)
-    m_all = np.transpose(blocks, (1, 0, 2))  # (poses, nv, nv)
-    diag_inv = np.diagonal(np.linalg.inv(m_all), axis1=1, axis2=2)  # (poses, nv)
-    return 1.0 / diag_inv[:, dofs].max(axis=0)
+        rng = np.random.default_rng(0)
+        values = np.column_stack([rng.uniform(lo, hi, 4000) for lo, hi in spans])
+    q = np.zeros((values.shape[0], m.nq))
+    q[:, vary] = values
+    return 1.0 / inverse_mass_diagonal(m, q)[:, dofs].max(axis=0)
 
 
-def resolution_ctrl_bounds(problem: Problem, sym: SymbolicModel, m: mujoco.MjModel) -> np.ndarray:
-    """Upper bound on each control so that its spring's omega * h <= max_stiffness_omega_h."""
-    chain = planar_chain(m)
+def resolution_ctrl_bounds(problem: Problem, kin: Kinematics, m: mujoco.MjModel) -> np.ndarray:
+    """Upper bound on each spring-like control so that omega * h <= max_stiffness_omega_h
+    (actuators whose force does not fall with their length are left alone)."""
     upper = np.array(problem.ctrl_upper, float)
-    if problem.max_stiffness_omega_h is None:
+    if problem.max_stiffness_omega_h is None or not kin.actuators:
         return upper
-    dofs = [a.dof for a in chain.actuators]
-    inertia = min_effective_inertia(sym, m.nq, dofs)
-    for j, act in enumerate(chain.actuators):
+    springs = [j for j, a in enumerate(kin.actuators) if -(a.gear**2) * a.gain[1] > 0]
+    if not springs:
+        return upper
+    inertia = min_effective_inertia(m, [kin.actuators[j].dof for j in springs])
+    for i, j in enumerate(springs):
+        act = kin.actuators[j]
         k_per_ctrl = -(act.gear**2) * act.gain[1]  # joint stiffness per unit ctrl, N.m/rad
-        if k_per_ctrl > 0:
-            k_max = inertia[j] * (problem.max_stiffness_omega_h / problem.h) ** 2
-            upper[j] = min(upper[j], k_max / k_per_ctrl)
+        k_max = inertia[i] * (problem.max_stiffness_omega_h / problem.h) ** 2
+        upper[j] = min(upper[j], k_max / k_per_ctrl)
     return upper
 
 
-def _constraints(problem, m, sym, tr, lay, p: Points) -> _Constraints:
+def _constraints(problem, m, sym, kin, tr, lay, p: Points, ctrl_hi: np.ndarray) -> _Constraints:
     g, lo, hi, labels, dyn = [], [], [], [], []
+    ctrl_lo = np.array(problem.ctrl_lower, float)
     dof = joint_names(m)
 
     def add(name, expr, lower, upper, rows, cols, is_dyn=False):
@@ -146,22 +192,23 @@ def _constraints(problem, m, sym, tr, lay, p: Points) -> _Constraints:
     add("initial pose", p.q[:, 0] - ca.DM(problem.initial_qpos), 0.0, 0.0, dof, ["t=0"])
     add("final pose", p.q[:, n - 1] - ca.DM(problem.final_qpos), 0.0, 0.0, dof, [pts[-1]])
     for k in problem.keyframes:
-        qk = tr.interpolate(lay, p, k.t)[0]
+        xk = tr.interpolate(lay, p, k.t)[k.order]  # qpos (order 0) or qvel (order 1)
         rows = ca.DM(np.array(k.rows))
         add(
-            f"keyframe {k.label}",
-            rows @ qk - ca.DM(k.values),
+            f"{'keyframe' if k.order == 0 else 'velocity'} {k.label}",
+            rows @ xk - ca.DM(k.values),
             0.0,
             0.0,
             [str(i) for i in range(len(k.values))],
             [f"t={k.t:.6g}s"],
         )
 
-    if problem.floor and m.nsite:
+    moving = list(kin.moving_sites)
+    if problem.floor and moving:
         inner = list(range(1, n - 1))
-        sites = sym.site_positions.map(len(inner))(p.q[:, inner])  # (2, nsite * len(inner))
-        z_sites = ca.reshape(sites[1, :], m.nsite, len(inner))
-        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in range(m.nsite)]
+        sites = kin.site_positions.map(len(inner))(p.q[:, inner])  # (3, nsite * len(inner))
+        z_sites = ca.reshape(sites[2, :], m.nsite, len(inner))[moving, :]
+        names = [kin.site_names[s] for s in moving]
         add("floor z", z_sites, 0.0, np.inf, names, [pts[i] for i in inner])
 
     limited = [
@@ -176,21 +223,35 @@ def _constraints(problem, m, sym, tr, lay, p: Points) -> _Constraints:
         add(
             "joint range",
             p.q[adr, :],
-            m.jnt_range[limited, 0][:, None],
-            m.jnt_range[limited, 1][:, None],
+            m.jnt_range[limited, 0],
+            m.jnt_range[limited, 1],
             [dof[a] for a in adr],
             pts,
         )
 
-    if problem.max_angle_step is not None:
-        a = absolute_from_qpos_matrix(m.nq)[2:]
+    hull = tr.ctrl_hull(lay, p) if problem.bound_ctrl_interpolant else []
+    finite = [j for j in range(m.nu) if np.isfinite(ctrl_lo[j]) or np.isfinite(ctrl_hi[j])]
+    for expr in hull:
+        if finite:
+            add(
+                "ctrl interpolant",
+                expr[finite, :],
+                ctrl_lo[finite],
+                ctrl_hi[finite],
+                [actuator_names(m)[j] for j in finite],
+                intervals,
+            )
+
+    coords = coordinates(m)
+    if problem.max_angle_step is not None and coords.is_angle.any():
+        a = coords.angle_rows()  # the lamp's absolute angles; a generic model's hinges
         w_max = problem.max_angle_step / problem.h
         add(
             "angular speed",
             ca.DM(a) @ p.v,
             -w_max,
             w_max,
-            [f"q{i + 1}" for i in range(a.shape[0])],
+            [c for c, is_a in zip(coords.names, coords.is_angle, strict=True) if is_a],
             pts,
         )
 
@@ -225,7 +286,27 @@ def _interruptible() -> Iterator[list]:
         STOP.clear()
 
 
-def check_problem(problem: Problem, m: mujoco.MjModel, sym: SymbolicModel) -> None:
+def check_model(m: mujoco.MjModel, backend: str) -> SymbolicModel | None:
+    """Refuse what the transcription does not model; the symbolic backend's model if asked."""
+    check_joints(m)
+    if m.neq:
+        raise ValueError(
+            f"the model has {m.neq} equality constraint(s); they are not modelled (contact-free, "
+            "constraint-free trajectory optimisation): remove them or express them as joints"
+        )
+    if np.any(m.dof_frictionloss > 0):
+        raise ValueError("joint frictionloss (dry friction) is not modelled; set it to 0")
+    if backend != "symbolic":
+        return None
+    try:
+        return symbolic_model(planar_chain(m))
+    except ValueError as exc:
+        raise ValueError(
+            f"the symbolic backend derives planar chains only ({exc}); use backend 'mujoco'"
+        ) from None
+
+
+def check_problem(problem: Problem, m: mujoco.MjModel, kin: Kinematics) -> None:
     """Refuse a problem the model cannot carry out, before any solving; one-line messages."""
     if len(problem.initial_qpos) != m.nq or len(problem.ctrl_lower) != m.nu:
         raise ValueError(
@@ -241,7 +322,24 @@ def check_problem(problem: Problem, m: mujoco.MjModel, sym: SymbolicModel) -> No
     poses += [
         (k.t, np.array(k.rows), np.array(k.values), f"keyframe '{k.label}'")
         for k in problem.keyframes
+        if k.order == 0
     ]
+    velocities = [
+        (k.t, np.array(k.rows), np.array(k.values), f"velocity '{k.label}'")
+        for k in problem.keyframes
+        if k.order == 1
+    ]
+    for i, (t, rows, values, label) in enumerate(velocities):
+        same = [(r, v, lab) for (t2, r, v, lab) in velocities[:i] if abs(t2 - t) < 1e-9]
+        if same:
+            a = np.vstack([rows] + [r for r, _, _ in same])
+            b = np.concatenate([values] + [v for _, v, _ in same])
+            x = np.linalg.lstsq(a, b, rcond=None)[0]
+            if np.abs(a @ x - b).max() > 1e-9:
+                raise ValueError(
+                    f"{label} at t = {t:g} s contradicts "
+                    f"{', '.join(lab for _, _, lab in same)} at the same time"
+                )
     for i, (t, rows, values, label) in enumerate(poses):
         same = [(r, v, lab) for (t2, r, v, lab) in poses[:i] if abs(t2 - t) < 1e-9]
         a = np.vstack([rows] + [r for r, _, _ in same])
@@ -252,10 +350,11 @@ def check_problem(problem: Problem, m: mujoco.MjModel, sym: SymbolicModel) -> No
                 f"{label} at t = {t:g} s contradicts "
                 f"{', '.join(lab for _, _, lab in same)} at the same time"
             )
-        if problem.floor and np.linalg.matrix_rank(a) == m.nq:  # the whole pose is fixed
-            z = np.array(sym.site_positions(x))[1]
+        moving = list(kin.moving_sites)
+        if problem.floor and moving and np.linalg.matrix_rank(a) == m.nq:  # whole pose fixed
+            z = np.array(kin.site_positions(x))[2, moving]
             if z.size and z.min() < -1e-9:
-                site = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, int(np.argmin(z)))
+                site = kin.site_names[moving[int(np.argmin(z))]]
                 raise ValueError(
                     f"the {label} at t = {t:g} s puts site '{site}' at "
                     f"z = {z.min():.4g} m, below the floor (z >= 0)"
@@ -279,20 +378,23 @@ class Nlp:
     points: Points  # q, v, a, ctrl as expressions of w
     layout: object
     model: mujoco.MjModel
-    symbolic: SymbolicModel
+    kinematics: Kinematics
+    symbolic: SymbolicModel | None  # the symbolic backend's dynamics (None for mujoco)
 
 
 def build_nlp(problem: Problem, *, warm: Solution | None = None) -> Nlp:
     """Transcribe the problem (checked first) into an NLP with its starting point."""
     m = load_model(problem.model_path)
-    sym = symbolic_model(planar_chain(m))
-    check_problem(problem, m, sym)
+    sym = check_model(m, problem.backend)
+    kin = kinematics(m)
+    check_problem(problem, m, kin)
     tr = get_transcription(problem.transcription)
     lay = tr.layout(problem.duration, problem.partitions)
     dec = tr.decision(lay, m.nq, m.nu)
     p = dec.points
-    cons = _constraints(problem, m, sym, tr, lay, p)
-    f = objective_expression(problem, sym, lay, p)
+    ctrl_upper = resolution_ctrl_bounds(problem, kin, m)
+    cons = _constraints(problem, m, sym, kin, tr, lay, p, ctrl_upper)
+    f = objective_expression(problem, kin, lay, p)
 
     # Bounds on the decision vector: only the controls are bounded.
     lbx, ubx = np.full(dec.w.numel(), -np.inf), np.full(dec.w.numel(), np.inf)
@@ -300,15 +402,14 @@ def build_nlp(problem: Problem, *, warm: Solution | None = None) -> Nlp:
     for b in dec.blocks:
         size = (m.nu if b == "ctrl" else m.nq) * lay.npts
         if b == "ctrl":
-            upper = resolution_ctrl_bounds(problem, sym, m)
             lbx[offset : offset + size] = np.tile(problem.ctrl_lower, lay.npts)
-            ubx[offset : offset + size] = np.tile(upper, lay.npts)
+            ubx[offset : offset + size] = np.tile(ctrl_upper, lay.npts)
         offset += size
 
     start_points = (
         warm_start(warm, lay.t)
         if warm is not None
-        else initial_guess(problem, lay.t, sym, problem.guess)
+        else initial_guess(problem, lay.t, kin, problem.guess)
     )
     x0 = np.clip(tr.pack(lay, start_points), lbx, ubx)
     return Nlp(
@@ -325,6 +426,7 @@ def build_nlp(problem: Problem, *, warm: Solution | None = None) -> Nlp:
         p,
         lay,
         m,
+        kin,
         sym,
     )
 
@@ -339,7 +441,7 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
     interrupted (SIGINT) so that no partial result is mistaken for an answer.
     """
     nlp = build_nlp(problem, warm=warm)
-    sym, lay, p = nlp.symbolic, nlp.layout, nlp.points
+    kin, lay, p = nlp.kinematics, nlp.layout, nlp.points
     lbx, ubx, x0 = nlp.lbx, nlp.ubx, nlp.x0
     duals = {}
     if (
@@ -382,7 +484,7 @@ def solve(problem: Problem, *, verbose: bool = False, warm: Solution | None = No
     stats = solver.stats()
 
     w = np.array(res["x"]).ravel()
-    node_sum = node_sum_expression(problem, sym, lay, p)
+    node_sum = node_sum_expression(problem, kin, lay, p)
     unpack = ca.Function("unpack", [nlp.w], [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum])
     q, v, a, ctrl, g, node_sum = (np.array(x) for x in unpack(w))
     g = g.ravel()

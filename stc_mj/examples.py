@@ -82,6 +82,7 @@ def mode_settings(mode: str) -> dict:
             ctrl_guess=(THESIS_STIFFNESS_GUESS,) * 2,
             max_stiffness_omega_h=None,
             max_angle_step=None,
+            bound_ctrl_interpolant=False,
         )
     return dict(
         ctrl_lower=(THESIS_STIFFNESS[0],) * 2,

@@ -9,17 +9,19 @@ a = 0 as the thesis had it), ctrl constant at the problem's ctrl_guess.
   com_path    centre of mass on the curve, angles linear (thesis, com_path)
   ballistic   centre of mass on the free-flight parabola between the poses' centres of mass,
               angles linear: the motion every unpowered flight follows
-  auto        the thesis's choice for the objective (linear, base_path or com_path)
+  auto        the thesis's choice for the objective (linear, base_path or com_path); linear
+              for every other objective and for models that are not planar chains
+base_path, com_path and ballistic move a planar chain's base (the lamp, a [figure]).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .kinematics import Kinematics
 from .objectives import path_targets
 from .problem import Problem
 from .solution import Solution
-from .symbolic import SymbolicModel
 from .transcription import Points, get_transcription
 
 GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")
@@ -37,22 +39,27 @@ def _with_derivatives(q: np.ndarray, t: np.ndarray, ctrl: np.ndarray) -> Points:
     return Points(q, v, a, ctrl)
 
 
-def _com_offset(sym: SymbolicModel, q: np.ndarray) -> np.ndarray:
+def _com_xz(kin: Kinematics, q: np.ndarray) -> np.ndarray:
+    """Centre of mass (x, z) (2, n) for each column of q."""
+    return np.array(kin.centre_of_mass.map(q.shape[1])(q))[[0, 2], :]
+
+
+def _com_offset(kin: Kinematics, q: np.ndarray) -> np.ndarray:
     """Centre of mass minus base point (2, n) for each column of q."""
-    return np.array(sym.centre_of_mass.map(q.shape[1])(q)) - q[0:2, :]
+    return _com_xz(kin, q) - q[0:2, :]
 
 
-def initial_guess(
-    problem: Problem, t: np.ndarray, sym: SymbolicModel, kind: str = "auto"
-) -> Points:
+def initial_guess(problem: Problem, t: np.ndarray, kin: Kinematics, kind: str = "auto") -> Points:
     """Guess at times t (npts,) of the given kind (see module docstring)."""
     if kind not in GUESSES:
         raise ValueError(f"unknown guess '{kind}'; accepted: {', '.join(GUESSES)}")
-    kind = (
-        THESIS_GUESS.get(problem.objective.split("*")[-1].strip(), "linear")
-        if kind == "auto"
-        else kind
-    )
+    if kind == "auto":
+        last = problem.objective.split("*")[-1].strip()
+        kind = THESIS_GUESS.get(last, "linear") if kin.planar else "linear"
+    if kind != "linear" and not kin.planar:
+        raise ValueError(
+            f"guess '{kind}' moves a planar chain's base; this model is not one: use linear"
+        )
     nu = len(problem.ctrl_guess)
     ctrl = np.repeat(np.array(problem.ctrl_guess, float)[:, None], t.size, axis=1)
     q = _linear_q(problem, t)
@@ -63,14 +70,14 @@ def initial_guess(
     if kind == "base_path":
         q[0:2, :] = path_targets(problem, t).T
     elif kind == "com_path":
-        q[0:2, :] = path_targets(problem, t).T - _com_offset(sym, q)
+        q[0:2, :] = path_targets(problem, t).T - _com_offset(kin, q)
     else:  # ballistic
         ends = np.array([problem.initial_qpos, problem.final_qpos]).T
-        c0, c1 = np.array(sym.centre_of_mass.map(2)(ends)).T
+        c0, c1 = _com_xz(kin, ends).T
         s = t / problem.duration
         com = c0[:, None] + (c1 - c0)[:, None] * s[None, :]
-        com[1] += 0.5 * sym.gravity * t * (problem.duration - t)
-        q[0:2, :] = com - _com_offset(sym, q)
+        com[1] += 0.5 * -kin.gravity[2] * t * (problem.duration - t)
+        q[0:2, :] = com - _com_offset(kin, q)
     return _with_derivatives(q, t, ctrl)
 
 

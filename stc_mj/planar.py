@@ -72,8 +72,11 @@ def _inertia_about_y(m: mujoco.MjModel, b: int) -> float:
     return float(full[1, 1])
 
 
-def planar_chain(m: mujoco.MjModel) -> PlanarChain:
-    """Read the chain from the model; raise ValueError naming what does not fit."""
+def planar_chain(m: mujoco.MjModel, *, passive_ok: bool = False) -> PlanarChain:
+    """Read the chain from the model; raise ValueError naming what does not fit.
+
+    passive_ok: accept joint damping, stiffness and armature (which PlanarChain does not
+    carry, so the symbolic backend refuses them; geometry and names are still right)."""
     if m.nq != m.nv:
         _refuse(f"nq = {m.nq} differs from nv = {m.nv} (ball or free joints are not planar)")
     bodies = list(range(1, m.nbody))
@@ -114,7 +117,8 @@ def planar_chain(m: mujoco.MjModel) -> PlanarChain:
             _refuse(f"body '{name}' has its centre of mass off the plane")
         mass.append(m.body_mass[b])
         inertia.append(_inertia_about_y(m, b))
-    if np.any(m.dof_damping) or np.any(m.jnt_stiffness) or np.any(m.dof_armature):
+    passive = np.any(m.dof_damping) or np.any(m.jnt_stiffness) or np.any(m.dof_armature)
+    if passive and not passive_ok:
         _refuse("joint damping, stiffness and armature are not modelled by the symbolic backend")
     g = m.opt.gravity
     if g[0] != 0 or g[1] != 0:
@@ -135,12 +139,13 @@ def planar_chain(m: mujoco.MjModel) -> PlanarChain:
         site_names=tuple(site_names),
         site_link=tuple(site_link),
         site_pos=np.array(site_pos).reshape(-1, 2),
-        actuators=tuple(_actuator(m, a) for a in range(m.nu)),
+        actuators=tuple(joint_actuator(m, a) for a in range(m.nu)),
         nq=m.nq,
     )
 
 
-def _actuator(m: mujoco.MjModel, a: int) -> Actuator:
+def joint_actuator(m: mujoco.MjModel, a: int) -> Actuator:
+    """Actuator a as an affine joint actuator; ValueError naming it if it is not one."""
     name = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
     gaintype, biastype = int(m.actuator_gaintype[a]), int(m.actuator_biastype[a])
     if int(m.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_JOINT) or m.actuator_dyntype[a] != 0:
@@ -149,6 +154,11 @@ def _actuator(m: mujoco.MjModel, a: int) -> Actuator:
         raise ValueError(f"actuator '{name}': gain must be fixed or affine")
     if biastype not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
         raise ValueError(f"actuator '{name}': bias must be none or affine")
+    if m.actuator_forcelimited[a]:
+        raise ValueError(
+            f"actuator '{name}': forcelimited makes the force non-smooth in ctrl; "
+            "bound the control with ctrlrange instead"
+        )
     gain = tuple(float(x) for x in m.actuator_gainprm[a][:3])
     if gaintype == int(mujoco.mjtGain.mjGAIN_FIXED):
         gain = (gain[0], 0.0, 0.0)

@@ -10,7 +10,7 @@ import math
 from dataclasses import asdict, dataclass, field
 
 MAX_PARTITIONS = 4096
-OBJECTIVES = ("power", "base_path", "com_path")
+OBJECTIVES = ("power", "base_path", "com_path", "effort", "force", "site_path")
 GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")
 HESSIANS = ("auto", "exact", "limited-memory")
 PATH_TIMINGS = ("arc_length", "parameter")
@@ -19,7 +19,8 @@ BACKENDS = ("mujoco", "symbolic")
 
 @dataclass(frozen=True)
 class Keyframe:
-    """A linear pose constraint at time t: rows @ qpos(t) = values (one row a constrained coord).
+    """A linear constraint at time t: rows @ qpos(t) = values (order 0, a pose; m and rad) or
+    rows @ qvel(t) = values (order 1, a velocity; m/s and rad/s), one row per coordinate.
 
     label names the constrained coordinates, e.g. "q2=60deg" for a person reading errors.
     """
@@ -28,9 +29,12 @@ class Keyframe:
     rows: tuple[tuple[float, ...], ...]
     values: tuple[float, ...]
     label: str = ""
+    order: int = 0
 
     def __post_init__(self) -> None:
         _finite("keyframe.t", self.t)
+        if self.order not in (0, 1):
+            raise ValueError(f"keyframe order must be 0 (pose) or 1 (velocity), got {self.order!r}")
         if len(self.rows) != len(self.values) or not self.rows:
             raise ValueError(
                 f"keyframe at t={self.t}: need one value per row (got "
@@ -44,7 +48,8 @@ class Keyframe:
 class Problem:
     """Find q(t), ctrl(t) on [0, duration] from initial_qpos to final_qpos obeying the dynamics.
 
-    Velocities at both ends are free (take-off and landing speeds are part of the answer).
+    Velocities at both ends are free (take-off and landing speeds are part of the answer) unless
+    a velocity keyframe (order 1) fixes some of them.
     ctrl_lower/upper bound every control at every point; ctrl_guess starts the solver.
     floor: no site of the model below z = 0 at any point but the two pose instants.
     hessian: "exact" (symbolic: automatic differentiation; mujoco: central differences of
@@ -73,10 +78,13 @@ class Problem:
     max_iter: int = 1000
     tol: float = 1e-6
     ipopt_options: dict = field(default_factory=dict)
-    bezier: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 1.0), (3.0, 1.5))
+    bezier: tuple[tuple[float, ...], tuple[float, ...]] = ((1.0, 1.0), (3.0, 1.5))
+    path_point: str | None = None  # site_path: the site (or body centre of mass) that follows
+    path_samples: tuple[tuple[float, float, float, float], ...] = ()  # (t s, x, y, z m)
     path_timing: str = "arc_length"
     guess: str = "auto"
     hessian: str = "auto"
+    bound_ctrl_interpolant: bool = True  # the controls between points stay within the bounds
 
     def __post_init__(self) -> None:
         _finite("duration", self.duration)
@@ -113,11 +121,31 @@ class Problem:
         _choice("hessian", self.hessian, HESSIANS)
         _choice("backend", self.backend, BACKENDS)
         _choice("path_timing", self.path_timing, PATH_TIMINGS)
-        if len(self.bezier) != 2 or any(len(b) != 2 for b in self.bezier):
-            raise ValueError("bezier needs the two interior control points P1, P2 as (x, z) m")
+        if len(self.bezier) != 2 or any(len(b) not in (2, 3) for b in self.bezier):
+            raise ValueError(
+                "bezier needs the two interior control points P1, P2 as (x, z) m, or (x, y, z) m "
+                "for site_path"
+            )
         for i, b in enumerate(self.bezier):
             for x in b:
                 _finite(f"bezier P{i + 1}", x)
+        if any(name == "site_path" for _, name in objective_terms(self.objective)):
+            if not self.path_point:
+                raise ValueError("objective site_path needs path_point (a site or body name)")
+            if not self.path_samples and any(len(b) != 3 for b in self.bezier):
+                raise ValueError("site_path: give path_samples, or bezier P1, P2 as (x, y, z) m")
+        times = [row[0] for row in self.path_samples]
+        for i, row in enumerate(self.path_samples):
+            if len(row) != 4:
+                raise ValueError(f"path_samples[{i}] must be (t, x, y, z) (got {row!r})")
+            for x in row:
+                _finite(f"path_samples[{i}]", x)
+        if times and (times != sorted(times) or len(set(times)) != len(times)):
+            raise ValueError("path_samples times must be strictly increasing")
+        if times and (times[0] > 0 or times[-1] < self.duration):
+            raise ValueError(
+                f"path_samples must cover [0, {self.duration}] s (got {times[0]}..{times[-1]})"
+            )
         for name in ("max_stiffness_omega_h", "max_angle_step"):
             x = getattr(self, name)
             if x is not None and (not math.isfinite(x) or x <= 0):
@@ -138,13 +166,20 @@ class Problem:
     def from_dict(d: dict) -> Problem:
         d = dict(d)
         d["keyframes"] = tuple(
-            Keyframe(k["t"], tuple(tuple(r) for r in k["rows"]), tuple(k["values"]), k["label"])
+            Keyframe(
+                k["t"],
+                tuple(tuple(r) for r in k["rows"]),
+                tuple(k["values"]),
+                k["label"],
+                k.get("order", 0),
+            )
             for k in d.get("keyframes", ())
         )
         for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper", "ctrl_guess"):
             d[name] = tuple(d[name])
         if "bezier" in d:
             d["bezier"] = tuple(tuple(b) for b in d["bezier"])
+        d["path_samples"] = tuple(tuple(r) for r in d.get("path_samples", ()))
         return Problem(**d)
 
 

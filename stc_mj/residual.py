@@ -26,11 +26,16 @@ HESSIAN_STEP = 1e-4  # central-difference step on the Jacobian blocks: error ~1e
 
 
 def derivative_model(m: mujoco.MjModel) -> mujoco.MjModel:
-    """A copy of m usable by mjd_inverseFD (which refuses RK4); inverse dynamics are unchanged."""
+    """A copy of m usable by mjd_inverseFD, which refuses RK4: RK4 becomes Euler. The
+    continuous-time inverse dynamics (M a + c - passive forces) do not depend on the integrator,
+    so the residual is the same; the replay uses the model's own integrator."""
     md = copy.deepcopy(m)
     if md.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         md.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     md.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    # Joint limits are bounds of the NLP; as MuJoCo constraints they would add a force that
+    # switches on at the range's edge, a kink in the residual. Contacts are off already.
+    md.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     return md
 
 

@@ -1,7 +1,9 @@
 """Scenario files (TOML): a problem written by a person, checked field by field at load.
 
     name = "my jump"             # free text
-    model = "lamp.xml"           # optional; relative to this file; default the packaged lamp
+    model = "lamp.xml"           # optional; relative to this file; default the packaged lamp;
+                                 # "pkg:dm_control/suite/acrobot.xml": a file inside an
+                                 # installed Python package
     duration = 2.0               # s, > 0
     partitions = 32              # integer in [2, 4096]
     objective = "power"          # power | base_path | com_path | "com_path + 0.1*power"
@@ -9,26 +11,33 @@
     transcription = "hermite_simpson"   # trapezoidal | hermite_simpson | thesis_fd
     backend = "mujoco"           # mujoco | symbolic
     mode = "default"             # default | thesis: sets [stiffness] and [resolution] defaults
-    floor = true                 # no site below z = 0 between the pose instants
+    floor = true                 # no moving site below z = 0 between the pose instants
+                                 # (default true for planar chains, false for other models)
 
-    [initial]                    # thesis units: x0, y0 in m; q1.. absolute angles in degrees
-    x0 = 0.0                     # (all coordinates), or: qpos = [...] in MuJoCo units
-    ...
-    [final]                      # as [initial]
-    [[keyframes]]                # any number; t in [0, duration] s and any subset of x0..qn
-    t = 1.0
+    [initial]                    # planar chains (the lamp): thesis units, x0, y0 in m and
+    x0 = 0.0                     # q1.. absolute angles in degrees; any other model: its joint
+    ...                          # names, hinges in degrees, slides in metres. All coordinates,
+                                 # or qpos = [...] in MuJoCo units (radians)
+    [initial.velocity]           # optional, any subset: m/s and deg/s, or qvel = [...]
+    elbow = 0.0                  # (unnamed velocities are free)
+    [final]                      # as [initial], with [final.velocity]
+    [[keyframes]]                # any number; t in [0, duration] s and any subset of the
+    t = 1.0                      # coordinates; a [keyframes.velocity] table too
     y0 = 2.5
-    [stiffness]                  # N.m/rad: a number (every spring) or a list (one per spring)
-    lower = 0.0
+    [stiffness]                  # the lamp's controls, N.m/rad: a number (every spring) or a
+    lower = 0.0                  # list (one per spring)
     upper = 1000.0
     guess = 0.0
+    [controls]                   # any model's controls (same keys as [stiffness]; a number, a
+    lower = -1.0                 # list, or a table by actuator name); default the actuators'
+    upper = 1.0                  # ctrlrange (unbounded where not limited), guess 0 clipped
     [resolution]                 # mesh-resolution bounds; false disables one
-    omega_h = 0.25
-    angle_step = 0.25             # rad per step
+    omega_h = 0.25               # (default 0.25 and 0.25 rad; angle_step off for models that
+    angle_step = 0.25            # are not planar chains) rad per step
     [path]                       # base_path / com_path: Bezier P1, P2 in m; P0, P3 are the poses
-    p1 = [1.0, 1.0]
-    p2 = [3.0, 1.5]
-    timing = "arc_length"        # arc_length | parameter
+    p1 = [1.0, 1.0]              # site_path: point = a site or body name, and either
+    p2 = [3.0, 1.5]              # samples = [[t, x, y, z], ...] (m, joined linearly in time)
+    timing = "arc_length"        # or p1, p2 = [x, y, z]; timing: arc_length | parameter
     [solver]
     max_iter = 1000
     tol = 1e-6
@@ -52,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from .examples import DURATION, FINAL_POSE, MODES, get_example, mode_settings
-from .model import load_model
+from .model import actuator_names, load_model
 from .problem import (
     BACKENDS,
     GUESSES,
@@ -65,7 +74,7 @@ from .problem import (
     objective_terms,
 )
 from .transcription import TRANSCRIPTIONS
-from .units import thesis_coords, thesis_rows, thesis_values_si
+from .units import Coordinates, coordinates, thesis_coords
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -88,14 +97,16 @@ TOP = (
     "final",
     "keyframes",
     "stiffness",
+    "controls",
     "resolution",
     "path",
     "solver",
 )
 TABLES = {
     "stiffness": ("lower", "upper", "guess"),
+    "controls": ("lower", "upper", "guess"),
     "resolution": ("omega_h", "angle_step"),
-    "path": ("p1", "p2", "timing"),
+    "path": ("p1", "p2", "timing", "point", "samples"),
     "solver": ("max_iter", "tol", "hessian", "ipopt"),
     "figure": (
         "lengths",
@@ -153,34 +164,74 @@ class _Reader:
             return tuple(self.number(v, f"{field}[{i}]") for i, v in enumerate(value))
         return (self.number(value, field),) * nu
 
+    def per_actuator(self, value: Any, field: str, names: tuple[str, ...], default) -> tuple:
+        """A number, a list (one per actuator) or a table by actuator name (others: default)."""
+        if isinstance(value, dict):
+            self.keys(value, names, f"{field}.")
+            return tuple(
+                self.number(value[n], f"{field}.{n}") if n in value else d
+                for n, d in zip(names, default, strict=True)
+            )
+        return self.per_spring(value, field, len(names))
 
-def _pose(r: _Reader, table: Any, field: str, nq: int, *, full: bool) -> tuple[np.ndarray, list]:
-    """Rows and SI values of a pose table (thesis coordinates or qpos)."""
+
+def _pose(
+    r: _Reader, table: Any, field: str, cs: Coordinates, *, full: bool, vector: str = "qpos"
+) -> tuple[np.ndarray, list]:
+    """Rows and SI values of a pose table (coordinates, see units.Coordinates, or qpos); with
+    vector="qvel" the same for a velocity table (m/s, deg/s, or qvel in MuJoCo units)."""
     if not isinstance(table, dict):
         r.fail(field, "a table of coordinates", table)
-    coords = thesis_coords(nq)
-    allowed = coords + ("qpos",) + (("t",) if not full else ())
+    coords, nq = cs.names, len(cs.names)
+    extra = ("t", "velocity") if not full else ("velocity",)
+    allowed = coords + (vector,) + (extra if vector == "qpos" else ())
     r.keys(table, allowed, f"{field}.")
-    given = {k: v for k, v in table.items() if k != "t"}
-    if "qpos" in given:
+    given = {k: v for k, v in table.items() if k not in ("t", "velocity")}
+    if vector in given:
         if len(given) > 1:
-            raise ScenarioError(f"{r.source}: {field}: give either qpos or thesis coordinates")
-        q = given["qpos"]
+            raise ScenarioError(f"{r.source}: {field}: give either {vector} or coordinates")
+        q = given[vector]
         if not isinstance(q, list) or len(q) != nq:
-            r.fail(f"{field}.qpos", f"a list of {nq} numbers (MuJoCo units)", q)
-        values = [r.number(v, f"{field}.qpos[{i}]") for i, v in enumerate(q)]
+            r.fail(f"{field}.{vector}", f"a list of {nq} numbers (MuJoCo units)", q)
+        values = [r.number(v, f"{field}.{vector}[{i}]") for i, v in enumerate(q)]
         return np.eye(nq), values
     names = tuple(c for c in coords if c in given)
     if full and len(names) != nq:
         missing = [c for c in coords if c not in given]
         raise ScenarioError(
             f"{r.source}: {field}: missing {', '.join(missing)} (a full pose "
-            f"needs {', '.join(coords)}, or qpos)"
+            f"needs {', '.join(coords)}, or {vector})"
         )
     if not names:
         raise ScenarioError(f"{r.source}: {field}: constrains no coordinate")
     values = [r.number(given[c], f"{field}.{c}") for c in names]
-    return thesis_rows(nq, names), list(thesis_values_si(names, tuple(values)))
+    return cs.rows(names), list(cs.values_si(names, tuple(values)))
+
+
+def _velocity(r: _Reader, table: dict, field: str, cs: Coordinates, t: float) -> list[Keyframe]:
+    """The optional velocity subtable of a pose or keyframe as a velocity keyframe."""
+    if "velocity" not in table:
+        return []
+    rows, values = _pose(r, table["velocity"], f"{field}.velocity", cs, full=False, vector="qvel")
+    label = f"{field}: " + ",".join(table["velocity"])
+    return [Keyframe(t, tuple(map(tuple, rows)), tuple(values), label, order=1)]
+
+
+def resolve_model_path(text: str, base_dir: Path | None) -> Path:
+    """A scenario's model: a path relative to the scenario, or "pkg:PACKAGE/path/in/it.xml"
+    inside an installed Python package (found without importing it)."""
+    if not text.startswith("pkg:"):
+        return (base_dir or Path(".")) / text
+    import importlib.util
+
+    package, _, inner = text.removeprefix("pkg:").partition("/")
+    spec = importlib.util.find_spec(package) if package.isidentifier() else None
+    if spec is None or not spec.submodule_search_locations:
+        raise ScenarioError(
+            f"model '{text}': the Python package '{package}' is not installed (for the "
+            "dm_control suite: pip install 'stc_mj[thirdparty]')"
+        )
+    return Path(list(spec.submodule_search_locations)[0]) / inner
 
 
 def load_scenario(path: str | Path) -> Problem:
@@ -213,19 +264,37 @@ def scenario_problem(
     if "model" in data:
         if not isinstance(data["model"], str):
             r.fail("model", "a path to an MJCF file", data["model"])
-        model_path = str((base_dir or Path(".")) / data["model"])
-    m = load_model(model_path)
-    nq, nu = m.nq, m.nu
+        model_path = str(resolve_model_path(data["model"], base_dir))
+    try:
+        m = load_model(model_path)
+        cs = coordinates(m)
+    except (ValueError, FileNotFoundError) as exc:
+        raise ScenarioError(f"{source}: model: {exc}") from None
+    nu = m.nu
+    lamp = cs.kind == "thesis"  # a planar chain: the lamp's units, springs and floor
 
     mode = r.choice(data.get("mode", "default"), "mode", MODES)
     fields: dict[str, Any] = mode_settings(mode)
-    fields["ctrl_lower"], fields["ctrl_upper"], fields["ctrl_guess"] = (
-        (fields[k][0],) * nu for k in ("ctrl_lower", "ctrl_upper", "ctrl_guess")
-    )
-    stiff = data.get("stiffness", {})
+    if lamp:
+        fields["ctrl_lower"], fields["ctrl_upper"], fields["ctrl_guess"] = (
+            (fields[k][0],) * nu for k in ("ctrl_lower", "ctrl_upper", "ctrl_guess")
+        )
+    else:
+        fields.update(_model_controls(m))
+        fields["max_angle_step"] = None
+    if "stiffness" in data and "controls" in data:
+        raise ScenarioError(f"{source}: give [stiffness] or [controls], not both")
+    table_name = "stiffness" if "stiffness" in data else "controls"
+    stiff = data.get(table_name, {})
+    names = actuator_names(m)
     for key, name in (("lower", "ctrl_lower"), ("upper", "ctrl_upper"), ("guess", "ctrl_guess")):
         if key in stiff:
-            fields[name] = r.per_spring(stiff[key], f"stiffness.{key}", nu)
+            fields[name] = r.per_actuator(stiff[key], f"{table_name}.{key}", names, fields[name])
+    if "guess" not in stiff and not lamp:  # 0 where allowed, else the nearest bound
+        fields["ctrl_guess"] = tuple(
+            float(np.clip(0.0, lo, hi))
+            for lo, hi in zip(fields["ctrl_lower"], fields["ctrl_upper"], strict=True)
+        )
     for key, name in (("omega_h", "max_stiffness_omega_h"), ("angle_step", "max_angle_step")):
         if key in data.get("resolution", {}):
             v = data["resolution"][key]
@@ -243,10 +312,11 @@ def scenario_problem(
         if key not in data:
             raise ScenarioError(f"{source}: missing [{key}] pose (x0, y0, q1.. or qpos)")
     poses = []
-    for key in ("initial", "final"):
-        rows, values = _pose(r, data[key], key, nq, full=True)
-        poses.append(tuple(np.linalg.solve(rows, values)))
     keyframes = []
+    for key, t in (("initial", 0.0), ("final", duration)):
+        rows, values = _pose(r, data[key], key, cs, full=True)
+        poses.append(tuple(np.linalg.solve(rows, values)))
+        keyframes += _velocity(r, data[key], key, cs, t)
     raw = data.get("keyframes", [])
     if not isinstance(raw, list):
         r.fail("keyframes", "an array of tables [[keyframes]]", raw)
@@ -257,9 +327,13 @@ def scenario_problem(
         t = r.number(k["t"], f"{field}.t")
         if not 0 <= t <= duration:
             r.fail(f"{field}.t", f"a time in [0, {duration}] s", t)
-        rows, values = _pose(r, k, field, nq, full=False)
-        label = ",".join(c for c in k if c != "t")
-        keyframes.append(Keyframe(t, tuple(map(tuple, rows)), tuple(values), label))
+        label = ",".join(c for c in k if c not in ("t", "velocity"))
+        if label:
+            rows, values = _pose(r, k, field, cs, full=False)
+            keyframes.append(Keyframe(t, tuple(map(tuple, rows)), tuple(values), label))
+        elif "velocity" not in k:
+            raise ScenarioError(f"{source}: {field}: constrains no coordinate")
+        keyframes += _velocity(r, k, field, cs, t)
 
     path = data.get("path", {})
     bezier = tuple(
@@ -267,6 +341,17 @@ def scenario_problem(
         if key in path
         else default
         for key, default in (("p1", (1.0, 1.0)), ("p2", (3.0, 1.5)))
+    )
+    point = path.get("point")
+    if point is not None and not isinstance(point, str):
+        r.fail("path.point", "a site or body name", point)
+    samples = path.get("samples", [])
+    if not isinstance(samples, list) or any(
+        not isinstance(row, list) or len(row) != 4 for row in samples
+    ):
+        r.fail("path.samples", "a list of [t, x, y, z] rows (s, m)", samples)
+    samples = tuple(
+        tuple(r.number(x, f"path.samples[{i}]") for x in row) for i, row in enumerate(samples)
     )
     solver = data.get("solver", {})
     max_iter = solver.get("max_iter", 1000)
@@ -276,7 +361,7 @@ def scenario_problem(
     ipopt = solver.get("ipopt", {})
     if not isinstance(ipopt, dict):
         r.fail("solver.ipopt", "a table of IPOPT options", ipopt)
-    floor = data.get("floor", True)
+    floor = data.get("floor", lamp)
     if not isinstance(floor, bool):
         r.fail("floor", "true or false", floor)
     name = data.get("name", Path(source).stem)
@@ -302,6 +387,8 @@ def scenario_problem(
             tol=tol,
             ipopt_options=dict(ipopt),
             bezier=bezier,
+            path_point=point,
+            path_samples=samples,
             path_timing=r.choice(path.get("timing", "arc_length"), "path.timing", PATH_TIMINGS),
             guess=r.choice(data.get("guess", "auto"), "guess", GUESSES),
             hessian=r.choice(solver.get("hessian", "auto"), "solver.hessian", HESSIANS),
@@ -392,9 +479,19 @@ def _objective(r: _Reader, value: Any) -> str:
 
 
 def _pair(r: _Reader, value: Any, key: str) -> list:
-    if not isinstance(value, list) or len(value) != 2:
-        r.fail(f"path.{key}", "[x, z] in metres", value)
+    if not isinstance(value, list) or len(value) not in (2, 3):
+        r.fail(f"path.{key}", "[x, z] or (site_path) [x, y, z] in metres", value)
     return value
+
+
+def _model_controls(m) -> dict:
+    """Control bounds from the model's ctrlrange (unbounded where not limited)."""
+    lower, upper = [], []
+    for a in range(m.nu):
+        limited = bool(m.actuator_ctrllimited[a])
+        lower.append(float(m.actuator_ctrlrange[a, 0]) if limited else -math.inf)
+        upper.append(float(m.actuator_ctrlrange[a, 1]) if limited else math.inf)
+    return {"ctrl_lower": tuple(lower), "ctrl_upper": tuple(upper), "ctrl_guess": (0.0,) * m.nu}
 
 
 def example_scenario(

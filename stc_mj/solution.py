@@ -26,7 +26,7 @@ import numpy as np
 
 from .problem import Problem
 from .transcription import Points
-from .units import qpos_to_thesis, thesis_coords
+from .units import Coordinates, coordinates
 
 STATUSES = ("converged", "suboptimal", "infeasible", "failed")
 ARRAYS = ("t", "qpos", "qvel", "qacc", "ctrl", "is_node", "dynamics_enforced")
@@ -49,10 +49,11 @@ class Trajectory:
         """Column-per-point view, as the transcriptions use."""
         return Points(self.qpos.T, self.qvel.T, self.qacc.T, self.ctrl.T)
 
-    def thesis_table(self) -> np.ndarray:
-        """(nodes, 1 + nq + nu): t, x0, y0 (m), absolute angles (deg), controls, at the nodes."""
+    def node_table(self, coords: Coordinates) -> np.ndarray:
+        """(nodes, 1 + nq + nu): t, the coordinates (m, deg; the lamp's: x0, y0, absolute
+        angles), controls, at the nodes."""
         n = self.is_node
-        return np.column_stack([self.t[n], qpos_to_thesis(self.qpos[n]), self.ctrl[n]])
+        return np.column_stack([self.t[n], coords.from_qpos(self.qpos[n]), self.ctrl[n]])
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,11 +114,18 @@ def _describe_points(tr: Trajectory) -> str:
 
 
 def table_csv(sol: Solution) -> str:
-    tab = sol.trajectory.thesis_table()
-    nq, nu = sol.trajectory.qpos.shape[1], sol.trajectory.ctrl.shape[1]
-    coords = thesis_coords(nq)
-    header = ["t_s"] + [f"{c}_m" if c in ("x0", "y0") else f"{c}_deg" for c in coords]
-    header += [f"k{j + 1}_Nm_per_rad" for j in range(nu)]
+    from .model import actuator_names, load_model
+
+    m = load_model(sol.problem.model_path)
+    coords = coordinates(m)
+    tab = sol.trajectory.node_table(coords)
+    header = ["t_s"] + [
+        f"{c}_deg" if a else f"{c}_m" for c, a in zip(coords.names, coords.is_angle, strict=True)
+    ]
+    if coords.kind == "thesis":  # the lamp's controls are its springs' stiffnesses
+        header += [f"k{j + 1}_Nm_per_rad" for j in range(m.nu)]
+    else:
+        header += [f"ctrl_{name}" for name in actuator_names(m)]
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(header)

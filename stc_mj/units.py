@@ -11,6 +11,8 @@ q2 = q1 + joint2 and q3 = q1 + joint2 + joint3.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -59,3 +61,79 @@ def thesis_values_si(coords: tuple[str, ...], values: tuple[float, ...]) -> np.n
     return np.array(
         [v if c in ("x0", "y0") else np.radians(v) for c, v in zip(coords, values, strict=True)]
     )
+
+
+@dataclass(frozen=True, eq=False)
+class Coordinates:
+    """The coordinates a person reads for a model: s = matrix @ qpos, then angles in degrees.
+
+    For a planar chain (the lamp, a [figure]) these are the thesis coordinates (base point in
+    metres, absolute link angles); for any other model the joints themselves, by name: hinges
+    in degrees, slides in metres. `position` lists the coordinates whose Euclidean norm is the
+    reported position deviation (the lamp's base point; a generic model's slides).
+    """
+
+    names: tuple[str, ...]
+    matrix: np.ndarray  # (nq, nq), SI rows: metres and radians
+    is_angle: np.ndarray  # (nq,) bool
+    position: tuple[int, ...]
+    kind: str  # "thesis" or "joints"
+
+    def from_qpos(self, qpos: np.ndarray) -> np.ndarray:
+        """qpos (..., nq) MuJoCo units -> coordinates (..., nq): metres and degrees."""
+        s = np.asarray(qpos, dtype=float) @ self.matrix.T
+        s[..., self.is_angle] = np.degrees(s[..., self.is_angle])
+        return s
+
+    def rows(self, names: tuple[str, ...]) -> np.ndarray:
+        """Rows of matrix (SI) selecting the named coordinates."""
+        unknown = [c for c in names if c not in self.names]
+        if unknown:
+            raise ValueError(
+                f"unknown pose coordinate(s) {', '.join(unknown)}; accepted: "
+                f"{', '.join(self.names)}"
+            )
+        return self.matrix[[self.names.index(c) for c in names]]
+
+    def values_si(self, names: tuple[str, ...], values: tuple[float, ...]) -> np.ndarray:
+        """Values as a person writes them (metres, degrees) -> metres and radians."""
+        return np.array(
+            [
+                np.radians(v) if self.is_angle[self.names.index(c)] else float(v)
+                for c, v in zip(names, values, strict=True)
+            ]
+        )
+
+    def angle_rows(self) -> np.ndarray:
+        """Rows of matrix for the angle coordinates (SI): the lamp's absolute angles."""
+        return self.matrix[self.is_angle]
+
+
+def coordinates(m) -> Coordinates:
+    """Thesis coordinates for a planar chain, joint coordinates for any other model."""
+    import mujoco
+
+    from .planar import planar_chain
+
+    try:
+        planar_chain(m, passive_ok=True)
+    except ValueError:
+        pass
+    else:
+        names = thesis_coords(m.nq)
+        angle = np.array([i >= 2 for i in range(m.nq)])
+        return Coordinates(names, absolute_from_qpos_matrix(m.nq), angle, (0, 1), "thesis")
+    from .kinematics import check_joints
+
+    check_joints(m)
+    names, angle = [], []
+    for j in range(m.njnt):
+        names.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}")
+        angle.append(int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE))
+    if m.nq != m.njnt or m.nq != m.nv:
+        raise ValueError("only hinge and slide joints are supported (one qpos per joint)")
+    order = np.argsort([int(m.jnt_qposadr[j]) for j in range(m.njnt)])
+    names = [names[j] for j in order]
+    angle = np.array([angle[j] for j in order], bool)
+    position = tuple(i for i in range(m.nq) if not angle[i])
+    return Coordinates(tuple(names), np.eye(m.nq), angle, position, "joints")

@@ -13,13 +13,12 @@ from hypothesis import strategies as st
 
 from stc_mj import Problem, load_model, solve, write_run
 from stc_mj.collocation import check_problem
-from stc_mj.planar import planar_chain
+from stc_mj.kinematics import kinematics
 from stc_mj.residual import residuals
-from stc_mj.symbolic import symbolic_model
 from stc_mj.units import thesis_to_qpos
 
 MODEL = load_model()
-SYM = symbolic_model(planar_chain(MODEL))
+KIN = kinematics(MODEL)
 EXAMPLES = 30  # each solve is capped at 200 iterations: ~0.1-2 s
 
 
@@ -63,7 +62,7 @@ def problems(draw) -> Problem:
 @given(problems())
 def test_random_problems_converge_or_say_why(problem):
     try:
-        check_problem(problem, MODEL, SYM)
+        check_problem(problem, MODEL, KIN)
     except ValueError as exc:
         assume("below the floor" not in str(exc))  # a pose under the floor is refused input
         raise

@@ -39,7 +39,10 @@ def test_default_mode_power_examples_are_realisable(name):
 
 
 def test_thesis_mode_mpa1c_is_rejected_with_unresolved_springs():
-    sol = solved("MPA1c", "thesis_fd", "mujoco", mode="thesis")
+    # Symbolic backend: in thesis mode IPOPT's path is sensitive to round-off in the objective's
+    # expression graph; with the MuJoCo backend the same optimum (objective 11.198) ends in
+    # Error_In_Step_Computation (measured), which would test IPOPT, not the verdict.
+    sol = solved("MPA1c", "thesis_fd", "symbolic", mode="thesis")
     assert sol.status == "converged"  # the optimiser is satisfied ...
     v = validate(sol)
     assert v.verdict == "not_realisable"  # ... the physics is not

@@ -91,6 +91,12 @@ class Transcription(ABC):
     def defects(self, layout: Layout, p: Points) -> list[tuple[str, Any]]:
         """Equalities (name, (n, partitions) expression) that must vanish, one column a interval."""
 
+    def ctrl_hull(self, layout: Layout, p: Points) -> list:
+        """Expressions (nu, k) that, kept within the control bounds together with the points'
+        own controls, keep the control interpolant within them everywhere; [] when the
+        interpolant cannot leave the range of its points (piecewise linear or constant)."""
+        return []
+
     @abstractmethod
     def segment(self, layout: Layout, p: Points, i: int, tau: Any) -> tuple[Any, Any, Any]:
         """(q, v, ctrl) at t_i + tau on interval i, as the scheme assumes between points.

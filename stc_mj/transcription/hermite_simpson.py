@@ -41,6 +41,12 @@ class HermiteSimpson(Transcription):
             ("v-simpson", v1 - v0 - h / 6 * (a0 + 4 * ac + a1)),
         ]
 
+    def ctrl_hull(self, layout: Layout, p: Points) -> list:
+        """The quadratic's middle Bernstein coefficient 2 u_c - (u_i + u_{i+1}) / 2 per interval:
+        with it and the points' values in [lo, hi] the quadratic stays there (convex hull)."""
+        u0, uc, u1 = p.ctrl[:, 0:-1:2], p.ctrl[:, 1::2], p.ctrl[:, 2::2]
+        return [2 * uc - (u0 + u1) / 2]
+
     def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
         s = tau / layout.h
         j = 2 * i

@@ -8,8 +8,6 @@ import numpy as np
 
 from .verdict import Validation
 
-LABELS = {"x0": "x0 (m)", "y0": "y0 (m)"}
-
 
 def _png(fig) -> bytes:
     buf = io.BytesIO()
@@ -25,14 +23,20 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
 
     r = v.replay
     n = r.planned.shape[1]
-    names = ["x0", "y0"] + [f"q{i}" for i in range(1, n - 1)]
+    cs = getattr(v, "coordinates", None)
+    if cs is None:  # the lamp's thesis coordinates
+        names = ["x0", "y0"] + [f"q{i}" for i in range(1, n - 1)]
+        is_angle, position = np.arange(n) >= 2, [0, 1]
+    else:
+        names, is_angle, position = list(cs.names), np.asarray(cs.is_angle), list(cs.position)
+    where = "base point" if names[:2] == ["x0", "y0"] else "position"
     out = {}
 
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n), sharex=True)
     for k, ax in enumerate(axes):
         ax.plot(r.t, r.planned[:, k], label="optimised", lw=2)
         ax.plot(r.t, r.simulated[:, k], "--", label="MuJoCo replay", lw=1.5)
-        ax.set_ylabel(LABELS.get(names[k], f"{names[k]} (deg)"))
+        ax.set_ylabel(f"{names[k]} ({'deg' if is_angle[k] else 'm'})")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     axes[0].set_title(f"optimised vs simulated - verdict: {v.verdict}")
@@ -46,8 +50,9 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
     for j, name in enumerate(v.resolution.actuator_names):
         ax.plot(tm, r.ctrl[:, j], label=name)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("stiffness (N.m/rad)")
-    ax.set_title("stiffness schedule as replayed")
+    lamp = where == "base point"
+    ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
+    ax.set_title(("stiffness" if lamp else "control") + " schedule as replayed")
     if v.resolution.actuator_names:
         ax.legend()
     ax.grid(alpha=0.3)
@@ -57,11 +62,12 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
     dev = r.deviation
-    a1.plot(r.t, np.hypot(dev[:, 0], dev[:, 1]), label="base point")
+    base = np.linalg.norm(dev[:, position], axis=1) if position else np.zeros(len(r.t))
+    a1.plot(r.t, base, label=where)
     a1.axhline(v.thresholds.max_base_deviation_m, color="k", ls=":", label="threshold")
-    a1.set_ylabel("base deviation (m)")
+    a1.set_ylabel(f"{where.split()[0]} deviation (m)")
     a1.legend(fontsize=8)
-    for k in range(2, n):
+    for k in np.flatnonzero(is_angle):
         a2.plot(r.t, np.abs(dev[:, k]), label=names[k])
     a2.axhline(v.thresholds.max_angle_deviation_deg, color="k", ls=":")
     a2.set_ylabel("|angle deviation| (deg)")

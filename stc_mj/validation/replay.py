@@ -3,10 +3,14 @@
 The replay starts from the solution's first point (qpos and qvel), drives the actuators with the
 controls interpolated exactly as the transcription assumes between points, sampled at the middle
 of every physics step (held over the step, as MuJoCo does), and integrates with the model's own
-integrator (the lamp: RK4) at a timestep that divides the mesh step h exactly: by default the
-largest h/n that is at most the model's timestep and at most 0.2 / omega_max, so that the stiffest
-spring of the schedule is itself resolved by the simulation (otherwise "diverged" would describe
-the simulator, not the plan). A step given explicitly that does not divide h is refused.
+integrator (the lamp and the dm_control models: RK4) at a timestep that divides the mesh step h
+exactly: by default the largest h/n that is at most the model's timestep, at most
+MAX_REPLAY_TIMESTEP (2^-10 s: third-party models often use 0.01 s, whose own integration and
+control-hold errors an unstable motion amplifies beyond the verdict's limits) and at most
+0.2 / omega_max, so that the stiffest spring of the schedule is itself resolved by the simulation
+(otherwise "diverged" would describe the simulator, not the plan). A step given explicitly that
+does not divide h is refused. Contacts are disabled as in the optimisation (`model.load_model`);
+joint limits and control clamping stay as the model has them.
 MuJoCo's warnings are collected into the report instead of being printed or logged to a file.
 """
 
@@ -23,9 +27,10 @@ from mujoco import rollout
 from ..model import load_model
 from ..solution import Solution
 from ..transcription import get_transcription
-from ..units import qpos_to_thesis
+from ..units import coordinates
 
 SIMULATION_OMEGA_DT = 0.2  # default replay step: stiffest spring's omega * dt at most this (rad)
+MAX_REPLAY_TIMESTEP = 2.0**-10  # s, the default replay step's upper bound (the lamp's own step)
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 
@@ -67,7 +72,7 @@ def physics_timestep(
                 f"{requested:.9g} s ({h / requested:.6g} steps); choose h/n for an integer n"
             )
         return n
-    dt_max = model_timestep
+    dt_max = min(model_timestep, MAX_REPLAY_TIMESTEP)
     if omega_max > 0:
         dt_max = min(dt_max, SIMULATION_OMEGA_DT / omega_max)
     return max(1, int(np.ceil(h / dt_max - 1e-9)))
@@ -167,7 +172,8 @@ def split_state(m: mujoco.MjModel, states: np.ndarray) -> tuple[np.ndarray, ...]
 
 @dataclass(frozen=True, eq=False)
 class Replay:
-    """Optimised vs simulated paths at every physics step, thesis units (m, deg)."""
+    """Optimised vs simulated paths at every physics step, in the model's coordinates (m, deg;
+    the lamp's: thesis coordinates, see units.Coordinates)."""
 
     integrator: str
     timestep: float
@@ -183,7 +189,7 @@ class Replay:
 
     @property
     def deviation(self) -> np.ndarray:
-        """simulated - planned, (nstep + 1, nq): metres for x0, y0; degrees for angles."""
+        """simulated - planned, (nstep + 1, nq): metres for positions, degrees for angles."""
         return self.simulated - self.planned
 
 
@@ -220,8 +226,8 @@ def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None
         integrator=mujoco.mjtIntegrator(m.opt.integrator).name.removeprefix("mjINT_"),
         timestep=sch.timestep,
         t=sch.t,
-        planned=qpos_to_thesis(sch.planned_qpos),
-        simulated=qpos_to_thesis(qpos),
+        planned=coordinates(m).from_qpos(sch.planned_qpos),
+        simulated=coordinates(m).from_qpos(qpos),
         simulated_qpos=qpos,
         simulated_qvel=qvel,
         ctrl=sch.ctrl,
@@ -256,9 +262,22 @@ def interval_replay(
     with np.errstate(all="ignore"), collected_warnings() as messages:
         states = simulate(m, starts, ctrl)
     times, qpos, qvel = split_state(m, states[:, -1, :])
-    err = qpos_to_thesis(qpos) - qpos_to_thesis(tr.qpos[nodes[1:]])
+    coords = coordinates(m)
+    err = coords.from_qpos(qpos) - coords.from_qpos(tr.qpos[nodes[1:]])
     reset = np.abs(times - states[:, 0, 0] - n * sch.timestep) > 1e-6
     diverged = bool(messages) or bool(reset.any()) or not np.isfinite(err).all()
     err[reset] = np.nan
-    base = np.hypot(err[:, 0], err[:, 1])
-    return IntervalErrors(err, base, np.abs(err[:, 2:]).max(axis=1), diverged)
+    base, angle = position_angle(coords, err)
+    return IntervalErrors(err, base, angle, diverged)
+
+
+def position_angle(coords, dev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of dev (..., nq) in coordinates: the Euclidean norm of the position coordinates
+    (the lamp's base point; a generic model's slides), m, and the largest absolute angle, deg;
+    0 where a model has none."""
+    shape = dev.shape[:-1]
+    pos = list(coords.position)
+    base = np.linalg.norm(dev[..., pos], axis=-1) if pos else np.zeros(shape)
+    ang = dev[..., coords.is_angle]
+    angle = np.abs(ang).max(axis=-1) if ang.shape[-1] else np.zeros(shape)
+    return base, angle

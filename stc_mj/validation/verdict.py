@@ -22,12 +22,13 @@ import numpy as np
 from ..model import actuator_names, load_model
 from ..problem import Problem
 from ..solution import Solution
-from ..units import qpos_to_thesis, thesis_coords
+from ..units import coordinates
 from .checks import Invariants, Resolution, invariants, resolution
 from .replay import (
     IntervalErrors,
     Replay,
     interval_replay,
+    position_angle,
     replay,
     schedule,
     spring_omega,
@@ -72,6 +73,7 @@ class Validation:
     max_interval_error: dict
     amplification: float
     reference: dict | None = None
+    coordinates: object = None  # units.Coordinates of the deviations (None: the lamp's)
 
     def to_dict(self) -> dict:
         """JSON-ready; a non-finite number (a diverged replay) becomes None."""
@@ -133,11 +135,11 @@ def validate(
     rep = replay(sol, sch=sch)
     loc = interval_replay(sol, sch=sch)
     dev = rep.deviation
-    coords = thesis_coords(m.nq)
-    base = np.hypot(dev[:, 0], dev[:, 1])
-    angle = np.abs(dev[:, 2:]).max(axis=1)
+    cs = coordinates(m)
+    coords = cs.names
+    base, angle = position_angle(cs, dev)
     g_base, g_angle = _finite_max(base), _finite_max(angle)
-    final_err = qpos_to_thesis(rep.simulated_qpos[-1]) - qpos_to_thesis(
+    final_err = cs.from_qpos(rep.simulated_qpos[-1]) - cs.from_qpos(
         np.array(sol.problem.final_qpos)
     )
 
@@ -180,8 +182,9 @@ def validate(
             and not loc.diverged
         )
         verdict = "realisable" if globally_ok and locally_ok else "not_realisable"
+        where = "base" if cs.kind == "thesis" else "position"
         reasons.append(
-            f"open-loop replay deviates by at most {g_base:.3g} m (base) and {g_angle:.3g} deg "
+            f"open-loop replay deviates by at most {g_base:.3g} m ({where}) and {g_angle:.3g} deg "
             f"(limits {th.max_base_deviation_m:g} m, {th.max_angle_deviation_deg:g} deg)"
         )
         if not locally_ok:
@@ -197,17 +200,20 @@ def validate(
             )
     reasons.extend(unresolved)
     lower = np.array(sol.problem.ctrl_lower)
-    below = rep.ctrl.min(axis=0) < lower - 1e-9
+    spring = -(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1] > 0
+    below = rep.ctrl.min(axis=0) < lower - 1e-9 * np.maximum(1.0, np.abs(lower))
     for j in np.flatnonzero(below):
         reasons.append(
             f"between points the transcription's interpolant takes {res.actuator_names[j]} to "
             f"{rep.ctrl[:, j].min():.4g}, below its lower bound {lower[j]:g}"
-            + (": a negative spring is unstable" if rep.ctrl[:, j].min() < 0 else "")
+            + (": a negative spring is unstable" if spring[j] and rep.ctrl[:, j].min() < 0 else "")
         )
     dev_max = {c: _finite_max(np.abs(dev[:, k])) for k, c in enumerate(coords)}
     with np.errstate(all="ignore"):
         rms = {c: float(np.sqrt(np.mean(dev[:, k] ** 2))) for k, c in enumerate(coords)}
-    ref = unpowered_reference(sol.problem, th) if reference else None
+    # The unpowered flight is the lamp's lower bound of the power objective; for other models
+    # "unpowered" is not a meaningful reference (a fixed base hangs still).
+    ref = unpowered_reference(sol.problem, th) if reference and cs.kind == "thesis" else None
     if ref is not None:
         reasons.append(ref["summary"])
     return Validation(
@@ -227,6 +233,7 @@ def validate(
         max_interval_error=local,
         amplification=float(amplification),
         reference=ref,
+        coordinates=cs,
     )
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..model import actuator_names, load_model
 from ..solution import atomic_write
-from ..units import qpos_to_thesis, thesis_coords
+from ..units import coordinates
 from ..validation.verdict import Thresholds
 from .playback import Run, load_run, planned_pose, simulated_pose
 
@@ -54,6 +54,7 @@ class StoredValidation:
     thresholds: Thresholds
     replay: StoredReplay
     resolution: StoredResolution
+    coordinates: object = None  # units.Coordinates of replay.npz's columns
 
 
 def stored_validation(run: Run) -> StoredValidation | None:
@@ -72,8 +73,9 @@ def stored_validation(run: Run) -> StoredValidation | None:
     if len(names) != replay.ctrl.shape[1]:
         names = actuator_names(load_model(run.solution.problem.model_path))
     thresholds = Thresholds(**info["thresholds"]) if "thresholds" in info else Thresholds()
+    cs = coordinates(load_model(run.solution.problem.model_path))
     return StoredValidation(
-        info.get("verdict", "unknown"), thresholds, replay, StoredResolution(names)
+        info.get("verdict", "unknown"), thresholds, replay, StoredResolution(names), cs
     )
 
 
@@ -95,11 +97,12 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     sol, traj = run.solution, run.solution.trajectory
     t = np.linspace(0.0, run.duration, 401)
     q, ctrl = planned_pose(sol, t)
-    plan, mesh = qpos_to_thesis(q), qpos_to_thesis(traj.qpos)
+    coords = coordinates(load_model(sol.problem.model_path))
+    plan, mesh = coords.from_qpos(q), coords.from_qpos(traj.qpos)
     nq, nu = plan.shape[1], ctrl.shape[1]
-    sim = None if run.replay is None else qpos_to_thesis(simulated_pose(run.replay, t))
+    sim = None if run.replay is None else coords.from_qpos(simulated_pose(run.replay, t))
     nodes = traj.is_node
-    names = thesis_coords(nq)
+    names = coords.names
     fig, axes = plt.subplots(nq + 1, 1, figsize=(8, 1.7 * (nq + 1)), sharex=True)
     for k, ax in enumerate(axes[:nq]):
         ax.plot(t, plan[:, k], lw=2, label="optimised (interpolant)")
@@ -109,12 +112,15 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
                     label="midpoints")  # fmt: skip
         if sim is not None:
             ax.plot(t, sim[:, k], "--", lw=1.5, color="C1", label="MuJoCo replay")
-        unit = "m" if names[k] in ("x0", "y0") else "deg"
+        unit = "deg" if coords.is_angle[k] else "m"
         ax.set_ylabel(f"{names[k]} ({unit})")
         ax.grid(alpha=0.3)
     ax = axes[-1]
+    lamp = coords.kind == "thesis"
+    labels = [f"k{j + 1}" for j in range(nu)] if lamp else list(actuator_names(
+        load_model(sol.problem.model_path)))  # fmt: skip
     for j in range(nu):
-        (line,) = ax.plot(t, ctrl[:, j], lw=2, label=f"k{j + 1} optimised")
+        (line,) = ax.plot(t, ctrl[:, j], lw=2, label=f"{labels[j]} optimised")
         ax.plot(traj.t[nodes], traj.ctrl[nodes, j], "o", ms=3.5, color=line.get_color())
         if not nodes.all():
             ax.plot(traj.t[~nodes], traj.ctrl[~nodes, j], "o", ms=3.5, mfc="none",
@@ -122,8 +128,8 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
         if stored is not None:
             r = stored.replay
             ax.step(r.t[:-1], r.ctrl[:, j], where="post", lw=1, ls="--", color=line.get_color(),
-                    label=f"k{j + 1} as replayed")  # fmt: skip
-    ax.set_ylabel("stiffness (N.m/rad)")
+                    label=f"{labels[j]} as replayed")  # fmt: skip
+    ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
     ax.set_xlabel("t (s)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")

@@ -31,12 +31,13 @@ from ..solution import atomic_write
 from .playback import Run, frame_times, load_run, poses_at
 from .scene import (
     CameraView,
-    chain_points,
+    Ghost,
+    control_labels,
     draw_overlay,
+    is_lamp_like,
     legend_text,
     make_overlay,
     run_camera,
-    site_ids,
     status_text,
 )
 
@@ -259,8 +260,13 @@ def _prepare(run_dir, simulated):
 
 
 def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool, held: bool) -> list:
-    left, right = status_text(t, ctrl, [f"k{j + 1}" for j in range(model.nu)], held=held)
-    legend = legend_text(simulated=simulated, has_replay=run.replay is not None)
+    names, unit = control_labels(model)
+    left, right = status_text(t, ctrl, names, held=held, unit=unit)
+    legend = legend_text(
+        simulated=simulated,
+        has_replay=run.replay is not None,
+        body="lamp" if is_lamp_like(model) else "model",
+    )
     return [
         (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), left, right),
         (int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT), legend, ""),
@@ -291,16 +297,15 @@ def render_frames(
 def _frames(run, model, times, size, simulated, camera, text) -> Iterator[np.ndarray]:
     poses = poses_at(run, times, simulated=simulated)
     overlay = make_overlay(run, model, simulated=simulated)
-    data, scratch, ids = mujoco.MjData(model), mujoco.MjData(model), site_ids(model)
+    data, ghost = mujoco.MjData(model), Ghost(model)
     with Offscreen(model, size) as off:
         view = camera or run_camera(run, model, off.aspect, simulated=simulated)
         for k, t in enumerate(poses.t):
             _set_pose(model, data, poses.main[k], poses.ctrl[k], t)
             off.update(data, view)
-            ghost = None
-            if poses.ghost is not None and np.all(np.isfinite(poses.ghost[k])):
-                ghost = chain_points(model, scratch, poses.ghost[k], ids)
-            draw_overlay(off.scene, overlay, ghost)
+            draw_overlay(off.scene, overlay, None)
+            if poses.ghost is not None:
+                ghost.draw(off.scene, poses.ghost[k], overlay.ghost_rgba)
             texts = ()
             if text:
                 texts = _texts(
@@ -400,7 +405,12 @@ def strip_image(
             _set_pose(model, data, poses.main[k], poses.ctrl[k], times[k])
             off.add_pose(data, alpha=0.35 + 0.65 * k / (n_poses - 1))
         draw_overlay(off.scene, overlay, None)
-        legend = legend_text(simulated=simulated, has_replay=run.replay is not None, ghost=False)
+        legend = legend_text(
+            simulated=simulated,
+            has_replay=run.replay is not None,
+            ghost=False,
+            body="lamp" if is_lamp_like(model) else "model",
+        )
         label = f"{n_poses} poses, t = 0 .. {run.duration:g} s every {times[1]:.3g} s"
         grid = int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT)
         return off.render([(grid, f"{label}\n{legend}", "")])

@@ -9,6 +9,10 @@ green is the optimised plan, magenta the MuJoCo replay, in the ghost and the tra
 The ghost is three capsules between the sites base, tip1, tip2 and tip3, placed with
 `mj_kinematics` on a scratch MjData (the scene's own MjData keeps the main lamp). The traces of
 the base point are line segments (widths in pixels).
+
+Any other model (without the lamp's four sites) gets as its ghost its own moving geoms, tinted
+and translucent, and the trace of one point: the problem's path_point, else its last site on a
+moving body, else the centre of mass of its last body. The camera frames the moving geoms.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ..kinematics import moving_bodies
 from .playback import Run, planned_pose, simulated_pose
 
 SITES = ("base", "tip1", "tip2", "tip3")  # the lamp's chain, base point first
@@ -58,6 +63,87 @@ def chain_points(
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
     return data.site_xpos[ids].copy()
+
+
+def is_lamp_like(model: mujoco.MjModel) -> bool:
+    """The model has the lamp's four chain sites (the capsule ghost and base trace)."""
+    return all(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) >= 0 for n in SITES)
+
+
+def trace_point(model: mujoco.MjModel, name: str | None = None) -> tuple[str, int]:
+    """("site" or "body", id) of the traced point (see module docstring)."""
+    if name:
+        for kind, obj in (("site", mujoco.mjtObj.mjOBJ_SITE), ("body", mujoco.mjtObj.mjOBJ_BODY)):
+            i = mujoco.mj_name2id(model, obj, name)
+            if i >= 0:
+                return kind, i
+    if is_lamp_like(model):
+        return "site", int(site_ids(model)[0])
+    moving = moving_bodies(model)
+    sites = [s for s in range(model.nsite) if int(model.site_bodyid[s]) in moving]
+    if sites:
+        return "site", sites[-1]
+    return "body", moving[-1] if moving else 0
+
+
+def point_paths(model: mujoco.MjModel, qpos_rows: np.ndarray, point: tuple[str, int]) -> np.ndarray:
+    """World positions (k, 3) of the point (from trace_point) for k poses; NaN where not finite."""
+    data = mujoco.MjData(model)
+    out = np.full((len(qpos_rows), 3), np.nan)
+    kind, i = point
+    for k, q in enumerate(qpos_rows):
+        if np.all(np.isfinite(q)):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            out[k] = data.site_xpos[i] if kind == "site" else data.xipos[i]
+    return out
+
+
+def frame_points(model: mujoco.MjModel, qpos_rows: np.ndarray) -> np.ndarray:
+    """Points the camera must see over the poses (k, nq): the lamp's chain sites, or every moving
+    geom's centre and the ends of its bounding sphere along x and z."""
+    if is_lamp_like(model):
+        return chain_paths(model, qpos_rows)
+    data = mujoco.MjData(model)
+    geoms = [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in moving_bodies(model)]
+    out = []
+    for q in qpos_rows:
+        if not np.all(np.isfinite(q)):
+            continue
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        for g in geoms:
+            c, r = data.geom_xpos[g], float(model.geom_rbound[g])
+            out.extend([c, c + (r, 0, 0), c - (r, 0, 0), c + (0, 0, r), c - (0, 0, r)])
+    return np.array(out).reshape(-1, 3)
+
+
+class Ghost:
+    """Draws a pose translucently into a scene: the lamp's capsules, or the model's own moving
+    geoms tinted (any other model); on a scratch MjData."""
+
+    def __init__(self, model: mujoco.MjModel, style: Style = Style()):
+        self.model, self.style = model, style
+        self.data = mujoco.MjData(model)
+        self.ids = site_ids(model) if is_lamp_like(model) else None
+        self.option, self.perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
+
+    def draw(self, scene: mujoco.MjvScene, qpos: np.ndarray, rgba: Sequence[float]) -> int:
+        """Append the ghost at qpos; returns the number of geoms added (0 if not finite)."""
+        if not np.all(np.isfinite(qpos)):
+            return 0
+        if self.ids is not None:
+            points = chain_points(self.model, self.data, qpos, self.ids)
+            return add_ghost(scene, points, rgba, self.style)
+        self.data.qpos[:] = qpos
+        mujoco.mj_kinematics(self.model, self.data)
+        first = scene.ngeom
+        cat = int(mujoco.mjtCatBit.mjCAT_DYNAMIC)
+        mujoco.mjv_addGeoms(self.model, self.data, self.option, self.perturb, cat, scene)
+        for k in range(first, scene.ngeom):
+            scene.geoms[k].rgba[:] = (*rgba[:3], self.style.ghost_alpha)
+            scene.geoms[k].category = mujoco.mjtCatBit.mjCAT_DECOR
+        return scene.ngeom - first
 
 
 def chain_paths(model: mujoco.MjModel, qpos_rows: np.ndarray) -> np.ndarray:
@@ -148,13 +234,14 @@ def make_overlay(
     steps (every k-th, so at most style.max_replay_points, the last always kept) so that
     fast oscillations of an unresolved replay are not aliased away."""
     times = np.linspace(0.0, run.duration, style.trace_points)
-    planned = chain_paths(model, planned_pose(run.solution, times)[0])[:, 0]
+    point = trace_point(model, run.solution.problem.path_point)
+    planned = point_paths(model, planned_pose(run.solution, times)[0], point)
     sim = None
     if run.replay is not None:
         q = run.replay.qpos
         k = -(-len(q) // style.max_replay_points)
         rows = np.unique(np.r_[np.arange(0, len(q), k), len(q) - 1])
-        sim = chain_paths(model, q[rows])[:, 0]
+        sim = point_paths(model, q[rows], point)
     return Overlay(planned, sim, PLAN_RGBA if simulated else REPLAY_RGBA, style)
 
 
@@ -169,30 +256,48 @@ def draw_overlay(scene: mujoco.MjvScene, overlay: Overlay, ghost_points: np.ndar
         add_ghost(scene, ghost_points, overlay.ghost_rgba, overlay.style)
 
 
-def status_text(
-    t: float, ctrl: np.ndarray, actuators: Sequence[str] = ("k1", "k2"), *, held: bool = False
-) -> tuple[str, str]:
-    """Overlay columns (labels, values): time in s and the planned stiffnesses in N.m/rad.
+def control_labels(model: mujoco.MjModel) -> tuple[list[str], str]:
+    """Names and unit of the controls in the overlay: the lamp's k1, k2 in N.m/rad, or any
+    other model's actuator names (ctrl in the actuators' own units)."""
+    if is_lamp_like(model):
+        return [f"k{j + 1}" for j in range(model.nu)], " N.m/rad"
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"ctrl{a}"
+             for a in range(model.nu)]  # fmt: skip
+    return names, ""
 
-    held: the replay is not finite at t (it diverged) and the lamp shows an earlier pose.
+
+def status_text(
+    t: float,
+    ctrl: np.ndarray,
+    actuators: Sequence[str] = ("k1", "k2"),
+    *,
+    held: bool = False,
+    unit: str = " N.m/rad",
+) -> tuple[str, str]:
+    """Overlay columns (labels, values): time in s and the planned controls (the lamp's
+    stiffnesses in N.m/rad).
+
+    held: the replay is not finite at t (it diverged) and the model shows an earlier pose.
     """
     labels = ["t"] + [f"{a}" for a in actuators]
-    values = [f"{t:6.3f} s"] + [f"{k:8.3f} N.m/rad" for k in ctrl]
+    values = [f"{t:6.3f} s"] + [f"{k:8.3f}{unit}" for k in ctrl]
     if held:
         labels.append("replay")
         values.append("not finite (diverged): last finite pose held")
     return "\n".join(labels), "\n".join(values)
 
 
-def legend_text(*, simulated: bool, has_replay: bool, ghost: bool = True) -> str:
-    """Two lines saying which lamp and which trace is which."""
+def legend_text(
+    *, simulated: bool, has_replay: bool, ghost: bool = True, body: str = "lamp"
+) -> str:
+    """Two lines saying which lamp (body: "model" for other models) and which trace is which."""
     plan, replay = "optimised plan (green", "MuJoCo replay (magenta"
     if not has_replay:
-        return f"lamp: {plan} trace)\nno replay.npz: no MuJoCo replay shown"
+        return f"{body}: {plan} trace)\nno replay.npz: no MuJoCo replay shown"
     main, other = (replay, plan) if simulated else (plan, replay)
     if ghost:
-        return f"lamp: {main} trace)\nghost: {other})"
-    return f"lamp: {main} trace)\n{other} trace)"
+        return f"{body}: {main} trace)\nghost: {other})"
+    return f"{body}: {main} trace)\n{other} trace)"
 
 
 # ----------------------------------------------------------------------------- camera
@@ -259,4 +364,19 @@ def run_camera(
         rows = simulated_pose(run.replay, times)
     else:
         rows = planned_pose(run.solution, times)[0]
-    return fit_camera(chain_paths(model, rows), aspect, float(model.vis.global_.fovy))
+    points = frame_points(model, rows)
+    elevation = -5.0
+    if not is_lamp_like(model):
+        data, moving = mujoco.MjData(model), moving_bodies(model)
+        centres = []
+        for q in rows:
+            if np.all(np.isfinite(q)):
+                data.qpos[:] = q
+                mujoco.mj_kinematics(model, data)
+                centres.extend(data.xipos[moving])
+        if centres:
+            spread = np.ptp(np.array(centres), axis=0)
+            if spread[2] < 0.1 * min(spread[0], spread[1]):  # motion in a horizontal plane
+                elevation = -89.0  # seen from above: x to the right, y up
+    fovy = float(model.vis.global_.fovy)
+    return fit_camera(points, aspect, fovy, elevation=elevation)

@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
 from ..model import load_model
 from .playback import (
@@ -36,12 +35,13 @@ from .playback import (
 )
 from .render import GLUnavailableError
 from .scene import (
-    chain_points,
+    Ghost,
+    control_labels,
     draw_overlay,
+    is_lamp_like,
     legend_text,
     make_overlay,
     run_camera,
-    site_ids,
     status_text,
 )
 
@@ -78,9 +78,14 @@ def view(
     import mujoco.viewer as mj_viewer  # needs glfw and a display: imported only here
 
     model = load_model(run.solution.problem.model_path)
-    data, scratch, ids = mujoco.MjData(model), mujoco.MjData(model), site_ids(model)
+    data, ghost = mujoco.MjData(model), Ghost(model)
+    names, unit = control_labels(model)
     overlay = make_overlay(run, model, simulated=simulated)
-    legend = legend_text(simulated=simulated, has_replay=run.replay is not None)
+    legend = legend_text(
+        simulated=simulated,
+        has_replay=run.replay is not None,
+        body="lamp" if is_lamp_like(model) else "model",
+    )
     duration = run.duration
     state = state or PlaybackState()
     keys: queue.SimpleQueue[int] = queue.SimpleQueue()  # filled on the viewer's thread
@@ -95,13 +100,10 @@ def view(
         mujoco.mj_forward(model, data)
         scn = handle.user_scn
         scn.ngeom = 0
-        ghost = None
-        if p.ghost is not None and np.all(np.isfinite(p.ghost[0])):
-            ghost = chain_points(model, scratch, p.ghost[0], ids)
-        draw_overlay(scn, overlay, ghost)
-        left, right = status_text(
-            t, p.ctrl[0], [f"k{j + 1}" for j in range(model.nu)], held=bool(p.held[0])
-        )
+        draw_overlay(scn, overlay, None)
+        if p.ghost is not None:
+            ghost.draw(scn, p.ghost[0], overlay.ghost_rgba)
+        left, right = status_text(t, p.ctrl[0], names, held=bool(p.held[0]), unit=unit)
         labels = [left, "speed", "loop"]
         values = [right, f"{state.speed:g}x", "on" if state.loop else "off"]
         if not state.playing:

@@ -1,0 +1,324 @@
+"""Any MJCF model: kinematics, passive elements, closed-form optimal controls, refusals."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import mujoco
+import numpy as np
+import pytest
+
+from stc_mj import Problem, solve
+from stc_mj.collocation import build_nlp
+from stc_mj.kinematics import kinematics
+from stc_mj.model import compile_model, contact_pairs, load_model
+from stc_mj.residual import derivative_model, residuals
+from stc_mj.scenario import ScenarioError, scenario_problem
+from stc_mj.units import coordinates
+from stc_mj.validation import validate
+
+# A 3-D chain: rotated bodies, off-origin joint anchors, a ref (qpos0), slides and hinges about
+# different axes, passive springs, damping and armature, a position servo, a motor and a
+# velocity servo. Nothing planar about it.
+CHAIN = """
+<mujoco>
+  <option timestep="0.002" integrator="RK4"/>
+  <worldbody>
+    <body name="a" pos="0.1 0.2 1" quat="0.9 0.1 0.3 0.2">
+      <joint name="s1" type="slide" axis="1 0.5 0" damping="0.3" armature="0.1"/>
+      <geom type="box" size="0.1 0.05 0.02" mass="2"/>
+      <body name="b" pos="0.3 0 0" euler="10 20 30">
+        <joint name="h1" type="hinge" axis="0 1 0" pos="0.05 0 0.02" ref="0.3"
+               stiffness="4" springref="0.1" damping="0.2"/>
+        <geom type="capsule" fromto="0 0 0 0.4 0 0" size="0.03" mass="1"/>
+        <site name="tip_b" pos="0.4 0 0"/>
+        <body name="c" pos="0.4 0 0">
+          <joint name="h2" type="hinge" axis="0.3 0 1" armature="0.02"/>
+          <geom type="capsule" fromto="0 0 0 0.2 0.1 0" size="0.02" mass="0.5"/>
+          <site name="tip_c" pos="0.2 0.1 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <position name="servo" joint="h1" kp="20" kv="1"/>
+    <motor name="motor" joint="h2" gear="2"/>
+    <velocity name="slider" joint="s1" kv="3"/>
+  </actuator>
+</mujoco>
+"""
+
+# A rotor: one hinge about y, no gravity, inertia I = 0.2 + armature 0.05 kg.m^2, a motor.
+ROTOR = """
+<mujoco>
+  <option gravity="0 0 0"/>
+  <worldbody>
+    <body name="rotor">
+      <joint name="spin" type="hinge" axis="0 1 0" armature="0.05"/>
+      <inertial pos="0 0 0" mass="1" diaginertia="0.1 0.2 0.1"/>
+      <geom type="cylinder" size="0.2 0.02" euler="90 0 0" contype="0" conaffinity="0"/>
+    </body>
+  </worldbody>
+  <actuator><motor name="torque" joint="spin"/></actuator>
+</mujoco>
+"""
+
+# A pendulum: point mass 1.5 kg at 0.8 m from the hinge (negligible rod), motor gear 2.
+PENDULUM = """
+<mujoco>
+  <option gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="pole" pos="0 0 1">
+      <joint name="hinge" type="hinge" axis="0 1 0"/>
+      <inertial pos="0 0 -0.8" mass="1.5" diaginertia="1e-6 1e-6 1e-6"/>
+      <geom type="sphere" pos="0 0 -0.8" size="0.05" contype="0" conaffinity="0"/>
+      <site name="bob" pos="0 0 -0.8"/>
+    </body>
+  </worldbody>
+  <actuator><motor name="torque" joint="hinge" gear="2"/></actuator>
+</mujoco>
+"""
+
+
+def _write(tmp_path, name, xml):
+    path = tmp_path / f"{name}.xml"
+    path.write_text(textwrap.dedent(xml))
+    return str(path)
+
+
+def test_kinematics_match_mujoco_on_a_3d_chain(tmp_path):
+    m = load_model(_write(tmp_path, "chain", CHAIN))
+    d = mujoco.MjData(m)
+    kin = kinematics(m)
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(50):
+        q, v, u = rng.uniform(-2, 2, m.nq), rng.normal(0, 2, m.nv), rng.uniform(-3, 3, m.nu)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
+        mujoco.mj_forward(m, d)
+        worst = max(
+            worst,
+            np.abs(np.array(kin.site_positions(q)) - d.site_xpos.T).max(),
+            np.abs(np.array(kin.body_positions(q)) - d.xipos.T).max(),
+            np.abs(np.array(kin.centre_of_mass(q)).ravel() - d.subtree_com[0]).max(),
+            np.abs(np.array(kin.actuator_force(q, v, u)).ravel() - d.actuator_force).max(),
+            abs(float(kin.power(q, v, u)) - d.actuator_force @ d.actuator_velocity),
+        )
+    # Both sides are the same rigid-body formulas in double precision: round-off only.
+    assert worst < 1e-12
+
+
+def test_residual_respects_damping_springs_and_armature(tmp_path):
+    """At MuJoCo's own forward-dynamics acceleration the residual vanishes, so passive forces
+    (joint springs, damping, armature) are on the same side as in the simulator."""
+    m = load_model(_write(tmp_path, "chain", CHAIN))
+    d = mujoco.MjData(m)
+    md = derivative_model(m)
+    rng = np.random.default_rng(4)
+    z = []
+    for _ in range(20):
+        d.qpos[:], d.qvel[:] = rng.uniform(-1, 1, m.nq), rng.normal(0, 1, m.nv)
+        d.ctrl[:] = rng.uniform(-2, 2, m.nu)
+        mujoco.mj_forward(m, d)
+        z.append(np.concatenate([d.qpos, d.qvel, d.qacc, d.ctrl]))
+    r = residuals(md, mujoco.MjData(md), np.array(z).T)
+    # mj_forward solves M a = f by a factorisation; the residual re-multiplies: ~1e-14 N.
+    assert np.abs(r).max() < 1e-9
+    # and without the passive forces the residual would not vanish: they are large here
+    plain = derivative_model(m)
+    plain.dof_damping[:] = 0
+    plain.jnt_stiffness[:] = 0
+    assert np.abs(residuals(plain, mujoco.MjData(plain), np.array(z).T)).max() > 0.1
+
+
+@pytest.mark.parametrize(
+    "integrator, bound_deg",
+    [
+        # RK4 at 2^-10 s with the control held at each step's midpoint: ~1e-7 rad.
+        ("RK4", 1e-4),
+        # semi-implicit Euler is first order: about dt * max|v| / 2 = 1e-3 rad = 0.056 deg.
+        ("Euler", 0.1),
+    ],
+)
+def test_rotor_rest_to_rest_matches_the_closed_form(tmp_path, integrator, bound_deg):
+    """Least effort rest to rest through angle th in time T of inertia I: u(t) is linear,
+    u = 6 I th / T^2 (1 - 2 t / T), and J = 12 I^2 th^2 / T^3 (the double integrator)."""
+    xml = ROTOR.replace('gravity="0 0 0"', f'gravity="0 0 0" integrator="{integrator}"')
+    path = _write(tmp_path, "rotor", xml)
+    inertia, th, duration = 0.25, 2.0, 1.5
+    problem = scenario_problem(
+        {
+            "model": path,
+            "duration": duration,
+            "partitions": 10,
+            "objective": "effort",
+            "initial": {"spin": 0.0, "velocity": {"spin": 0.0}},
+            "final": {"spin": math.degrees(th), "velocity": {"spin": 0.0}},
+        }
+    )
+    sol = solve(problem)
+    assert sol.status == "converged"
+    expected = 12 * inertia**2 * th**2 / duration**3
+    # Hermite-Simpson is exact for a cubic q and a linear u: only IPOPT's tolerance remains.
+    assert sol.objective == pytest.approx(expected, rel=1e-6)
+    t = sol.trajectory.t
+    u_exact = 6 * inertia * th / duration**2 * (1 - 2 * t / duration)
+    assert np.abs(sol.trajectory.ctrl[:, 0] - u_exact).max() < 1e-5 * np.abs(u_exact).max()
+    v = validate(sol)
+    assert v.verdict == "realisable"
+    assert v.replay.integrator == integrator.upper()
+    assert v.max_angle_deviation_deg < bound_deg
+
+
+def test_pendulum_held_still_needs_the_static_torque(tmp_path):
+    """Holding a pendulum at angle th: u = m g l sin(th) / gear, constant (closed form)."""
+    path = _write(tmp_path, "pendulum", PENDULUM)
+    th = math.radians(50.0)
+    problem = scenario_problem(
+        {
+            "model": path,
+            "duration": 1.0,
+            "partitions": 8,
+            "objective": "effort",
+            "initial": {"hinge": 50.0, "velocity": {"hinge": 0.0}},
+            "final": {"hinge": 50.0, "velocity": {"hinge": 0.0}},
+            # pinned at every node (else swinging down and back up costs less effort)
+            "keyframes": [{"t": k / 8, "hinge": 50.0} for k in range(1, 8)],
+        }
+    )
+    sol = solve(problem)
+    assert sol.status == "converged"
+    # The hinge axis is +y: a positive angle swings the bob (below the hinge) towards -x, where
+    # gravity's torque about +y is -m g l sin(th); the motor holds it with +m g l sin(th).
+    u = 1.5 * 9.81 * 0.8 * math.sin(th) / 2.0
+    assert np.abs(sol.trajectory.ctrl[:, 0] - u).max() < 1e-6 * u
+    assert np.abs(sol.trajectory.qpos[:, 0] - th).max() < 1e-8
+
+
+def test_site_path_objective_follows_sampled_curve(tmp_path):
+    """The bob tracks a circle arc given by samples: the solution's bob is on the samples."""
+    path = _write(tmp_path, "pendulum", PENDULUM)
+    t = np.linspace(0.0, 1.0, 21)
+    angle = np.radians(10 + 40 * t)
+    samples = [
+        [float(ti), -0.8 * math.sin(a), 0.0, 1 - 0.8 * math.cos(a)]
+        for ti, a in zip(t, angle, strict=True)
+    ]
+    problem = scenario_problem(
+        {
+            "model": path,
+            "duration": 1.0,
+            "partitions": 20,
+            "objective": "site_path",
+            "initial": {"hinge": 10.0},
+            "final": {"hinge": 50.0},
+            "path": {"point": "bob", "samples": samples},
+        }
+    )
+    sol = solve(problem)
+    assert sol.status == "converged"
+    # The arc is exactly reachable (it is the bob's own circle) and is joined linearly between
+    # samples only in the target: deviation is the chord's sagitta, < 0.8 (2 deg)^2 / 8 m.
+    nodes = sol.trajectory.is_node
+    bob = np.array(
+        [kinematics(load_model(path)).site_positions(q)[:, 0] for q in sol.trajectory.qpos[nodes]]
+    )
+    target = np.array(
+        [np.interp(sol.trajectory.t[nodes], t, np.array(samples)[:, k]) for k in (1, 2, 3)]
+    ).T
+    assert np.abs(bob[:, :].squeeze() - target).max() < 0.8 * math.radians(2) ** 2 / 8 + 1e-6
+
+
+def test_joint_coordinates_and_partial_keyframes(tmp_path):
+    path = _write(tmp_path, "chain", CHAIN)
+    m = load_model(path)
+    cs = coordinates(m)
+    assert cs.kind == "joints" and cs.names == ("s1", "h1", "h2")
+    assert list(cs.is_angle) == [False, True, True] and cs.position == (0,)
+    problem = scenario_problem(
+        {
+            "model": path,
+            "duration": 1.0,
+            "partitions": 4,
+            "objective": "effort",
+            "initial": {"s1": 0.0, "h1": 30.0, "h2": 0.0},
+            "final": {"qpos": [0.1, 0.2, 0.3]},
+            "keyframes": [{"t": 0.5, "h2": 90.0, "velocity": {"s1": 0.25}}],
+            "controls": {"lower": {"motor": -5.0}, "upper": {"motor": 5.0}},
+        }
+    )
+    assert problem.initial_qpos == pytest.approx((0.0, math.radians(30), 0.0))
+    assert problem.ctrl_lower == (-math.inf, -5.0, -math.inf)  # servo, slider: not limited
+    pose = [k for k in problem.keyframes if k.order == 0]
+    speed = [k for k in problem.keyframes if k.order == 1]
+    assert pose[0].rows == ((0.0, 0.0, 1.0),) and pose[0].values == pytest.approx((math.pi / 2,))
+    assert speed[0].rows == ((1.0, 0.0, 0.0),) and speed[0].values == (0.25,)
+    assert not problem.floor  # a model that is not a planar chain has no floor by default
+    sol = solve(problem)
+    assert sol.status == "converged"
+    nlp = build_nlp(problem)
+    assert any(label.startswith("velocity") for label in nlp.labels)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"initial": {"s1": 0.0, "h1": 0.0, "hx": 0.0}}, "unknown key 'initial.hx'"),
+        ({"initial": {"s1": 0.0, "h1": 0.0}}, "missing h2"),
+        ({"objective": "com_path"}, "needs a planar chain"),
+        ({"backend": "symbolic"}, "symbolic backend derives planar chains only"),
+        ({"guess": "ballistic"}, "guess 'ballistic' moves a planar chain's base"),
+        (
+            {
+                "objective": "site_path",
+                "path": {"point": "nowhere", "samples": [[0, 0, 0, 0], [1, 0, 0, 0]]},
+            },
+            "no site or body named 'nowhere'",
+        ),
+        ({"controls": {"lower": {"servoo": 1.0}}}, "did you mean 'servo'"),
+    ],
+)
+def test_generic_model_refusals_name_the_field(tmp_path, change, message):
+    data = {
+        "model": _write(tmp_path, "chain", CHAIN),
+        "duration": 1.0,
+        "partitions": 4,
+        "objective": "effort",
+        "initial": {"s1": 0.0, "h1": 0.0, "h2": 0.0},
+        "final": {"s1": 0.1, "h1": 0.0, "h2": 0.0},
+    } | change
+    with pytest.raises(ValueError, match=message):
+        solve(scenario_problem(data))
+
+
+def test_unsupported_models_are_refused(tmp_path):
+    free = (
+        "<mujoco><worldbody><body><freejoint name='root'/><geom size='0.1'/></body>"
+        "</worldbody></mujoco>"
+    )
+    with pytest.raises(ScenarioError, match="joint 'root' is a free joint"):
+        scenario_problem({"model": _write(tmp_path, "free", free), "initial": {}, "final": {}})
+    eq = CHAIN.replace(
+        "</actuator>", "</actuator><equality><joint joint1='h1' joint2='h2'/></equality>"
+    )
+    problem = Problem(
+        1.0, 4, (0, 0, 0), (0, 0, 0), (-1,) * 3, (1,) * 3, (0,) * 3,
+        model_path=_write(tmp_path, "eq", eq), objective="effort", floor=False,
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="equality constraint"):
+        solve(problem)
+
+
+def test_contacts_are_listed_and_disabled(tmp_path):
+    xml = PENDULUM.replace('contype="0" conaffinity="0"', "").replace(
+        "<worldbody>", '<worldbody><geom name="floor" type="plane" size="2 2 0.1"/>'
+    )
+    path = _write(tmp_path, "touch", xml)
+    assert (
+        contact_pairs(compile_model(path)) == [("floor", "geom1")]
+        or len(contact_pairs(compile_model(path))) == 1
+    )
+    m = load_model(path)
+    assert m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    assert contact_pairs(m) == []
