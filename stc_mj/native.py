@@ -127,7 +127,7 @@ def _declare(lib: ctypes.CDLL) -> None:
     lib.stc_destroy.argtypes = [p]
     lib.stc_residuals.argtypes = [p, p, i, p]
     lib.stc_jacobian_blocks.argtypes = [p, p, i, d, p]
-    lib.stc_hessian_blocks.argtypes = [p, p, i, p, i, d, d, i, p]
+    lib.stc_hessian_blocks.argtypes = [p, p, i, p, i, d, d, i, i, p]
 
 
 def load() -> ctypes.CDLL | None:
@@ -216,7 +216,13 @@ class Kernel:
         return out
 
     def hessian_blocks(
-        self, z: np.ndarray, vary: np.ndarray, eps: float, step: float, skip_dfda_v: bool = False
+        self,
+        z: np.ndarray,
+        vary: np.ndarray,
+        eps: float,
+        step: float,
+        skip_dfda_v: bool = False,
+        mixed_from_q: bool = True,
     ) -> np.ndarray:
         """(npts, nz, nv, nz): D[p, i, j, k] = d^2 r_j / dz_i dz_k, central differences of
         step * max(1, |z_k|) over k in vary, as residual.residual_hessian_blocks.
@@ -226,6 +232,9 @@ class Kernel:
         where d r / da does not depend on v: true of M(q) a, not of discrete-time inverse
         dynamics (invdiscrete) with an implicit integrator and velocity-dependent damping.
         Measured on the lamp: Hessian blocks 6% faster, the solve ~2%; so off by default.
+
+        mixed_from_q: as residual.residual_hessian_blocks (velocity probes difference the v and
+        ctrl rows only; d2r/dq dv from the q probes by symmetry).
         """
         z = self._points(z)
         vary = np.ascontiguousarray(vary, dtype=np.intc)
@@ -240,6 +249,7 @@ class Kernel:
                 eps,
                 step,
                 int(skip_dfda_v),
+                int(mixed_from_q),
                 out.ctypes.data,
             )
         if code != 0:

@@ -59,15 +59,22 @@ def residuals(m: mujoco.MjModel, d: mujoco.MjData, z: np.ndarray) -> np.ndarray:
     return out
 
 
-def residual_jacobian_blocks(m: mujoco.MjModel, d: mujoco.MjData, z: np.ndarray) -> np.ndarray:
-    """(npts, nz, nv): block p holds d r_p / d z_p TRANSPOSED (row i = derivative by z_i)."""
+def residual_jacobian_blocks(
+    m: mujoco.MjModel, d: mujoco.MjData, z: np.ndarray, *, with_q: bool = True, with_a: bool = True
+) -> np.ndarray:
+    """(npts, nz, nv): block p holds d r_p / d z_p TRANSPOSED (row i = derivative by z_i).
+
+    with_q / with_a = False leave the q / a rows zero (mjd_inverseFD skips those perturbations)."""
     nq, nv, nu = m.nq, m.nv, m.nu
     nz = nq + 2 * nv + nu
     blocks = np.empty((z.shape[1], nz, nv))
     dfdq, dfdv, dfda = (np.zeros((nv, nv)) for _ in range(3))
     for p in range(z.shape[1]):
         _set(d, z[:, p], nq, nv, nu)
-        mujoco.mjd_inverseFD(m, d, FD_EPS, True, dfdq, dfdv, dfda, None, None, None, None)
+        mujoco.mjd_inverseFD(
+            m, d, FD_EPS, True, dfdq if with_q else None, dfdv, dfda if with_a else None,
+            None, None, None, None,
+        )  # fmt: skip
         blocks[p, :nq] = dfdq
         blocks[p, nq : nq + nv] = dfdv
         blocks[p, nq + nv : nq + 2 * nv] = dfda
@@ -113,7 +120,7 @@ def second_order_variables(m: mujoco.MjModel, d: mujoco.MjData, seed: int = 0) -
 
 
 def residual_hessian_blocks(
-    m: mujoco.MjModel, d: mujoco.MjData, z: np.ndarray, vary: np.ndarray
+    m: mujoco.MjModel, d: mujoco.MjData, z: np.ndarray, vary: np.ndarray, mixed_from_q: bool = True
 ) -> np.ndarray:
     """(npts, nz, nv, nz): D[p, i, j, k] = d^2 r_j / dz_i dz_k at point p.
 
@@ -122,17 +129,29 @@ def residual_hessian_blocks(
     derivatives (forward differences gave 4e-4 and doubled IPOPT's iterations on the com_path
     examples). The a and ctrl rows follow by symmetry, since d^2 r / da^2, d^2 r / dctrl^2 and
     their cross terms vanish (r is linear in a and ctrl).
+
+    mixed_from_q: a velocity probe differences only the v and ctrl rows; its q rows,
+    d^2 r / dq dv, are the q probes' v rows (symmetry of second derivatives), its a rows zero
+    (M depends on q only). This skips mjd_inverseFD's position perturbations, the costly ones:
+    MPA1c's Hessian blocks took 30% less (bench, section 5).
     """
     nz = z.shape[0]
     npts = z.shape[1]
+    nq, nv = m.nq, m.nv
     out = np.zeros((npts, nz, m.nv, nz))
     for k in vary:
         step = HESSIAN_STEP * np.maximum(1.0, np.abs(z[k]))
         zp, zm = z.copy(), z.copy()
         zp[k] += step
         zm[k] -= step
-        diff = residual_jacobian_blocks(m, d, zp) - residual_jacobian_blocks(m, d, zm)
+        only_v = mixed_from_q and nq <= k < nq + nv
+        kw = {"with_q": not only_v, "with_a": not only_v}
+        diff = residual_jacobian_blocks(m, d, zp, **kw) - residual_jacobian_blocks(m, d, zm, **kw)
         out[:, :, :, k] = diff / (2 * step)[:, None, None]
+    if mixed_from_q:
+        vq = [i for i in vary if i < nq]
+        for k in (k for k in vary if k >= nq):
+            out[:, vq, :, k] = out[:, k, :, vq]  # both (len(vq), npts, nv)
     linear = np.setdiff1d(np.arange(nz), vary)
     # d/dz_l of column i for l in the linear set equals d/dz_i of column l (symmetry).
     for i in vary:
@@ -174,6 +193,19 @@ def _stopped_or(compute, nan_output):
     except KeyboardInterrupt:
         STOP.set()
         return nan_output()
+
+
+def _fill(buffer, compute) -> int:
+    """Write compute() (a flat array in CasADi's nonzero order) into an output buffer, or NaN
+    once the solve is being interrupted (see _stopped_or); 0 as eval_buffer returns."""
+    out = np.frombuffer(buffer, dtype=np.float64)
+    out[:] = _stopped_or(compute, lambda: np.nan)
+    return 0
+
+
+def _points(buffer, nz: int, npts: int) -> np.ndarray:
+    """The (nz, npts) input from its nonzero buffer (column-major: one z_p after another)."""
+    return np.frombuffer(buffer, dtype=np.float64).reshape(npts, nz).T
 
 
 class _LastValue:
@@ -233,16 +265,15 @@ class _Jacobian(ca.Callback):
         self._owner._jacobians.append(h)
         return h
 
-    def eval(self, args: list) -> list:
+    def has_eval_buffer(self) -> bool:
+        return True  # write into CasADi's buffers: no DM built per call
+
+    def eval_buffer(self, arg, res) -> int:
         o = self._owner
-
-        def compute():
-            blocks = o.jacobian_blocks(np.array(args[0]))
-            # Column-major storage of the block-diagonal matrix visits, for each point and each
-            # z_i, the nv residual rows: MuJoCo's transposed block layout, flattened row-major.
-            return [ca.DM(o.jacobian_sparsity, blocks.ravel())]
-
-        return _stopped_or(compute, lambda: [ca.DM(o.jacobian_sparsity, np.nan)])
+        z = _points(arg[0], o.nz, o.npts)
+        # Column-major storage of the block-diagonal matrix visits, for each point and each
+        # z_i, the nv residual rows: MuJoCo's transposed block layout, flattened row-major.
+        return _fill(res[0], lambda: o.jacobian_blocks(z).ravel())
 
 
 class _JacobianDerivative(ca.Callback):
@@ -280,18 +311,16 @@ class _JacobianDerivative(ca.Callback):
             return self._sparsity
         return ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts)
 
-    def eval(self, args: list) -> list:
+    def has_eval_buffer(self) -> bool:
+        return True  # ~94k nonzeros per call at 65 points: building a DM cost 5.5 ms each
+
+    def eval_buffer(self, arg, res) -> int:
         o = self._owner
         self.evaluations += 1
-        zero = ca.DM(ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts))
-
-        def compute():
-            blocks = o.hessian_blocks(np.array(args[0]))
-            # CCS order: for each point p and variable k, the column's rows run over (i, j).
-            data = np.transpose(blocks, (0, 3, 1, 2)).ravel()
-            return [ca.DM(self._sparsity, data), zero]
-
-        return _stopped_or(compute, lambda: [ca.DM(self._sparsity, np.nan), zero])
+        z = _points(arg[0], o.nz, o.npts)
+        # CCS order: for each point p and variable k, the column's rows run over (i, j). The
+        # second output (d J / d out) is structurally empty: no buffer to fill.
+        return _fill(res[0], lambda: np.transpose(o.hessian_blocks(z), (0, 3, 1, 2)).ravel())
 
 
 class MujocoResidual(ca.Callback):
@@ -351,12 +380,13 @@ class MujocoResidual(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return ca.Sparsity.dense(self.nv, self.npts)
 
-    def eval(self, args: list) -> list:
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg, res) -> int:
         self.evaluations += 1
-        return _stopped_or(
-            lambda: [ca.DM(self.values(np.array(args[0])))],
-            lambda: [ca.DM(np.full((self.nv, self.npts), np.nan))],
-        )
+        z = _points(arg[0], self.nz, self.npts)
+        return _fill(res[0], lambda: self.values(z).T.ravel())  # (nv, npts) column-major
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
         return True

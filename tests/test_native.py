@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 
+import casadi as ca
 import mujoco
 import numpy as np
 import pytest
@@ -210,3 +211,37 @@ def test_solve_is_the_same_with_either_implementation(monkeypatch: pytest.Monkey
     assert fast.status == slow.status == "converged"
     assert fast.iterations == slow.iterations
     assert fast.objective == pytest.approx(slow.objective, rel=1e-8)
+
+
+@pytest.mark.parametrize("mixed_from_q", [True, False])
+def test_fd_hessian_blocks_match_exact_second_derivatives(model, sym, mixed_from_q):
+    """Both ways of differencing agree with the symbolic Lagrangian's exact second derivatives.
+
+    Central differences (step 1e-4) of mjd_inverseFD's forward-difference Jacobians: the notes
+    measured ~1e-5 relative; 2e-4 of the largest entry leaves room and still catches a wrong
+    index or a missing symmetry fill (those are O(1) errors).
+    """
+    md = derivative_model(model)
+    d = mujoco.MjData(md)
+    rng = np.random.default_rng(11)
+    npts = 5
+    z = np.vstack(
+        [
+            rng.uniform(-1, 1, (md.nq, npts)),
+            rng.normal(0, 2, (md.nv, npts)),
+            rng.normal(0, 5, (md.nv, npts)),
+            rng.uniform(0, 50, (md.nu, npts)),
+        ]
+    )
+    vary = second_order_variables(md, d)
+    fd = residual_hessian_blocks(md, d, z, vary, mixed_from_q=mixed_from_q)
+    zs = ca.SX.sym("z", z.shape[0])
+    r = sym.residual(zs)
+    exact_fn = ca.Function(
+        "h", [zs], [ca.vertcat(*[ca.hessian(r[j], zs)[0] for j in range(md.nv)])]
+    )
+    for p in range(npts):
+        h = np.array(exact_fn(z[:, p])).reshape(md.nv, z.shape[0], z.shape[0])  # (j, i, k)
+        exact = np.transpose(h, (1, 0, 2))  # (i, j, k) as the blocks
+        scale = np.abs(exact).max()
+        assert np.abs(fd[p] - exact).max() < 2e-4 * scale

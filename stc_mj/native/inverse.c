@@ -58,6 +58,7 @@ typedef struct {
   int nvary;
   const char* probed; /* probed[i] = 1 if i is in vary, nz flags */
   int skip_dfda_v;    /* velocity probes: skip d/da (the mass matrix does not depend on v) */
+  int mixed_from_q;   /* velocity probes: v and ctrl rows only, q rows by symmetry */
   double* out;
 } Task;
 
@@ -81,16 +82,18 @@ static void residual_point(const mjModel* m, mjData* d, const double* zp, double
   for (int j = 0; j < m->nv; j++) r[j] -= d->qfrc_actuator[j];
 }
 
-/* block (nz, nv) = d r / d z at zp, transposed; with_dfda = 0 leaves the a rows zero. */
+/* block (nz, nv) = d r / d z at zp, transposed; with_dfdq / with_dfda = 0 leave the q / a rows
+ * zero (mjd_inverseFD then skips those perturbations). */
 static void jacobian_point(const mjModel* m, Worker* w, const double* zp, double eps,
-                           int with_dfda, double* block) {
+                           int with_dfdq, int with_dfda, double* block) {
   int nq = m->nq, nv = m->nv, nu = m->nu;
   mjData* d = w->d;
   double* dfda = block + (nq + nv) * nv;
   set_state(m, d, zp);
+  if (!with_dfdq) memset(block, 0, sizeof(double) * nq * nv);
   if (!with_dfda) memset(dfda, 0, sizeof(double) * nv * nv);
-  mjd_inverseFD(m, d, eps, 1, block, block + nq * nv, with_dfda ? dfda : NULL, NULL, NULL, NULL,
-                NULL);
+  mjd_inverseFD(m, d, eps, 1, with_dfdq ? block : NULL, block + nq * nv, with_dfda ? dfda : NULL,
+                NULL, NULL, NULL, NULL);
   /* Actuator force is affine in ctrl: d qfrc_actuator / d ctrl_j = f(e_j) - f(0). */
   mj_inverse(m, d); /* refresh actuator lengths and moments (mjd_inverseFD left them perturbed) */
   memset(d->ctrl, 0, sizeof(double) * nu);
@@ -106,7 +109,10 @@ static void jacobian_point(const mjModel* m, Worker* w, const double* zp, double
 }
 
 /* hess (nz, nv, nz) at zp: central differences of the Jacobian block over t->vary, then the
- * rows of the other variables by symmetry (r is linear in them). */
+ * rows of the other variables by symmetry (r is linear in them). A velocity probe differences
+ * only the v, ctrl rows: its q rows, d2r/dq dv, are the q probes' v rows by symmetry (and zero
+ * for an unprobed q, on which the Jacobian does not depend), its a rows zero (M(q)); this
+ * skips mjd_inverseFD's position and acceleration perturbations there. */
 static void hessian_point(const Task* t, const double* zp, double* hess) {
   const mjModel* m = t->m;
   Worker* w = t->w;
@@ -115,17 +121,29 @@ static void hessian_point(const Task* t, const double* zp, double* hess) {
   memcpy(w->zp, zp, sizeof(double) * nz);
   for (int n = 0; n < t->nvary; n++) {
     int k = t->vary[n];
-    int with_dfda = !(t->skip_dfda_v && k >= nq && k < nq + nv);
+    int velocity = k >= nq && k < nq + nv;
+    int with_dfda = !(velocity && (t->skip_dfda_v || t->mixed_from_q));
+    int with_dfdq = !(velocity && t->mixed_from_q);
     double mag = zp[k] < 0 ? -zp[k] : zp[k];
     if (mag < 1.0) mag = 1.0; /* numpy.maximum(1, |z_k|); NaN stays NaN */
     double h = t->hstep * mag;
     w->zp[k] = zp[k] + h;
-    jacobian_point(m, w, w->zp, t->eps, with_dfda, w->jplus);
+    jacobian_point(m, w, w->zp, t->eps, with_dfdq, with_dfda, w->jplus);
     w->zp[k] = zp[k] - h;
-    jacobian_point(m, w, w->zp, t->eps, with_dfda, w->jminus);
+    jacobian_point(m, w, w->zp, t->eps, with_dfdq, with_dfda, w->jminus);
     w->zp[k] = zp[k];
     double twoh = 2 * h;
     for (int ij = 0; ij < nb; ij++) hess[ij * nz + k] = (w->jplus[ij] - w->jminus[ij]) / twoh;
+  }
+  if (t->mixed_from_q) { /* hess[q_i, j, v_k] = hess[v_k, j, q_i] for probed q_i and v_k */
+    for (int n = 0; n < t->nvary; n++) {
+      int k = t->vary[n];
+      if (k < nq) continue;
+      for (int i = 0; i < nq; i++) {
+        if (!t->probed[i]) continue;
+        for (int j = 0; j < nv; j++) hess[(i * nv + j) * nz + k] = hess[(k * nv + j) * nz + i];
+      }
+    }
   }
   /* hess[i, j, l] = hess[l, j, i] for i probed and l not probed. */
   for (int n = 0; n < t->nvary; n++) {
@@ -146,7 +164,7 @@ static void* run(void* arg) {
     if (t->kind == RESIDUALS) {
       residual_point(m, t->w->d, zp, t->out + (size_t)p * nv);
     } else if (t->kind == JACOBIAN) {
-      jacobian_point(m, t->w, zp, t->eps, 1, t->out + (size_t)p * nz * nv);
+      jacobian_point(m, t->w, zp, t->eps, 1, 1, t->out + (size_t)p * nz * nv);
     } else {
       hessian_point(t, zp, t->out + (size_t)p * nz * nv * nz);
     }
@@ -249,7 +267,8 @@ int stc_jacobian_blocks(const Handle* h, const double* z, int npts, double eps, 
 /* hess (npts, nz, nv, nz) at z (npts, nz): steps hstep * max(1, |z_k|) for k in vary (nvary
  * distinct indices in [0, nq + nv)). Returns 0, or -1 if vary is invalid. */
 int stc_hessian_blocks(const Handle* h, const double* z, int npts, const int* vary, int nvary,
-                       double eps, double hstep, int skip_dfda_v, double* hess) {
+                       double eps, double hstep, int skip_dfda_v, int mixed_from_q,
+                       double* hess) {
   const mjModel* m = h->m;
   int nz = nz_of(m);
   char probed[nz > 0 ? nz : 1];
@@ -260,7 +279,8 @@ int stc_hessian_blocks(const Handle* h, const double* z, int npts, const int* va
     probed[k] = 1;
   }
   Task t = {.m = m, .kind = HESSIAN, .z = z, .eps = eps, .hstep = hstep, .vary = vary,
-            .nvary = nvary, .probed = probed, .skip_dfda_v = skip_dfda_v, .out = hess};
+            .nvary = nvary, .probed = probed, .skip_dfda_v = skip_dfda_v,
+            .mixed_from_q = mixed_from_q, .out = hess};
   run_all(h, t, npts);
   return 0;
 }
