@@ -60,9 +60,8 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
     from pydrake.symbolic import sin
 
     from stc_mj.collocation import resolution_ctrl_bounds
+    from stc_mj.kinematics import kinematics
     from stc_mj.model import lamp_model_path, load_model
-    from stc_mj.planar import planar_chain
-    from stc_mj.symbolic import symbolic_model
 
     logging.getLogger("drake").setLevel(logging.ERROR)  # the MJCF parser's "unsupported" notes
     if problem.objective != "power" or problem.keyframes:
@@ -101,7 +100,7 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
     prog.AddBoundingBoxConstraint(qf, qf, xf_q)
 
     m = load_model(problem.model_path)
-    k_hi = resolution_ctrl_bounds(problem, symbolic_model(planar_chain(m)), m)
+    k_hi = resolution_ctrl_bounds(problem, kinematics(m), m)
     k_lo = np.array(problem.ctrl_lower, float)
     stiff = prog.NewContinuousVariables(2, n_knots, "k")
     w_max = problem.max_angle_step / h if problem.max_angle_step is not None else None
