@@ -322,3 +322,47 @@ def test_contacts_are_listed_and_disabled(tmp_path):
     m = load_model(path)
     assert m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     assert contact_pairs(m) == []
+
+
+def test_force_and_power_objectives_are_mujocos_quadrature(tmp_path):
+    """The force objective equals the transcription's quadrature of MuJoCo's own
+    actuator_force^2 at the solution's points (the kinematics' actuator model is MuJoCo's)."""
+    path = _write(tmp_path, "chain", CHAIN)
+    problem = scenario_problem(
+        {
+            "model": path,
+            "duration": 1.0,
+            "partitions": 6,
+            "objective": "force + 0.5*power",
+            "initial": {"s1": 0.0, "h1": 0.0, "h2": 0.0, "velocity": {"qvel": [0, 0, 0]}},
+            "final": {"s1": 0.1, "h1": 20.0, "h2": -30.0, "velocity": {"qvel": [0, 0, 0]}},
+        }
+    )
+    sol = solve(problem)
+    assert sol.status == "converged"
+    m = load_model(path)
+    d = mujoco.MjData(m)
+    tr = sol.trajectory
+    integrand = []
+    for q, v, u in zip(tr.qpos, tr.qvel, tr.ctrl, strict=True):
+        d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
+        mujoco.mj_forward(m, d)
+        f = d.actuator_force
+        integrand.append(f @ f + 0.5 * (f @ d.actuator_velocity) ** 2)
+    h = problem.h
+    w = np.where(tr.is_node, h / 3, 2 * h / 3)  # Simpson's weights on nodes and midpoints
+    w[[0, -1]] = h / 6
+    # Same formulas in double precision on both sides: round-off only.
+    assert sol.objective == pytest.approx(float(w @ np.array(integrand)), rel=1e-9)
+
+
+def test_inspect_names_what_is_refused(tmp_path, capsys):
+    from stc_mj import cli
+
+    assert cli.main(["inspect", _write(tmp_path, "chain", CHAIN)]) == 0
+    out = capsys.readouterr().out
+    assert "nq=3, nv=3, nu=3" in out and "joint h1: hinge; damping 0.2, stiffness 4" in out
+    assert "pose coordinates: s1, h1, h2 (m, deg)" in out
+    free = "<mujoco><worldbody><body><freejoint name='root'/><geom size='0.1'/></body>"
+    assert cli.main(["inspect", _write(tmp_path, "free", free + "</worldbody></mujoco>")]) == 2
+    assert "joint 'root' is a free joint" in capsys.readouterr().out
