@@ -179,7 +179,7 @@ def _print_validation(v) -> None:
 def _verdict_keys(v) -> dict:
     d = v.to_dict()
     keys = ("verdict", "max_base_deviation_m", "max_angle_deviation_deg", "amplification")
-    return {k: d[k] for k in keys} | {"verdict_reasons": d["reasons"]}
+    return {k: d[k] for k in keys} | {"verdict_reasons": d["reasons"], "feedback": d["feedback"]}
 
 
 def _inspect(args) -> int:

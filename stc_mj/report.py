@@ -31,6 +31,7 @@ FIELDS = [
     "interval_base_m",
     "interval_angle_deg",
     "amplification",
+    "feedback",
     "max_stiffness",
     "unpowered_exists",
     "thesis_status",
@@ -378,7 +379,15 @@ def _differences(rows: list[dict], mode: str) -> list[str]:
             + "; ".join(
                 f"{r['name']} ({r['verdict']}, {_fmt(r['max_base_dev_m'], '.2g')} m / "
                 f"{_fmt(r['max_angle_dev_deg'], '.2g')} deg, amplification "
-                f"{_fmt(r['amplification'], '.2g')}x)"
+                f"{_fmt(r['amplification'], '.2g')}x"
+                + (
+                    "; realisable with LQR feedback"
+                    if r.get("feedback") == "tracked"
+                    else "; not even with feedback"
+                    if r.get("feedback") == "lost"
+                    else ""
+                )
+                + ")"
                 for r in notreal
             )
             + "."

@@ -107,6 +107,7 @@ def run_task(task: Task) -> dict:
             interval_base_m=v.max_interval_error["base_m"],
             interval_angle_deg=v.max_interval_error["angle_deg"],
             amplification=v.amplification,
+            feedback="" if v.feedback is None else ("tracked" if v.feedback.tracked else "lost"),
             max_stiffness=float(sol.trajectory.ctrl.max()),
             unpowered_exists=(v.reference or {}).get("status") == "converged"
             if v.reference

@@ -366,3 +366,75 @@ def test_inspect_names_what_is_refused(tmp_path, capsys):
     free = "<mujoco><worldbody><body><freejoint name='root'/><geom size='0.1'/></body>"
     assert cli.main(["inspect", _write(tmp_path, "free", free + "</worldbody></mujoco>")]) == 2
     assert "joint 'root' is a free joint" in capsys.readouterr().out
+
+
+SWING = """
+<mujoco>
+  <option gravity="0 0 -9.81" integrator="RK4" timestep="0.002"/>
+  <worldbody>
+    <body name="pole" pos="0 0 1">
+      <joint name="hinge" type="hinge" axis="0 1 0" damping="0.05"/>
+      <inertial pos="0 0 -0.8" mass="1.5" diaginertia="1e-6 1e-6 1e-6"/>
+    </body>
+  </worldbody>
+  <actuator><motor name="torque" joint="hinge" gear="2"/></actuator>
+</mujoco>
+"""
+
+
+@pytest.fixture(scope="module")
+def swing_up(tmp_path_factory):
+    """A pendulum swung from hanging to upright in 3 s: the end is unstable."""
+    path = _write(tmp_path_factory.mktemp("swing"), "swing", SWING)
+    problem = scenario_problem(
+        {
+            "model": path,
+            "duration": 3.0,
+            "partitions": 40,
+            "objective": "effort",
+            "initial": {"hinge": 0.0, "velocity": {"hinge": 0.0}},
+            "final": {"hinge": 180.0, "velocity": {"hinge": 0.0}},
+        }
+    )
+    sol = solve(problem)
+    assert sol.status == "converged"
+    return sol
+
+
+def test_feedback_follows_what_open_loop_amplifies(swing_up):
+    from stc_mj.validation import Thresholds
+
+    # Limits of 0.005 deg: the open-loop replay (measured 0.018 deg, amplification 43) fails
+    # them while every interval alone is within them (measured 4e-4 deg).
+    strict = Thresholds(max_angle_deviation_deg=0.005, max_interval_angle_error_deg=0.005)
+    v = validate(swing_up, thresholds=strict)
+    assert v.verdict == "not_realisable" and v.max_angle_deviation_deg > 0.01
+    fb = v.feedback
+    assert fb is not None and fb.tracked
+    # measured 8.4e-4 deg with corrections of 0.1% of the control's span
+    assert fb.max_angle_deg < 0.2 * v.max_angle_deviation_deg
+    assert max(fb.max_correction) < 0.01 and fb.saturated_fraction == 0
+    assert "realisable with feedback" in v.reasons[-1]
+    assert v.to_dict()["feedback"]["tracked"] is True
+    # a realisable verdict needs no feedback replay
+    assert validate(swing_up).feedback is None
+
+
+def test_feedback_without_authority_says_so(swing_up):
+    """Bounds that leave the controller no room: every correction is clipped, and the replay
+    drifts as the open-loop one does."""
+    import dataclasses
+
+    from stc_mj.validation import Thresholds
+    from stc_mj.validation.feedback import track
+    from stc_mj.validation.replay import schedule
+
+    u = swing_up.trajectory.ctrl[:, 0]
+    pinned = dataclasses.replace(
+        swing_up.problem, ctrl_lower=(float(u.min()),), ctrl_upper=(float(u.min()) + 1e-9,),
+        ctrl_guess=(float(u.min()),),
+    )  # fmt: skip
+    sol = dataclasses.replace(swing_up, problem=pinned)
+    fb = track(sol, schedule(sol, load_model(pinned.model_path)), Thresholds())
+    assert fb.saturated_fraction > 0.9 and not fb.tracked
+    assert "not even with feedback" in fb.summary()

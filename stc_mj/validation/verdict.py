@@ -6,6 +6,11 @@ Verdicts:
   not_realisable  it does not; the reasons say why (unresolved springs, local inconsistency,
                   amplification of small local errors by a sensitive flight);
   diverged        the simulation produced NaN/inf or MuJoCo reset it as unstable.
+When the open-loop verdict is not "realisable" but every interval alone is within the
+thresholds (the plan obeys the dynamics locally), a replay with time-varying LQR feedback
+(`feedback.py`) says whether small corrections keep MuJoCo on the plan: a motion through an
+unstable pose is never reproduced open loop, yet may be sound ("realisable with feedback" in
+the reasons and validation.json's "feedback"; the verdict itself stays the open-loop one).
 Deviations are in thesis units: the base point's distance in metres, absolute angles in degrees.
 Errors are normalised by the thresholds (base / max_base, angle / max_angle, the larger of the
 two) to define the amplification factor: global normalised error / largest local one.
@@ -24,6 +29,7 @@ from ..problem import Problem
 from ..solution import Solution
 from ..units import coordinates
 from .checks import Invariants, Resolution, invariants, resolution
+from .feedback import Tracking, track
 from .replay import (
     IntervalErrors,
     Replay,
@@ -74,6 +80,7 @@ class Validation:
     amplification: float
     reference: dict | None = None
     coordinates: object = None  # units.Coordinates of the deviations (None: the lamp's)
+    feedback: Tracking | None = None  # the replay with LQR feedback (when not realisable)
 
     def to_dict(self) -> dict:
         """JSON-ready; a non-finite number (a diverged replay) becomes None."""
@@ -98,6 +105,7 @@ class Validation:
                     for j, n in enumerate(self.resolution.actuator_names)
                 },
                 "simulator_warnings": list(self.replay.warnings),
+                "feedback": None if self.feedback is None else self.feedback.to_dict(),
                 "unpowered_reference": self.reference,
             }
         )
@@ -208,6 +216,17 @@ def validate(
             f"{rep.ctrl[:, j].min():.4g}, below its lower bound {lower[j]:g}"
             + (": a negative spring is unstable" if spring[j] and rep.ctrl[:, j].min() < 0 else "")
         )
+    tracking = None
+    consistent = (
+        not loc.diverged
+        and l_base <= th.max_interval_base_error_m
+        and l_angle <= th.max_interval_angle_error_deg
+    )
+    # Feedback answers "sound but unstable?"; a plan that one interval alone cannot reproduce
+    # does not obey the dynamics, and correcting it would only make another motion.
+    if verdict != "realisable" and consistent:
+        tracking = track(sol, sch, th)
+        reasons.append(tracking.summary())
     dev_max = {c: _finite_max(np.abs(dev[:, k])) for k, c in enumerate(coords)}
     with np.errstate(all="ignore"):
         rms = {c: float(np.sqrt(np.mean(dev[:, k] ** 2))) for k, c in enumerate(coords)}
@@ -234,6 +253,7 @@ def validate(
         amplification=float(amplification),
         reference=ref,
         coordinates=cs,
+        feedback=tracking,
     )
 
 
