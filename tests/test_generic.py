@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import subprocess
+import sys
 import textwrap
 
 import mujoco
@@ -438,3 +442,19 @@ def test_feedback_without_authority_says_so(swing_up):
     fb = track(sol, schedule(sol, load_model(pinned.model_path)), Thresholds())
     assert fb.saturated_fraction > 0.9 and not fb.tracked
     assert "not even with feedback" in fb.summary()
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run (Debian's xvfb) is absent")
+def test_viewer_plays_a_generic_model_under_xvfb(swing_up, tmp_path):
+    """The interactive viewer (model as ghost, actuator names in the overlay) on a virtual
+    screen: it opens, plays and closes by itself."""
+    from stc_mj import write_run
+
+    run = tmp_path / "swing"
+    write_run(swing_up, run)
+    env = dict(os.environ, MUJOCO_GL="glfw")
+    cmd = ["xvfb-run", "-a", "-s", "-screen 0 800x600x24", sys.executable, "-m", "stc_mj.cli",
+           "view", str(run), "--max-seconds", "1"]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "Space" in done.stdout  # the key map it prints on start
