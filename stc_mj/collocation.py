@@ -13,6 +13,7 @@ optimisation is contact-free (`model.load_model` disables contacts, in the repla
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import signal
 import threading
@@ -140,6 +141,22 @@ def min_effective_inertia(m: mujoco.MjModel, dofs: list[int]) -> np.ndarray:
     return 1.0 / inverse_mass_diagonal(m, q)[:, dofs].max(axis=0)
 
 
+def _file_stamp(path: str | None) -> tuple[int, int]:
+    """(mtime_ns, size) of the model file: a file edited in place gets a new cache entry."""
+    from pathlib import Path
+
+    from .model import lamp_model_path
+
+    st = Path(path if path is not None else lamp_model_path()).stat()
+    return st.st_mtime_ns, st.st_size
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_min_inertia(path: str | None, stamp: tuple, dofs: tuple[int, ...]) -> np.ndarray:
+    """min_effective_inertia of the model at path (73^2 poses: 35 ms, every build_nlp)."""
+    return min_effective_inertia(load_model(path), list(dofs))
+
+
 def resolution_ctrl_bounds(problem: Problem, kin: Kinematics, m: mujoco.MjModel) -> np.ndarray:
     """Upper bound on each spring-like control so that omega * h <= max_stiffness_omega_h
     (actuators whose force does not fall with their length are left alone)."""
@@ -149,7 +166,8 @@ def resolution_ctrl_bounds(problem: Problem, kin: Kinematics, m: mujoco.MjModel)
     springs = [j for j, a in enumerate(kin.actuators) if -(a.gear**2) * a.gain[1] > 0]
     if not springs:
         return upper
-    inertia = min_effective_inertia(m, [kin.actuators[j].dof for j in springs])
+    dofs = tuple(kin.actuators[j].dof for j in springs)
+    inertia = _cached_min_inertia(problem.model_path, _file_stamp(problem.model_path), dofs)
     for i, j in enumerate(springs):
         act = kin.actuators[j]
         k_per_ctrl = -(act.gear**2) * act.gain[1]  # joint stiffness per unit ctrl, N.m/rad
