@@ -275,7 +275,12 @@ def scenario_problem(
 
     mode = r.choice(data.get("mode", "default"), "mode", MODES)
     fields: dict[str, Any] = mode_settings(mode)
-    if lamp:
+    springs = m.nu > 0 and bool(
+        np.all(-(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1] > 0)
+    )  # the lamp's variable-stiffness springs: the modes' stiffness bounds apply
+    if lamp and not springs:
+        fields.update(_model_controls(m))
+    elif lamp:
         fields["ctrl_lower"], fields["ctrl_upper"], fields["ctrl_guess"] = (
             (fields[k][0],) * nu for k in ("ctrl_lower", "ctrl_upper", "ctrl_guess")
         )
@@ -290,7 +295,7 @@ def scenario_problem(
     for key, name in (("lower", "ctrl_lower"), ("upper", "ctrl_upper"), ("guess", "ctrl_guess")):
         if key in stiff:
             fields[name] = r.per_actuator(stiff[key], f"{table_name}.{key}", names, fields[name])
-    if "guess" not in stiff and not lamp:  # 0 where allowed, else the nearest bound
+    if "guess" not in stiff and not (lamp and springs):  # 0 where allowed, else nearest bound
         fields["ctrl_guess"] = tuple(
             float(np.clip(0.0, lo, hi))
             for lo, hi in zip(fields["ctrl_lower"], fields["ctrl_upper"], strict=True)

@@ -458,3 +458,24 @@ def test_viewer_plays_a_generic_model_under_xvfb(swing_up, tmp_path):
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
     assert "Space" in done.stdout  # the key map it prints on start
+
+
+def test_planar_chain_with_motors_keeps_thesis_coordinates_and_its_ctrlrange(tmp_path):
+    """The lamp's geometry driven by motors: thesis coordinates and the floor, as for the lamp,
+    but the controls are the motors' own range, not the springs' stiffness defaults."""
+    from stc_mj.model import lamp_model_path
+
+    xml = lamp_model_path().read_text()
+    start, end = xml.index("<actuator>"), xml.index("</actuator>")
+    motors = (
+        '<actuator><motor name="m2" joint="joint2" ctrlrange="-3 3"/>'
+        '<motor name="m3" joint="joint3" ctrlrange="-2 2"/>'
+    )
+    path = tmp_path / "motor_lamp.xml"
+    path.write_text(xml[:start] + motors + xml[end:])
+    pose = {"x0": 0.0, "y0": 0.3, "q1": 30.0, "q2": 60.0, "q3": 90.0}
+    problem = scenario_problem(
+        {"model": str(path), "initial": pose, "final": pose | {"x0": 0.5}, "objective": "effort"}
+    )
+    assert problem.ctrl_lower == (-3.0, -2.0) and problem.ctrl_upper == (3.0, 2.0)
+    assert problem.ctrl_guess == (0.0, 0.0) and problem.floor
