@@ -13,7 +13,13 @@ from conftest import solved
 from stc_mj import Problem, load_model, solve
 from stc_mj.cli import main
 from stc_mj.units import thesis_to_qpos
-from stc_mj.validation import table_names, table_solution, unpowered_problem, validate
+from stc_mj.validation import (
+    Thresholds,
+    table_names,
+    table_solution,
+    unpowered_problem,
+    validate,
+)
 from stc_mj.validation.replay import (
     initial_state,
     physics_timestep,
@@ -205,3 +211,25 @@ def test_validate_thesis_table_cli(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["verdict"] == "not_realisable"
     assert "not_realisable" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("wild", ["thesis table", "nan control"])
+def test_feedback_on_a_wild_plan_reports_loss_and_logs_nothing(tmp_path, monkeypatch, wild):
+    """Tracking a stiff, locally inconsistent plan (the thesis's MPA1a table) or one with a NaN
+    control must end as 'not even with feedback', MuJoCo's warnings collected, never written to
+    MUJOCO_LOG.TXT in the working folder (a NaN control made MuJoCo warn while linearising)."""
+    from stc_mj.model import load_model
+    from stc_mj.validation.feedback import track
+    from stc_mj.validation.replay import schedule
+
+    monkeypatch.chdir(tmp_path)
+    if wild == "thesis table":
+        sol = table_solution("MPA1a")
+    else:
+        sol = solved("MPA1a", "trapezoidal", "mujoco")
+        ctrl = sol.trajectory.ctrl.copy()
+        ctrl[0, 1] = np.nan
+        sol = dataclasses.replace(sol, trajectory=dataclasses.replace(sol.trajectory, ctrl=ctrl))
+    fb = track(sol, schedule(sol, load_model()), Thresholds())
+    assert not fb.tracked
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

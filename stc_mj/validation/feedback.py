@@ -109,9 +109,10 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
 
     a_mats = np.zeros((nstep, 2 * nv, 2 * nv))
     b_mats = np.zeros((nstep, 2 * nv, nu))
-    for k in range(nstep):
-        d_lin.qpos[:], d_lin.qvel[:], d_lin.ctrl[:] = q_plan[k], v_plan[k], u_plan[k]
-        mujoco.mjd_transitionFD(lin, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
+    with collected_warnings():  # MuJoCo's warnings must not go to MUJOCO_LOG.TXT
+        for k in range(nstep):
+            d_lin.qpos[:], d_lin.qvel[:], d_lin.ctrl[:] = q_plan[k], v_plan[k], u_plan[k]
+            mujoco.mjd_transitionFD(lin, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
 
     q_w = np.diag(_weights(m, coords, thresholds, p.h))
     r_w = np.diag(1.0 / (CORRECTION_SHARE * span) ** 2)
@@ -126,9 +127,9 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
 
     d.qpos[:], d.qvel[:] = q_plan[0], v_plan[0]
     d.time = 0.0
-    qpos = np.empty((nstep + 1, nq))
+    qpos = np.full((nstep + 1, nq), np.nan)
     qpos[0] = d.qpos
-    applied = np.empty((nstep, nu))
+    applied = np.array(u_plan, float, copy=True)
     saturated = 0
     err = np.empty(2 * nv)
     with np.errstate(all="ignore"), collected_warnings():
@@ -136,6 +137,8 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
             mujoco.mj_differentiatePos(m, err[:nv], 1.0, q_plan[k], d.qpos)
             err[nv:] = d.qvel - v_plan[k]
             u = u_plan[k] - gains[k] @ err
+            if not (np.all(np.isfinite(u)) and np.all(np.isfinite(d.qacc))):
+                break  # diverged: the rest stays NaN and the deviation infinite
             clipped = np.clip(u, lo, hi)
             saturated += bool(np.any(np.abs(clipped - u) > 1e-12))
             d.ctrl[:] = clipped
