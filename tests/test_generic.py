@@ -479,3 +479,17 @@ def test_planar_chain_with_motors_keeps_thesis_coordinates_and_its_ctrlrange(tmp
     )
     assert problem.ctrl_lower == (-3.0, -2.0) and problem.ctrl_upper == (3.0, 2.0)
     assert problem.ctrl_guess == (0.0, 0.0) and problem.floor
+
+
+def test_a_one_joint_model_writes_all_its_figures(swing_up, tmp_path):
+    """nq = 1: every figure of a validated run folder is written (matplotlib returns a bare
+    Axes for one subplot)."""
+    from stc_mj import write_run
+    from stc_mj.validation import validate, write_validation
+    from stc_mj.viewer.plots import plot_run
+
+    v = validate(swing_up)
+    run = tmp_path / "one"
+    write_run(swing_up, run, extra=lambda folder: write_validation(v, folder))
+    names = {p.name for p in plot_run(run)}
+    assert {"trajectory.png", "replay.png", "stiffness.png", "deviation.png"} <= names

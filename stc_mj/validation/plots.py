@@ -32,7 +32,8 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
     where = "base point" if names[:2] == ["x0", "y0"] else "position"
     out = {}
 
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n), sharex=True)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * max(n, 2)), sharex=True, squeeze=False)
+    axes = axes[:, 0]  # one coordinate (a single pendulum) gives one Axes, not an array
     for k, ax in enumerate(axes):
         ax.plot(r.t, r.planned[:, k], label="optimised", lw=2)
         ax.plot(r.t, r.simulated[:, k], "--", label="MuJoCo replay", lw=1.5)
