@@ -333,6 +333,17 @@ def check_problem(problem: Problem, m: mujoco.MjModel, kin: Kinematics) -> None:
             f"{', '.join(joint_names(m)) or 'none'}) and nu={m.nu} (actuators: "
             f"{', '.join(actuator_names(m)) or 'none'})"
         )
+    if not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL):
+        names = actuator_names(m)
+        for a in np.flatnonzero(m.actuator_ctrllimited):
+            lo, hi = m.actuator_ctrlrange[a]
+            if problem.ctrl_lower[a] < lo - 1e-12 or problem.ctrl_upper[a] > hi + 1e-12:
+                raise ValueError(
+                    f"control bounds of actuator '{names[a]}' "
+                    f"[{problem.ctrl_lower[a]:g}, {problem.ctrl_upper[a]:g}] exceed its "
+                    f"ctrlrange [{lo:g}, {hi:g}], which MuJoCo enforces (clampctrl): a plan "
+                    "outside it could not be replayed; accepted: bounds within the ctrlrange"
+                )
     poses = [
         (0.0, np.eye(m.nq), np.array(problem.initial_qpos), "initial pose"),
         (problem.duration, np.eye(m.nq), np.array(problem.final_qpos), "final pose"),

@@ -47,7 +47,7 @@ CHAIN = """
   </worldbody>
   <actuator>
     <position name="servo" joint="h1" kp="20" kv="1"/>
-    <motor name="motor" joint="h2" gear="2"/>
+    <motor name="motor" joint="h2" gear="2" ctrlrange="-4 4"/>
     <velocity name="slider" joint="s1" kv="3"/>
   </actuator>
 </mujoco>
@@ -249,11 +249,11 @@ def test_joint_coordinates_and_partial_keyframes(tmp_path):
             "initial": {"s1": 0.0, "h1": 30.0, "h2": 0.0},
             "final": {"qpos": [0.1, 0.2, 0.3]},
             "keyframes": [{"t": 0.5, "h2": 90.0, "velocity": {"s1": 0.25}}],
-            "controls": {"lower": {"motor": -5.0}, "upper": {"motor": 5.0}},
+            "controls": {"lower": {"motor": -4.0}, "upper": {"motor": 4.0}},
         }
     )
     assert problem.initial_qpos == pytest.approx((0.0, math.radians(30), 0.0))
-    assert problem.ctrl_lower == (-math.inf, -5.0, -math.inf)  # servo, slider: not limited
+    assert problem.ctrl_lower == (-math.inf, -4.0, -math.inf)  # servo, slider: not limited
     pose = [k for k in problem.keyframes if k.order == 0]
     speed = [k for k in problem.keyframes if k.order == 1]
     assert pose[0].rows == ((0.0, 0.0, 1.0),) and pose[0].values == pytest.approx((math.pi / 2,))
@@ -281,6 +281,8 @@ def test_joint_coordinates_and_partial_keyframes(tmp_path):
             "no site or body named 'nowhere'",
         ),
         ({"controls": {"lower": {"servoo": 1.0}}}, "did you mean 'servo'"),
+        # the motor is limited to +-4 here, and MuJoCo clamps ctrl in the replay
+        ({"controls": {"upper": {"motor": 5.0}}}, r"'motor' \[-4, 5\] exceed its ctrlrange"),
     ],
 )
 def test_generic_model_refusals_name_the_field(tmp_path, change, message):
