@@ -141,6 +141,12 @@ def _threshold_args(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="physics step of the replay; must divide the mesh step",
     )
+    g.add_argument(
+        "--replay-integrator",
+        choices=("rk4", "model"),
+        default="rk4",
+        help="the replay's integrator: MuJoCo's RK4 (default) or the model's own",
+    )
 
 
 def _thresholds(args):
@@ -160,7 +166,11 @@ def _validate_into(sol, args, *, reference: bool):
     from .validation import validate, write_validation
 
     v = validate(
-        sol, thresholds=_thresholds(args), timestep=args.replay_timestep, reference=reference
+        sol,
+        thresholds=_thresholds(args),
+        timestep=args.replay_timestep,
+        reference=reference,
+        integrator=args.replay_integrator,
     )
     return v, lambda folder: write_validation(v, folder)
 

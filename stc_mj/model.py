@@ -47,12 +47,19 @@ def model_notes(path: str | Path | None = None) -> list[str]:
             f"contacts are not modelled: {len(pairs)} geom pair(s) of the model could touch "
             f"({shown}); optimisation and replay are contact-free (contacts disabled)"
         )
+    if path is None:
+        return notes
     if m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
-        if path is not None:
-            notes.append(
-                "the model integrates with RK4: derivatives use a copy with the Euler "
-                "integrator (inverse dynamics do not depend on it); the replay uses RK4"
-            )
+        notes.append(
+            "the model integrates with RK4: derivatives use a copy with the Euler "
+            "integrator (inverse dynamics do not depend on it); the replay uses RK4"
+        )
+    else:
+        name = mujoco.mjtIntegrator(m.opt.integrator).name.removeprefix("mjINT_")
+        notes.append(
+            f"the model integrates with {name}; the replay uses RK4, a 4th-order judge of the "
+            "same continuous dynamics (--replay-integrator model for the model's own)"
+        )
     return notes
 
 

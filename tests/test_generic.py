@@ -137,15 +137,19 @@ def test_residual_respects_damping_springs_and_armature(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "integrator, bound_deg",
+    "integrator, replay_with, replayed, bound_deg",
     [
         # RK4 at 2^-10 s with the control held at each step's midpoint: ~1e-7 rad.
-        ("RK4", 1e-4),
-        # semi-implicit Euler is first order: about dt * max|v| / 2 = 1e-3 rad = 0.056 deg.
-        ("Euler", 0.1),
+        ("RK4", "rk4", "RK4", 1e-4),
+        # the replay's default is RK4 whatever the model's integrator: as accurate
+        ("Euler", "rk4", "RK4", 1e-4),
+        # the model's semi-implicit Euler is first order: dt * max|v| / 2 = 1e-3 rad = 0.056 deg
+        ("Euler", "model", "EULER", 0.1),
     ],
 )
-def test_rotor_rest_to_rest_matches_the_closed_form(tmp_path, integrator, bound_deg):
+def test_rotor_rest_to_rest_matches_the_closed_form(
+    tmp_path, integrator, replay_with, replayed, bound_deg
+):
     """Least effort rest to rest through angle th in time T of inertia I: u(t) is linear,
     u = 6 I th / T^2 (1 - 2 t / T), and J = 12 I^2 th^2 / T^3 (the double integrator)."""
     xml = ROTOR.replace('gravity="0 0 0"', f'gravity="0 0 0" integrator="{integrator}"')
@@ -169,10 +173,12 @@ def test_rotor_rest_to_rest_matches_the_closed_form(tmp_path, integrator, bound_
     t = sol.trajectory.t
     u_exact = 6 * inertia * th / duration**2 * (1 - 2 * t / duration)
     assert np.abs(sol.trajectory.ctrl[:, 0] - u_exact).max() < 1e-5 * np.abs(u_exact).max()
-    v = validate(sol)
+    v = validate(sol, integrator=replay_with)
     assert v.verdict == "realisable"
-    assert v.replay.integrator == integrator.upper()
+    assert v.replay.integrator == replayed
     assert v.max_angle_deviation_deg < bound_deg
+    if integrator == "Euler" and replay_with == "model":  # and it is first order indeed
+        assert v.max_angle_deviation_deg > 0.01
 
 
 def test_pendulum_held_still_needs_the_static_torque(tmp_path):
@@ -495,3 +501,47 @@ def test_a_one_joint_model_writes_all_its_figures(swing_up, tmp_path):
     write_run(swing_up, run, extra=lambda folder: write_validation(v, folder))
     names = {p.name for p in plot_run(run)}
     assert {"trajectory.png", "replay.png", "stiffness.png", "deviation.png"} <= names
+
+
+TENDON = """
+<mujoco>
+  <worldbody>
+    <body name="a" pos="0 0 1">
+      <joint name="h1" type="hinge" axis="0 1 0" damping="0.1"/>
+      <geom type="capsule" fromto="0 0 0 0.5 0 0" size="0.03" mass="1" contype="0" conaffinity="0"/>
+      <body name="b" pos="0.5 0 0">
+        <joint name="h2" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.4 0 0" size="0.02" mass="0.5" contype="0"
+              conaffinity="0"/>
+      </body>
+    </body>
+  </worldbody>
+  <tendon><fixed name="coupled"><joint joint="h1" coef="1"/><joint joint="h2" coef="0.5"/></fixed>
+  </tendon>
+  <actuator>
+    <motor name="t" tendon="coupled" ctrlrange="-20 20"/>
+    <motor name="m2" joint="h2" ctrlrange="-10 10"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def test_tendon_actuators_come_from_mujoco_and_replay(tmp_path):
+    """A tendon motor: no joint actuator model for power/force objectives (refused, named),
+    but the residual is MuJoCo's own, so effort solves and replays (RK4, the default)."""
+    data = {
+        "model": _write(tmp_path, "tendon", TENDON),
+        "duration": 1.0,
+        "partitions": 40,
+        "objective": "effort",
+        "initial": {"h1": 0.0, "h2": 0.0, "velocity": {"qvel": [0, 0]}},
+        "final": {"h1": 60.0, "h2": -30.0, "velocity": {"qvel": [0, 0]}},
+    }
+    sol = solve(scenario_problem(data))
+    assert sol.status == "converged"
+    v = validate(sol)
+    # measured 0.28 deg over the motion, 0.03 deg per interval (the model's own Euler at the
+    # same step: 1.1 deg and 0.22 deg, not realisable)
+    assert v.verdict == "realisable" and v.replay.integrator == "RK4"
+    with pytest.raises(ValueError, match="objective power needs modelled actuator forces.*'t'"):
+        solve(scenario_problem(data | {"objective": "power"}))

@@ -118,7 +118,7 @@ def test_fast_replay_equals_naive_loop_bit_for_bit():
     sol = solved("MPA1c", "hermite_simpson", "mujoco")
     m0 = load_model()
     sch = schedule(sol, m0)
-    m = replay_model(sol, sch.timestep)
+    m = replay_model(sol, sch)
     s0 = initial_state(m, sol.trajectory.qpos[0], sol.trajectory.qvel[0])
     fast = simulate(m, s0[None], sch.ctrl[None])[0]
     assert np.array_equal(fast, simulate_naive(m, s0, sch.ctrl))

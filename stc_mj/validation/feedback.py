@@ -94,7 +94,7 @@ def _weights(m: mujoco.MjModel, coords, thresholds, h: float) -> np.ndarray:
 def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
     """The feedback replay (see module docstring) on the schedule of the open-loop replay."""
     p = sol.problem
-    m = replay_model(sol, sch.timestep)
+    m = replay_model(sol, sch)
     d = mujoco.MjData(m)
     lin = derivative_model(m)  # Euler for RK4 models; the same step
     d_lin = mujoco.MjData(lin)

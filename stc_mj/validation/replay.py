@@ -2,8 +2,11 @@
 
 The replay starts from the solution's first point (qpos and qvel), drives the actuators with the
 controls interpolated exactly as the transcription assumes between points, sampled at the middle
-of every physics step (held over the step, as MuJoCo does), and integrates with the model's own
-integrator (the lamp and the dm_control models: RK4) at a timestep that divides the mesh step h
+of every physics step (held over the step, as MuJoCo does), and integrates with MuJoCo's RK4
+(integrator "rk4", the default, whatever the model's own: the replay judges the continuous
+dynamics the plan was solved for, and a first-order Euler step of 1 ms has errors of its own,
+0.1 deg per interval measured on a two-link arm, that a 4th-order step does not; "model" keeps
+the model's integrator) at a timestep that divides the mesh step h
 exactly: by default the largest h/n that is at most the model's timestep, at most
 MAX_REPLAY_TIMESTEP (2^-10 s: third-party models often use 0.01 s, whose own integration and
 control-hold errors an unstable motion amplifies beyond the verdict's limits) and at most
@@ -31,6 +34,7 @@ from ..units import coordinates
 
 SIMULATION_OMEGA_DT = 0.2  # default replay step: stiffest spring's omega * dt at most this (rad)
 MAX_REPLAY_TIMESTEP = 2.0**-10  # s, the default replay step's upper bound (the lamp's own step)
+REPLAY_INTEGRATORS = ("rk4", "model")
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 
@@ -44,6 +48,7 @@ class Schedule:
     t: np.ndarray  # (nstep + 1,) physics-step boundaries, 0 .. duration
     ctrl: np.ndarray  # (nstep, nu) control held over step j
     planned_qpos: np.ndarray  # (nstep + 1, nq) the optimised path at the step boundaries
+    integrator: str = "rk4"  # one of REPLAY_INTEGRATORS
 
 
 @contextlib.contextmanager
@@ -83,8 +88,14 @@ def schedule(
     model: mujoco.MjModel,
     timestep: float | None = None,
     omega: np.ndarray | None = None,
+    integrator: str = "rk4",
 ) -> Schedule:
-    """Controls per physics step; omega: spring_omega at the solution's points, if known."""
+    """Controls per physics step; omega: spring_omega at the solution's points, if known;
+    integrator: "rk4" (default) or "model" (the model's own)."""
+    if integrator not in REPLAY_INTEGRATORS:
+        raise ValueError(
+            f"replay integrator must be one of {', '.join(REPLAY_INTEGRATORS)} (got {integrator!r})"
+        )
     p = sol.problem
     tr = get_transcription(p.transcription)
     lay = tr.layout(p.duration, p.partitions)
@@ -97,7 +108,7 @@ def schedule(
     pts = sol.trajectory.points()
     ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
     planned = tr.sample(lay, pts, t)[0]
-    return Schedule(dt, n, t, ctrl, planned)
+    return Schedule(dt, n, t, ctrl, planned, integrator)
 
 
 def spring_omega(m: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
@@ -128,9 +139,12 @@ def spring_omega(m: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray) -> np.nd
     return out
 
 
-def replay_model(sol: Solution, timestep: float) -> mujoco.MjModel:
+def replay_model(sol: Solution, sch: Schedule) -> mujoco.MjModel:
+    """The model as the replay runs it: the schedule's step and integrator, contacts off."""
     m = load_model(sol.problem.model_path)
-    m.opt.timestep = timestep
+    m.opt.timestep = sch.timestep
+    if sch.integrator == "rk4":
+        m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     return m
 
 
@@ -213,7 +227,7 @@ def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None
     sch: the schedule, if already computed (validate shares one between both replays)."""
     if sch is None:
         sch = schedule(sol, load_model(sol.problem.model_path), timestep)
-    m = replay_model(sol, sch.timestep)
+    m = replay_model(sol, sch)
     tr = sol.trajectory
     s0 = initial_state(m, tr.qpos[0], tr.qvel[0])
     with np.errstate(all="ignore"), collected_warnings() as messages:
@@ -253,7 +267,7 @@ def interval_replay(
     """Restart at every node from the optimised (qpos, qvel) and simulate one interval."""
     if sch is None:
         sch = schedule(sol, load_model(sol.problem.model_path), timestep)
-    m = replay_model(sol, sch.timestep)
+    m = replay_model(sol, sch)
     tr = sol.trajectory
     nodes = np.flatnonzero(tr.is_node)
     n = sch.steps_per_interval

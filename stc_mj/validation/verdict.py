@@ -133,13 +133,15 @@ def validate(
     thresholds: Thresholds | None = None,
     timestep: float | None = None,
     reference: bool = False,
+    integrator: str = "rk4",
 ) -> Validation:
-    """Judge a solution; reference=True also solves and replays the unpowered flight."""
+    """Judge a solution; reference=True also solves and replays the unpowered flight;
+    integrator: the replay's, "rk4" (default) or "model" (see replay.py)."""
     th = thresholds or Thresholds()
     m = load_model(sol.problem.model_path)
     tr = sol.trajectory
     omega = spring_omega(m, tr.qpos, tr.ctrl)
-    sch = schedule(sol, m, timestep, omega)
+    sch = schedule(sol, m, timestep, omega, integrator)
     rep = replay(sol, sch=sch)
     loc = interval_replay(sol, sch=sch)
     dev = rep.deviation
