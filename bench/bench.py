@@ -551,9 +551,12 @@ class Bench:
 
     # ------------------------------------------------------------------ 4 warm start
     def warm(self) -> None:
-        """Coarse-to-fine: N=8 then warm-started N=32 (quick: 16) vs cold N=32, same tol."""
-        fine = 16 if self.quick else 32
-        coarse_p = example_problem("MPA1c", partitions=8)
+        """Coarse-to-fine: N=8 then warm-started N=32 (quick: 16) vs cold N=32, same tol;
+        --warm-meshes COARSE,FINE for other meshes (64,256: where it pays)."""
+        n_coarse, fine = (8, 16 if self.quick else 32)
+        if self.args.warm_meshes:
+            n_coarse, fine = (int(x) for x in self.args.warm_meshes.split(","))
+        coarse_p = example_problem("MPA1c", partitions=n_coarse)
         fine_p = example_problem("MPA1c", partitions=fine)
         cold, coarse, warm = [], [], []
         for rep in range(self.repeats):
@@ -564,7 +567,7 @@ class Bench:
                     cold.append(solve_row("4_warm", f"cold N={fine}", rep, sol, wall))
                 else:
                     s8, w8 = timed_solve(coarse_p)
-                    coarse.append(solve_row("4_warm", "coarse N=8", rep, s8, w8))
+                    coarse.append(solve_row("4_warm", f"coarse N={n_coarse}", rep, s8, w8))
                     sol, wall = timed_solve(fine_p, warm=s8)
                     warm.append(solve_row("4_warm", f"warm N={fine}", rep, sol, wall))
             self.progress(f"warm start repeat {rep + 1}/{self.repeats}")
@@ -577,7 +580,7 @@ class Bench:
         out_rows = []
         for label, rows in (
             (f"cold N={fine}", cold),
-            ("coarse N=8", coarse),
+            (f"coarse N={n_coarse}", coarse),
             (f"warm N={fine}", warm),
             ("coarse+warm total", tot),
         ):
@@ -1134,6 +1137,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="comma-separated backends for section 3 (mujoco,symbolic)",
     )
     ap.add_argument("--sections", default="1,2,3,4,5,6,7", help="which sections to run")
+    ap.add_argument(
+        "--warm-meshes",
+        metavar="COARSE,FINE",
+        help="section 4's partitions (default 8,32; e.g. 64,256)",
+    )
     ap.add_argument("--sweep", action="store_true", help="section 7: time the full sweep")
     ap.add_argument(
         "--drake",
