@@ -258,7 +258,10 @@ def _print_solution(sol, out) -> None:
         f" max dynamics residual {sol.max_dynamics_residual:.3g} N.m"
     )
     if sol.trajectory.ctrl.size:
-        unit = "stiffness, N.m/rad" if p.model_path is None or p.mode == "thesis" else "ctrl"
+        from .model import controls_are_stiffness, load_model
+
+        stiffness = controls_are_stiffness(load_model(p.model_path))
+        unit = "stiffness, N.m/rad" if stiffness else "ctrl"
         print(
             f"  control range {sol.trajectory.ctrl.min():.4g} .. "
             f"{sol.trajectory.ctrl.max():.4g} ({unit})"

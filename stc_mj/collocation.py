@@ -27,7 +27,13 @@ import numpy as np
 
 from .guesses import initial_guess, warm_start
 from .kinematics import Kinematics, check_joints, kinematics
-from .model import actuator_names, joint_names, load_model
+from .model import (
+    actuator_names,
+    inverse_mass_diagonal,
+    joint_names,
+    load_model,
+    stiffness_per_ctrl,
+)
 from .objectives import node_sum_expression, objective_expression
 from .planar import planar_chain
 from .problem import Problem
@@ -83,21 +89,6 @@ def classify(ipopt_status: str, violation: float) -> tuple[str, str]:
             return "suboptimal", f"stopped early ({ipopt_status}) at a feasible point"
         return "failed", f"stopped early ({ipopt_status}) at an infeasible point"
     return "failed", f"IPOPT failed: {ipopt_status}"
-
-
-def inverse_mass_diagonal(m: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
-    """(M^-1)_jj from MuJoCo's inertia at every pose qpos (n, nq); (n, nv), 1/kg or 1/(kg.m^2)."""
-    d = mujoco.MjData(m)
-    out = np.empty((qpos.shape[0], m.nv))
-    full = np.empty((m.nv, m.nv))
-    for i, q in enumerate(qpos):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_crb(m, d)
-        mujoco.mj_fullM(m, d, full)
-        out[i] = np.diag(np.linalg.inv(full))
-    return out
 
 
 def _inertia_coordinates(m: mujoco.MjModel) -> list[int]:
@@ -161,18 +152,15 @@ def resolution_ctrl_bounds(problem: Problem, kin: Kinematics, m: mujoco.MjModel)
     """Upper bound on each spring-like control so that omega * h <= max_stiffness_omega_h
     (actuators whose force does not fall with their length are left alone)."""
     upper = np.array(problem.ctrl_upper, float)
-    if problem.max_stiffness_omega_h is None or not kin.actuators:
+    k_per_ctrl = stiffness_per_ctrl(m)  # joint stiffness per unit ctrl, N.m/rad
+    springs = np.flatnonzero(k_per_ctrl > 0)
+    if problem.max_stiffness_omega_h is None or not springs.size:
         return upper
-    springs = [j for j, a in enumerate(kin.actuators) if -(a.gear**2) * a.gain[1] > 0]
-    if not springs:
-        return upper
-    dofs = tuple(kin.actuators[j].dof for j in springs)
+    dofs = tuple(int(m.jnt_dofadr[m.actuator_trnid[j, 0]]) for j in springs)
     inertia = _cached_min_inertia(problem.model_path, _file_stamp(problem.model_path), dofs)
     for i, j in enumerate(springs):
-        act = kin.actuators[j]
-        k_per_ctrl = -(act.gear**2) * act.gain[1]  # joint stiffness per unit ctrl, N.m/rad
         k_max = inertia[i] * (problem.max_stiffness_omega_h / problem.h) ** 2
-        upper[j] = min(upper[j], k_max / k_per_ctrl)
+        upper[j] = min(upper[j], k_max / k_per_ctrl[j])
     return upper
 
 

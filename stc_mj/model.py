@@ -6,6 +6,7 @@ from importlib import resources
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 
 def lamp_model_path() -> Path:
@@ -88,6 +89,37 @@ def contact_pairs(m: mujoco.MjModel) -> list[tuple[str, str]]:
                     continue
             pairs.append((name(g1), name(g2)))
     return pairs
+
+
+def stiffness_per_ctrl(m: mujoco.MjModel) -> np.ndarray:
+    """(nu,) joint stiffness per unit ctrl (N.m/rad or N/m): -gear^2 * gainprm[1] for a joint
+    actuator with affine gain whose force falls with its length (the lamp's variable-stiffness
+    springs, force = ctrl * (rest - angle)); 0 for every other actuator."""
+    joint = m.actuator_trntype == int(mujoco.mjtTrn.mjTRN_JOINT)
+    affine = m.actuator_gaintype == int(mujoco.mjtGain.mjGAIN_AFFINE)
+    k = -(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1]
+    return np.where(joint & affine & (k > 0), k, 0.0)
+
+
+def controls_are_stiffness(m: mujoco.MjModel) -> bool:
+    """Every control is a spring's stiffness (the lamp, a [figure]): the modes' stiffness bounds
+    and the N.m/rad labels apply."""
+    return m.nu > 0 and bool(np.all(stiffness_per_ctrl(m) > 0))
+
+
+def inverse_mass_diagonal(m: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+    """(M^-1)_jj from MuJoCo's inertia at every pose qpos (n, nq); (n, nv), 1/kg or 1/(kg.m^2)."""
+    d = mujoco.MjData(m)
+    out = np.empty((qpos.shape[0], m.nv))
+    full = np.empty((m.nv, m.nv))
+    for i, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)
+        mujoco.mj_fullM(m, d, full)
+        out[i] = np.diag(np.linalg.inv(full))
+    return out
 
 
 def names(m: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> tuple[str, ...]:

@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from .examples import DURATION, FINAL_POSE, MODES, get_example, mode_settings
-from .model import actuator_names, load_model
+from .model import actuator_names, controls_are_stiffness, load_model
 from .problem import (
     BACKENDS,
     GUESSES,
@@ -275,17 +275,14 @@ def scenario_problem(
 
     mode = r.choice(data.get("mode", "default"), "mode", MODES)
     fields: dict[str, Any] = mode_settings(mode)
-    springs = m.nu > 0 and bool(
-        np.all(-(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1] > 0)
-    )  # the lamp's variable-stiffness springs: the modes' stiffness bounds apply
-    if lamp and not springs:
-        fields.update(_model_controls(m))
-    elif lamp:
+    springs = controls_are_stiffness(m)  # the lamp's: the modes' stiffness bounds apply
+    if lamp and springs:
         fields["ctrl_lower"], fields["ctrl_upper"], fields["ctrl_guess"] = (
             (fields[k][0],) * nu for k in ("ctrl_lower", "ctrl_upper", "ctrl_guess")
         )
     else:
         fields.update(_model_controls(m))
+    if not lamp:
         fields["max_angle_step"] = None
     if "stiffness" in data and "controls" in data:
         raise ScenarioError(f"{source}: give [stiffness] or [controls], not both")

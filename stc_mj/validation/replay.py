@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from ..model import load_model
+from ..model import inverse_mass_diagonal, load_model, stiffness_per_ctrl
 from ..solution import Solution
 from ..transcription import get_transcription
 from ..units import coordinates
@@ -114,28 +114,18 @@ def schedule(
 def spring_omega(m: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
     """Natural frequency (rad/s) of every spring-like actuator at every point, (n, nu).
 
-    omega_j = sqrt(k_j / I_eff,j) with k_j = -gear^2 * gainprm[1] * ctrl_j (the joint stiffness
-    of an affine-gain actuator) and I_eff,j = 1 / (M^-1)_jj from MuJoCo's inertia at the pose.
-    Actuators that are not springs (gainprm[1] >= 0) get 0.
+    omega_j = sqrt(k_j / I_eff,j) with k_j = model.stiffness_per_ctrl * ctrl_j (the joint
+    stiffness of an affine-gain joint actuator) and I_eff,j = 1 / (M^-1)_jj from MuJoCo's
+    inertia at the pose. Actuators that are not springs get 0.
     """
-    d = mujoco.MjData(m)
-    dof = m.jnt_dofadr[m.actuator_trnid[:, 0]]
-    k_per_ctrl = -(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1]
+    k_per_ctrl = stiffness_per_ctrl(m)
+    springs = np.flatnonzero(k_per_ctrl > 0)
     out = np.zeros((qpos.shape[0], m.nu))
-    unit = np.zeros((1, m.nv))
-    x = np.zeros((1, m.nv))
-    for i, q in enumerate(qpos):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_crb(m, d)
-        mujoco.mj_factorM(m, d)
-        for j in range(m.nu):
-            unit[:] = 0
-            unit[0, dof[j]] = 1.0
-            mujoco.mj_solveM(m, d, x, unit)  # x = M^-1 e_j
-            stiffness = k_per_ctrl[j] * ctrl[i, j]
-            out[i, j] = np.sqrt(max(stiffness, 0.0) * x[0, dof[j]]) if k_per_ctrl[j] > 0 else 0
+    if springs.size:
+        dof = m.jnt_dofadr[m.actuator_trnid[springs, 0]]
+        inv_inertia = inverse_mass_diagonal(m, np.asarray(qpos, float))[:, dof]
+        stiffness = np.maximum(k_per_ctrl[springs] * ctrl[:, springs], 0.0)
+        out[:, springs] = np.sqrt(stiffness * inv_inertia)
     return out
 
 

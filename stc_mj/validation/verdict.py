@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import actuator_names, load_model
+from ..model import actuator_names, load_model, stiffness_per_ctrl
 from ..problem import Problem
 from ..solution import Solution
 from ..units import coordinates
@@ -210,7 +210,7 @@ def validate(
             )
     reasons.extend(unresolved)
     lower = np.array(sol.problem.ctrl_lower)
-    spring = -(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1] > 0
+    spring = stiffness_per_ctrl(m) > 0
     below = rep.ctrl.min(axis=0) < lower - 1e-9 * np.maximum(1.0, np.abs(lower))
     for j in np.flatnonzero(below):
         reasons.append(

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model import actuator_names, load_model
+from ..model import actuator_names, controls_are_stiffness, load_model
 from ..solution import atomic_write
 from ..units import coordinates
 from ..validation.verdict import Thresholds
@@ -97,7 +97,8 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     sol, traj = run.solution, run.solution.trajectory
     t = np.linspace(0.0, run.duration, 401)
     q, ctrl = planned_pose(sol, t)
-    coords = coordinates(load_model(sol.problem.model_path))
+    model = load_model(sol.problem.model_path)
+    coords = coordinates(model)
     plan, mesh = coords.from_qpos(q), coords.from_qpos(traj.qpos)
     nq, nu = plan.shape[1], ctrl.shape[1]
     sim = None if run.replay is None else coords.from_qpos(simulated_pose(run.replay, t))
@@ -116,9 +117,8 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
         ax.set_ylabel(f"{names[k]} ({unit})")
         ax.grid(alpha=0.3)
     ax = axes[-1]
-    lamp = coords.kind == "thesis"
-    labels = [f"k{j + 1}" for j in range(nu)] if lamp else list(actuator_names(
-        load_model(sol.problem.model_path)))  # fmt: skip
+    lamp = controls_are_stiffness(model)
+    labels = [f"k{j + 1}" for j in range(nu)] if lamp else list(actuator_names(model))
     for j in range(nu):
         (line,) = ax.plot(t, ctrl[:, j], lw=2, label=f"{labels[j]} optimised")
         ax.plot(traj.t[nodes], traj.ctrl[nodes, j], "o", ms=3.5, color=line.get_color())

@@ -32,9 +32,9 @@ from .playback import Run, frame_times, load_run, poses_at
 from .scene import (
     CameraView,
     Ghost,
+    body_word,
     control_labels,
     draw_overlay,
-    is_lamp_like,
     legend_text,
     make_overlay,
     run_camera,
@@ -265,7 +265,7 @@ def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool, held
     legend = legend_text(
         simulated=simulated,
         has_replay=run.replay is not None,
-        body="lamp" if is_lamp_like(model) else "model",
+        body=body_word(model),
     )
     return [
         (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), left, right),
@@ -409,7 +409,7 @@ def strip_image(
             simulated=simulated,
             has_replay=run.replay is not None,
             ghost=False,
-            body="lamp" if is_lamp_like(model) else "model",
+            body=body_word(model),
         )
         label = f"{n_poses} poses, t = 0 .. {run.duration:g} s every {times[1]:.3g} s"
         grid = int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT)

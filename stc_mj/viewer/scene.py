@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from ..kinematics import moving_bodies
+from ..model import actuator_names, controls_are_stiffness
 from .playback import Run, planned_pose, simulated_pose
 
 SITES = ("base", "tip1", "tip2", "tip3")  # the lamp's chain, base point first
@@ -257,13 +258,16 @@ def draw_overlay(scene: mujoco.MjvScene, overlay: Overlay, ghost_points: np.ndar
 
 
 def control_labels(model: mujoco.MjModel) -> tuple[list[str], str]:
-    """Names and unit of the controls in the overlay: the lamp's k1, k2 in N.m/rad, or any
-    other model's actuator names (ctrl in the actuators' own units)."""
-    if is_lamp_like(model):
+    """Names and unit of the controls in the overlay: the springs' k1, k2.. in N.m/rad (the
+    lamp, a [figure]), or any other model's actuator names (ctrl in the actuators' own units)."""
+    if controls_are_stiffness(model):
         return [f"k{j + 1}" for j in range(model.nu)], " N.m/rad"
-    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"ctrl{a}"
-             for a in range(model.nu)]  # fmt: skip
-    return names, ""
+    return list(actuator_names(model)), ""
+
+
+def body_word(model: mujoco.MjModel) -> str:
+    """How the legend calls the drawn model: "lamp" (the lamp's four sites) or "model"."""
+    return "lamp" if is_lamp_like(model) else "model"
 
 
 def status_text(

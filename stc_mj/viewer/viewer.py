@@ -36,9 +36,9 @@ from .playback import (
 from .render import GLUnavailableError
 from .scene import (
     Ghost,
+    body_word,
     control_labels,
     draw_overlay,
-    is_lamp_like,
     legend_text,
     make_overlay,
     run_camera,
@@ -84,7 +84,7 @@ def view(
     legend = legend_text(
         simulated=simulated,
         has_replay=run.replay is not None,
-        body="lamp" if is_lamp_like(model) else "model",
+        body=body_word(model),
     )
     duration = run.duration
     state = state or PlaybackState()
