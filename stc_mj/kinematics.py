@@ -142,9 +142,8 @@ def kinematics(m: mujoco.MjModel) -> Kinematics:
     if not why:
         force, velocity = [], []
         for i, act in enumerate(actuators):
-            length, vel = act.gear * q[act.dof], act.gear * v[act.dof]
-            gain = act.gain[0] + act.gain[1] * length + act.gain[2] * vel
-            force.append(gain * ctrl[i] + act.bias[0] + act.bias[1] * length + act.bias[2] * vel)
+            f, vel = act.force(q, v, ctrl[i])
+            force.append(f)
             velocity.append(vel)
         f = ca.vertcat(*force) if force else ca.SX.zeros(0)
         w = ca.vertcat(*velocity) if velocity else ca.SX.zeros(0)
@@ -170,11 +169,12 @@ def kinematics(m: mujoco.MjModel) -> Kinematics:
         nq=nq,
         nu=nu,
         gravity=np.array(m.opt.gravity, float),
-        planar=_is_planar(m),
+        planar=is_planar_chain(m),
     )
 
 
-def _is_planar(m: mujoco.MjModel) -> bool:
+def is_planar_chain(m: mujoco.MjModel) -> bool:
+    """planar.planar_chain accepts the model (passive elements allowed): thesis coordinates."""
     try:
         planar_chain(m, passive_ok=True)
     except ValueError:

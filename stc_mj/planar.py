@@ -31,6 +31,13 @@ class Actuator:
     gain: tuple[float, float, float]
     bias: tuple[float, float, float]
 
+    def force(self, q, v, ctrl):
+        """(force, velocity) of the actuator at q, v (nq,) for its control ctrl (a scalar);
+        works on numbers and CasADi symbols alike."""
+        length, vel = self.gear * q[self.dof], self.gear * v[self.dof]
+        gain = self.gain[0] + self.gain[1] * length + self.gain[2] * vel
+        return gain * ctrl + self.bias[0] + self.bias[1] * length + self.bias[2] * vel, vel
+
 
 @dataclass(frozen=True, eq=False)
 class PlanarChain:

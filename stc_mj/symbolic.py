@@ -81,9 +81,7 @@ def symbolic_model(chain: PlanarChain) -> SymbolicModel:
     force, velocity = [], []
     qfrc_act = ca.SX.zeros(nq)
     for i, act in enumerate(chain.actuators):
-        length, vel = act.gear * q[act.dof], act.gear * v[act.dof]
-        gain = act.gain[0] + act.gain[1] * length + act.gain[2] * vel
-        f = gain * ctrl[i] + act.bias[0] + act.bias[1] * length + act.bias[2] * vel
+        f, vel = act.force(q, v, ctrl[i])
         force.append(f)
         velocity.append(vel)
         qfrc_act[act.dof] += act.gear * f

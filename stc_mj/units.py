@@ -113,17 +113,12 @@ def coordinates(m) -> Coordinates:
     """Thesis coordinates for a planar chain, joint coordinates for any other model."""
     import mujoco
 
-    from .planar import planar_chain
+    from .kinematics import check_joints, is_planar_chain
 
-    try:
-        planar_chain(m, passive_ok=True)
-    except ValueError:
-        pass
-    else:
+    if is_planar_chain(m):
         names = thesis_coords(m.nq)
         angle = np.array([i >= 2 for i in range(m.nq)])
         return Coordinates(names, absolute_from_qpos_matrix(m.nq), angle, (0, 1), "thesis")
-    from .kinematics import check_joints
 
     check_joints(m)
     names, angle = [], []

@@ -82,7 +82,7 @@ def _spans(sol: Solution, u_plan: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return lo, hi, span
 
 
-def _weights(m: mujoco.MjModel, coords, thresholds, h: float) -> np.ndarray:
+def _weights(coords, thresholds, h: float) -> np.ndarray:
     """Diagonal state weights: 1 / tolerance^2 for positions; velocities at tolerance / h."""
     tol = np.where(
         coords.is_angle, math.radians(thresholds.max_angle_deviation_deg),
@@ -114,7 +114,7 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
             d_lin.qpos[:], d_lin.qvel[:], d_lin.ctrl[:] = q_plan[k], v_plan[k], u_plan[k]
             mujoco.mjd_transitionFD(lin, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
 
-    q_w = np.diag(_weights(m, coords, thresholds, p.h))
+    q_w = np.diag(_weights(coords, thresholds, p.h))
     r_w = np.diag(1.0 / (CORRECTION_SHARE * span) ** 2)
     gains = np.zeros((nstep, nu, 2 * nv))
     pmat = q_w.copy()
