@@ -23,7 +23,7 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
 
     r = v.replay
     n = r.planned.shape[1]
-    cs = getattr(v, "coordinates", None)
+    cs = v.coordinates
     if cs is None:  # the lamp's thesis coordinates
         names = ["x0", "y0"] + [f"q{i}" for i in range(1, n - 1)]
         is_angle, position = np.arange(n) >= 2, [0, 1]
@@ -51,7 +51,7 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
     for j, name in enumerate(v.resolution.actuator_names):
         ax.plot(tm, r.ctrl[:, j], label=name)
     ax.set_xlabel("t (s)")
-    lamp = where == "base point"
+    lamp = v.stiffness_controls
     ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
     ax.set_title(("stiffness" if lamp else "control") + " schedule as replayed")
     if v.resolution.actuator_names:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import actuator_names, load_model, stiffness_per_ctrl
+from ..model import actuator_names, controls_are_stiffness, load_model, stiffness_per_ctrl
 from ..problem import Problem
 from ..solution import Solution
 from ..units import coordinates
@@ -80,6 +80,7 @@ class Validation:
     amplification: float
     reference: dict | None = None
     coordinates: object = None  # units.Coordinates of the deviations (None: the lamp's)
+    stiffness_controls: bool = True  # model.controls_are_stiffness: labels the figures
     feedback: Tracking | None = None  # the replay with LQR feedback (when not realisable)
 
     def to_dict(self) -> dict:
@@ -255,6 +256,7 @@ def validate(
         amplification=float(amplification),
         reference=ref,
         coordinates=cs,
+        stiffness_controls=controls_are_stiffness(m),
         feedback=tracking,
     )
 

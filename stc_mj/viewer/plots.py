@@ -55,6 +55,7 @@ class StoredValidation:
     replay: StoredReplay
     resolution: StoredResolution
     coordinates: object = None  # units.Coordinates of replay.npz's columns
+    stiffness_controls: bool = True  # model.controls_are_stiffness
 
 
 def stored_validation(run: Run) -> StoredValidation | None:
@@ -69,13 +70,18 @@ def stored_validation(run: Run) -> StoredValidation | None:
         replay = StoredReplay(z["t"], z["planned"], z["simulated"], z["ctrl"])
     report = run.run_dir / "validation.json"
     info = json.loads(report.read_text()) if report.is_file() else {}
+    model = load_model(run.solution.problem.model_path)
     names = tuple(info.get("max_omega_h") or ())
     if len(names) != replay.ctrl.shape[1]:
-        names = actuator_names(load_model(run.solution.problem.model_path))
+        names = actuator_names(model)
     thresholds = Thresholds(**info["thresholds"]) if "thresholds" in info else Thresholds()
-    cs = coordinates(load_model(run.solution.problem.model_path))
     return StoredValidation(
-        info.get("verdict", "unknown"), thresholds, replay, StoredResolution(names), cs
+        info.get("verdict", "unknown"),
+        thresholds,
+        replay,
+        StoredResolution(names),
+        coordinates(model),
+        controls_are_stiffness(model),
     )
 
 
