@@ -39,10 +39,10 @@ from typing import Any  # noqa: E402
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
-import stc_mj.native as native_module  # noqa: E402
-import stc_mj.residual as residual_module  # noqa: E402
+import stc_mj.dynamics.inverse as residual_module  # noqa: E402
+import stc_mj.dynamics.native as native_module  # noqa: E402
 from stc_mj import example_problem, load_model, solve  # noqa: E402
-from stc_mj.collocation import build_nlp  # noqa: E402
+from stc_mj.nlp.solve import build_nlp  # noqa: E402
 from stc_mj.problem import Problem  # noqa: E402
 from stc_mj.solution import Solution  # noqa: E402
 from stc_mj.validation import validate  # noqa: E402
@@ -110,7 +110,7 @@ def table(title: str, header: list[str], rows: list[list[str]]) -> str:
 # ----------------------------------------------------------------------------- measuring
 @contextlib.contextmanager
 def python_kernel() -> Iterator[None]:
-    """MujocoResidual built inside uses stc_mj.residual's Python loops (STC_MJ_NATIVE=0)."""
+    """MujocoResidual built inside uses stc_mj.dynamics.inverse's Python loops (STC_MJ_NATIVE=0)."""
     before = os.environ.get("STC_MJ_NATIVE")
     os.environ["STC_MJ_NATIVE"] = "0"
     try:
@@ -1015,11 +1015,11 @@ def _json_default(x: Any) -> Any:
 # ----------------------------------------------------------------------------- profiling hooks
 @contextlib.contextmanager
 def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
-    """Time stc_mj.residual's evaluation functions and keep the solvers casadi.nlpsol builds.
+    """Time stc_mj.dynamics.inverse's evaluation functions and keep the solvers casadi.nlpsol builds.
 
     MujocoResidual looks these functions up in its module at call time, so replacing the module
     attributes is enough; public functions named like a Hessian are wrapped too, and the C
-    kernel's methods (stc_mj.native.Kernel, recorded as native_<method>). Per function:
+    kernel's methods (stc_mj.dynamics.native.Kernel, recorded as native_<method>). Per function:
     calls / seconds / points for outermost calls made inside the IPOPT call, nested_calls for
     calls made from another wrapped function (their time is in the caller's), outside_calls /
     outside_s for calls elsewhere in solve() (NLP build, unpacking).

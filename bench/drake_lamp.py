@@ -59,9 +59,9 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
     )
     from pydrake.symbolic import sin
 
-    from stc_mj.collocation import resolution_ctrl_bounds
-    from stc_mj.kinematics import kinematics
+    from stc_mj.dynamics.kinematics import kinematics
     from stc_mj.model import lamp_model_path, load_model
+    from stc_mj.nlp.solve import resolution_ctrl_bounds
 
     logging.getLogger("drake").setLevel(logging.ERROR)  # the MJCF parser's "unsupported" notes
     if problem.objective != "power" or problem.keyframes:

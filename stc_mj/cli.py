@@ -14,10 +14,10 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .examples import MODES, example_problem, examples
 from .model import model_notes
 from .problem import BACKENDS
 from .solution import check_writable, write_run
+from .thesis.examples import MODES, example_problem, examples
 from .transcription import TRANSCRIPTIONS
 from .viewer.commands import HANDLERS as VIEWER_HANDLERS
 from .viewer.commands import add_commands as add_viewer_commands
@@ -197,9 +197,9 @@ def _inspect(args) -> int:
     import mujoco
     import numpy as np
 
-    from .collocation import check_model
-    from .kinematics import kinematics
+    from .dynamics.kinematics import kinematics
     from .model import compile_model, load_model
+    from .nlp.solve import check_model
     from .scenario import resolve_model_path
     from .units import coordinates
 
@@ -294,7 +294,7 @@ def _problem(args):
 
 
 def _solve(args) -> int:
-    from .collocation import solve
+    from .nlp.solve import solve
 
     problem = _problem(args)
     out = args.out or f"runs/{problem.name}"
@@ -351,8 +351,8 @@ def _validate(args) -> int:
 def _sweep(args) -> int:
     import time
 
-    from .report import figures, markdown, write_csv
-    from .sweep import run_sweep, tasks_for
+    from .thesis.report import figures, markdown, write_csv
+    from .thesis.sweep import run_sweep, tasks_for
 
     out = Path(args.out)
     if not 1 <= args.workers <= 64:

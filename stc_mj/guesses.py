@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import Kinematics
+from .dynamics.kinematics import Kinematics
 from .objectives import path_targets
 from .problem import Problem
 from .solution import Solution

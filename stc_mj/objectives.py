@@ -22,7 +22,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .kinematics import Kinematics
+from .dynamics.kinematics import Kinematics
 from .problem import Problem, objective_terms
 from .transcription import Layout, Points
 

@@ -60,7 +60,6 @@ from typing import Any
 
 import numpy as np
 
-from .examples import DURATION, FINAL_POSE, MODES, get_example, mode_settings
 from .model import actuator_names, controls_are_stiffness, load_model
 from .problem import (
     BACKENDS,
@@ -73,6 +72,7 @@ from .problem import (
     Problem,
     objective_terms,
 )
+from .thesis.examples import DURATION, FINAL_POSE, MODES, get_example, mode_settings
 from .transcription import TRANSCRIPTIONS
 from .units import Coordinates, coordinates, thesis_coords
 

@@ -113,7 +113,7 @@ def coordinates(m) -> Coordinates:
     """Thesis coordinates for a planar chain, joint coordinates for any other model."""
     import mujoco
 
-    from .kinematics import check_joints, is_planar_chain
+    from .dynamics.kinematics import check_joints, is_planar_chain
 
     if is_planar_chain(m):
         names = thesis_coords(m.nq)

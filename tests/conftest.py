@@ -8,8 +8,8 @@ import mujoco
 import pytest
 
 from stc_mj import example_problem, load_model, solve
-from stc_mj.planar import planar_chain
-from stc_mj.symbolic import symbolic_model
+from stc_mj.dynamics.planar import planar_chain
+from stc_mj.dynamics.symbolic import symbolic_model
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from stc_mj.residual import MujocoResidual, residuals
+from stc_mj.dynamics.inverse import MujocoResidual, residuals
 
 
 def random_points(rng, n):

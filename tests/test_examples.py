@@ -15,7 +15,7 @@ from scipy.integrate import quad
 from stc_mj import example_problem, examples, solve
 from stc_mj.cli import main
 from stc_mj.objectives import path_targets
-from stc_mj.sweep import Task, run_sweep, run_task, tasks_for
+from stc_mj.thesis.sweep import Task, run_sweep, run_task, tasks_for
 
 EIGHT = [n for n, e in examples().items() if e.partitions == 8]
 

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from stc_mj import Problem, solve
-from stc_mj.collocation import build_nlp
-from stc_mj.kinematics import kinematics
+from stc_mj.dynamics.inverse import derivative_model, residuals
+from stc_mj.dynamics.kinematics import kinematics
 from stc_mj.model import compile_model, contact_pairs, load_model
-from stc_mj.residual import derivative_model, residuals
+from stc_mj.nlp.solve import build_nlp
 from stc_mj.scenario import ScenarioError, scenario_problem
 from stc_mj.units import coordinates
 from stc_mj.validation import validate

@@ -1,5 +1,5 @@
-"""The C kernel (stc_mj/native.py, native/inverse.c) against the Python reference loops of
-stc_mj.residual: same numbers, any thread count, the fallbacks, and a whole solve."""
+"""The C kernel (stc_mj/dynamics/native.py, dynamics/native/inverse.c) against the Python reference loops of
+stc_mj.dynamics.inverse: same numbers, any thread count, the fallbacks, and a whole solve."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from stc_mj import example_problem, native, solve
-from stc_mj.model import load_model
-from stc_mj.residual import (
+from stc_mj import example_problem, solve
+from stc_mj.dynamics import native
+from stc_mj.dynamics.inverse import (
     FD_EPS,
     HESSIAN_STEP,
     MujocoResidual,
@@ -22,6 +22,7 @@ from stc_mj.residual import (
     residuals,
     second_order_variables,
 )
+from stc_mj.model import load_model
 
 # Uneven thread ranges for the Jacobian and Hessian blocks: 18 + 19 points with 2 threads,
 # 12 + 12 + 13 with 3 (residuals stay on one thread below 512 points: min_points in inverse.c).

@@ -12,9 +12,9 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from stc_mj import Problem, load_model, solve, write_run
-from stc_mj.collocation import check_problem
-from stc_mj.kinematics import kinematics
-from stc_mj.residual import residuals
+from stc_mj.dynamics.inverse import residuals
+from stc_mj.dynamics.kinematics import kinematics
+from stc_mj.nlp.solve import check_problem
 from stc_mj.units import thesis_to_qpos
 
 MODEL = load_model()

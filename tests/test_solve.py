@@ -11,7 +11,7 @@ import pytest
 from conftest import solved
 
 from stc_mj import Problem, read_run, solve, write_run
-from stc_mj.collocation import classify
+from stc_mj.nlp.solve import classify
 from stc_mj.units import thesis_to_qpos
 
 TRANSCRIPTIONS = ("trapezoidal", "hermite_simpson", "thesis_fd")
@@ -114,7 +114,7 @@ def test_saved_arrays_obey_mujoco_inverse_dynamics(model, tmp_path, transcriptio
 def test_symbolic_solution_obeys_mujoco_dynamics(model):
     """The symbolic backend's answer, checked by MuJoCo's inverse dynamics (the two backends'
     optima differ: the near-zero power objective has many near-optimal motions)."""
-    from stc_mj.residual import residuals
+    from stc_mj.dynamics.inverse import residuals
 
     tr = solved("MPA1b", "hermite_simpson", "symbolic").trajectory
     z = np.hstack([tr.qpos, tr.qvel, tr.qacc, tr.ctrl]).T

@@ -1,8 +1,8 @@
 """Physical realisability: replay in MuJoCo, local errors, invariants, resolution, verdict."""
 
+from ..thesis.tables import table_names, table_solution
 from .replay import Replay, interval_replay, replay
 from .report import write_validation
-from .tables import table_names, table_solution
 from .verdict import VERDICTS, Thresholds, Validation, unpowered_problem, validate
 
 __all__ = [

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..residual import derivative_model
+from ..dynamics.inverse import derivative_model
 from ..solution import Solution
 from ..transcription import get_transcription
 from ..units import coordinates

@@ -283,7 +283,7 @@ def unpowered_problem(problem: Problem) -> Problem:
 
 def unpowered_reference(problem: Problem, thresholds: Thresholds) -> dict:
     """Does an unpowered flight between the same poses exist, and does MuJoCo reproduce it?"""
-    from ..collocation import solve
+    from ..nlp.solve import solve
 
     sol = solve(unpowered_problem(problem))
     out = {

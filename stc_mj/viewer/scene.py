@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..kinematics import moving_bodies
+from ..dynamics.kinematics import moving_bodies
 from ..model import actuator_names, controls_are_stiffness
 from .playback import Run, planned_pose, simulated_pose
 

@@ -1,4 +1,4 @@
-"""The C kernel of stc_mj.residual (native/inverse.c): the same MuJoCo computations over all
+"""The C kernel of stc_mj.dynamics.inverse (native/inverse.c): the same MuJoCo computations over all
 points at once, on several threads.
 
 The C file is compiled on first use with the system C compiler and linked to the mujoco wheel's

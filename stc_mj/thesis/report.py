@@ -92,10 +92,10 @@ def figures(rows: list[dict], out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .solution import read_run
-    from .units import qpos_to_thesis
-    from .validation import table_names
-    from .validation.tables import read_table
+    from ..solution import read_run
+    from ..units import qpos_to_thesis
+    from ..validation import table_names
+    from .tables import read_table
 
     (out / "figures").mkdir(exist_ok=True)
     written = []
@@ -294,8 +294,8 @@ def markdown(
 
 def _free_flight_rise_and_curve_peak() -> tuple[float, float]:
     """g T^2 / 8 for the examples' duration, and the default Bezier curve's highest point (m)."""
+    from ..objectives import path_targets
     from .examples import example_problem
-    from .objectives import path_targets
 
     p = example_problem("MTB1a")
     g = 9.81

@@ -15,13 +15,13 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-from ..examples import example_problem, get_example
+from ..dynamics.inverse import residuals
 from ..model import load_model
-from ..residual import residuals
 from ..solution import Solution, Trajectory
 from ..transcription import get_transcription
 from ..transcription.thesis_fd import points_from_positions
 from ..units import thesis_to_qpos
+from .examples import example_problem, get_example
 
 
 def table_names() -> list[str]:

@@ -55,10 +55,10 @@ def tasks_for(
 
 def run_task(task: Task) -> dict:
     """Solve, validate and write one run folder; never raises (an error becomes the row)."""
-    from .collocation import solve
+    from ..nlp.solve import solve
+    from ..solution import write_run
+    from ..validation import table_names, table_solution, validate, write_validation
     from .examples import example_problem
-    from .solution import write_run
-    from .validation import table_names, table_solution, validate, write_validation
 
     ex = get_example(task.example)
     row: dict = {

@@ -25,23 +25,23 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from .guesses import initial_guess, warm_start
-from .kinematics import Kinematics, check_joints, kinematics
-from .model import (
+from ..dynamics.inverse import STOP, MujocoResidual
+from ..dynamics.kinematics import Kinematics, check_joints, kinematics
+from ..dynamics.planar import planar_chain
+from ..dynamics.symbolic import SymbolicModel, symbolic_model
+from ..guesses import initial_guess, warm_start
+from ..model import (
     actuator_names,
     inverse_mass_diagonal,
     joint_names,
     load_model,
     stiffness_per_ctrl,
 )
-from .objectives import node_sum_expression, objective_expression
-from .planar import planar_chain
-from .problem import Problem
-from .residual import STOP, MujocoResidual
-from .solution import Solution, Trajectory
-from .symbolic import SymbolicModel, symbolic_model
-from .transcription import Points, get_transcription
-from .units import coordinates
+from ..objectives import node_sum_expression, objective_expression
+from ..problem import Problem
+from ..solution import Solution, Trajectory
+from ..transcription import Points, get_transcription
+from ..units import coordinates
 
 # IPOPT return statuses that mean "stopped before convergence, the point may still be usable".
 _STOPPED_EARLY = {
@@ -136,7 +136,7 @@ def _file_stamp(path: str | None) -> tuple[int, int]:
     """(mtime_ns, size) of the model file: a file edited in place gets a new cache entry."""
     from pathlib import Path
 
-    from .model import lamp_model_path
+    from ..model import lamp_model_path
 
     st = Path(path if path is not None else lamp_model_path()).stat()
     return st.st_mtime_ns, st.st_size

@@ -1,4 +1,4 @@
-/* Native kernel of stc_mj.residual: MuJoCo inverse-dynamics residuals, their Jacobian blocks and
+/* Native kernel of stc_mj.dynamics.inverse: MuJoCo inverse-dynamics residuals, their Jacobian blocks and
  * their finite-difference Hessian blocks over many points, split across POSIX threads.
  *
  * Every function here repeats, point by point, the MuJoCo calls and floating-point operations of

@@ -15,8 +15,8 @@ from importlib import resources
 
 import numpy as np
 
-from .problem import Problem
-from .units import thesis_to_qpos
+from ..problem import Problem
+from ..units import thesis_to_qpos
 
 DURATION = 2.0
 FINAL_POSE = (4.0, 0.0, 90.0, 45.0, 0.0)  # thesis units: m, m, deg, deg, deg
