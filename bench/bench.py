@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 import stc_mj.dynamics.inverse as residual_module  # noqa: E402
 import stc_mj.dynamics.native as native_module  # noqa: E402
 from stc_mj import example_problem, load_model, solve  # noqa: E402
-from stc_mj.nlp.solve import build_nlp  # noqa: E402
+from stc_mj.nlp import build_nlp  # noqa: E402
 from stc_mj.problem import Problem  # noqa: E402
 from stc_mj.solution import Solution  # noqa: E402
 from stc_mj.validation import validate  # noqa: E402
@@ -124,7 +124,7 @@ def python_kernel() -> Iterator[None]:
 
 def mujoco_kernel() -> str:
     """What a MuJoCo-backend solve evaluates with: "native, 2 threads" or "python: <reason>"."""
-    return residual_module.MujocoResidual("probe", load_model(), 1).implementation
+    return residual_module.MujocoResidual("probe", load_model().mj, 1).implementation
 
 
 def timed_solve(problem: Problem, warm: Solution | None = None) -> tuple[Solution, float]:

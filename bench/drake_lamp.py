@@ -61,7 +61,7 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
 
     from stc_mj.dynamics.kinematics import kinematics
     from stc_mj.model import lamp_model_path, load_model
-    from stc_mj.nlp.solve import resolution_ctrl_bounds
+    from stc_mj.nlp import resolution_ctrl_bounds
 
     logging.getLogger("drake").setLevel(logging.ERROR)  # the MJCF parser's "unsupported" notes
     if problem.objective != "power" or problem.keyframes:
@@ -99,7 +99,7 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
     prog.AddBoundingBoxConstraint(q0, q0, x0_q)
     prog.AddBoundingBoxConstraint(qf, qf, xf_q)
 
-    m = load_model(problem.model_path)
+    m = problem.model.mj
     k_hi = resolution_ctrl_bounds(problem, kinematics(m), m)
     k_lo = np.array(problem.ctrl_lower, float)
     stiff = prog.NewContinuousVariables(2, n_knots, "k")

@@ -1,24 +1,48 @@
-"""Spacetime constraints with MuJoCo: solve, validate and play back motions of a planar lamp."""
+"""Spacetime constraints with MuJoCo: plan motions of any hinge/slide MJCF model by direct
+collocation (MuJoCo's inverse dynamics in a CasADi NLP solved by IPOPT), and judge them by
+MuJoCo's forward simulation.
 
-from .model import lamp_model_path, load_model
+    import stc_mj
+    sol = stc_mj.solve(stc_mj.get_example("MPA1a"))
+    print(sol, stc_mj.validate(sol))
+"""
+
+from .model import Model, lamp_model_path, load_model
 from .nlp.solve import solve
+from .options import Scenario, SolveOptions
+from .outcome import ReplayIntegrator, Status, Verdict
 from .problem import Keyframe, Problem
-from .solution import Solution, Trajectory, read_run, write_run
+from .runs import load_run, save_run
+from .scenario import load_scenario
+from .solution import Solution, Trajectory
 from .thesis.examples import example_problem, examples, get_example
+from .validation import Reference, Thresholds, Validation, unpowered_reference, validate
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "Keyframe",
+    "Model",
     "Problem",
+    "Reference",
+    "ReplayIntegrator",
+    "Scenario",
     "Solution",
+    "SolveOptions",
+    "Status",
+    "Thresholds",
     "Trajectory",
+    "Validation",
+    "Verdict",
     "example_problem",
     "examples",
     "get_example",
     "lamp_model_path",
     "load_model",
-    "read_run",
+    "load_run",
+    "load_scenario",
+    "save_run",
     "solve",
-    "write_run",
+    "unpowered_reference",
+    "validate",
 ]

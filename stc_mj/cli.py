@@ -14,16 +14,23 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .model import model_notes
-from .problem import BACKENDS
-from .solution import check_writable, write_run
-from .thesis.examples import MODES, example_problem, examples
-from .transcription import TRANSCRIPTIONS
+from .options import BACKENDS, GUESSES, HESSIANS, TRANSCRIPTIONS
+from .outcome import (
+    EXIT_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_REALISABLE,
+    EXIT_OUTPUT,
+    STATUS_EXIT,
+    ReplayIntegrator,
+    Status,
+    Verdict,
+)
+from .runs import check_writable, save_run
+from .thesis.examples import MODES, examples, get_example
 from .viewer.commands import HANDLERS as VIEWER_HANDLERS
 from .viewer.commands import add_commands as add_viewer_commands
 
-EXIT = {"converged": 0, "suboptimal": 1, "infeasible": 3, "failed": 4}
-EXIT_INPUT, EXIT_OUTPUT, EXIT_NOT_REALISABLE, EXIT_INTERRUPTED = 2, 5, 6, 130
+EXIT = {s.value: code for s, code in STATUS_EXIT.items()}  # by status name, as printed
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -48,9 +55,27 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--max-iter", type=int, help="IPOPT iterations at most (default 1000)")
     s.add_argument("--tol", type=float, help="IPOPT tolerance (default 1e-6)")
     s.add_argument(
+        "--hessian",
+        choices=list(HESSIANS),
+        help="IPOPT's Hessian: auto (= exact; default), exact, limited-memory (L-BFGS)",
+    )
+    s.add_argument(
         "--guess",
-        choices=["auto", "linear", "base_path", "com_path", "ballistic"],
+        choices=list(GUESSES),
         help="initial guess (default auto: the thesis's for the objective)",
+    )
+    s.add_argument(
+        "--ctrl-guess",
+        type=_number_list,
+        metavar="U[,U...]",
+        help="the controls' starting values, one per actuator or one for all (default 0)",
+    )
+    s.add_argument(
+        "--ipopt",
+        type=_ipopt_option,
+        action="append",
+        metavar="NAME=VALUE",
+        help="an IPOPT option (repeatable), e.g. --ipopt mu_init=1e-9",
     )
     s.add_argument(
         "--warm-start",
@@ -60,6 +85,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     s.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     s.add_argument("--no-validate", action="store_true", help="skip the MuJoCo replay verdict")
+    s.add_argument(
+        "--no-reference", action="store_true", help="skip the unpowered-flight reference solve"
+    )
     _threshold_args(s)
 
     v = sub.add_parser("validate", help="replay a run folder (or a thesis table) in MuJoCo")
@@ -111,6 +139,27 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _number_list(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got '{text}'"
+        ) from None
+
+
+def _ipopt_option(text: str) -> tuple[str, object]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
+    for kind in (int, float):
+        try:
+            return name.strip(), kind(value)
+        except ValueError:
+            pass
+    return name.strip(), value.strip()
+
+
 def _threshold_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("verdict thresholds")
     g.add_argument(
@@ -143,7 +192,7 @@ def _threshold_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--replay-integrator",
-        choices=("rk4", "model"),
+        choices=[i.value for i in ReplayIntegrator],
         default="rk4",
         help="the replay's integrator: MuJoCo's RK4 (default) or the model's own",
     )
@@ -162,20 +211,18 @@ def _thresholds(args):
 
 
 def _validate_into(sol, args, *, reference: bool):
-    """Validation and a function writing its files into a folder."""
-    from .validation import validate, write_validation
+    """(validation, unpowered reference or None, a function writing both into a folder)."""
+    from .validation import unpowered_reference, validate, write_validation
 
+    th = _thresholds(args)
     v = validate(
-        sol,
-        thresholds=_thresholds(args),
-        timestep=args.replay_timestep,
-        reference=reference,
-        integrator=args.replay_integrator,
+        sol, thresholds=th, timestep=args.replay_timestep, integrator=args.replay_integrator
     )
-    return v, lambda folder: write_validation(v, folder)
+    ref = unpowered_reference(sol, th) if reference else None
+    return v, ref, lambda folder: write_validation(v, folder, reference=ref)
 
 
-def _print_validation(v) -> None:
+def _print_validation(v, ref=None) -> None:
     print(
         f"  verdict: {v.verdict} (replay {v.replay.integrator}, dt {v.replay.timestep:.4g} s; "
         f"max {'base' if 'x0' in v.max_abs_deviation else 'position'} "
@@ -184,12 +231,15 @@ def _print_validation(v) -> None:
     )
     for r in v.reasons:
         print(f"    - {r}")
+    if ref is not None:
+        print(f"    - {ref.summary}")
 
 
-def _verdict_keys(v) -> dict:
+def _verdict_keys(v, ref=None) -> dict:
     d = v.to_dict()
     keys = ("verdict", "max_base_deviation_m", "max_angle_deviation_deg", "amplification")
-    return {k: d[k] for k in keys} | {"verdict_reasons": d["reasons"], "feedback": d["feedback"]}
+    reasons = d["reasons"] + ([ref.summary] if ref is not None else [])
+    return {k: d[k] for k in keys} | {"verdict_reasons": reasons, "feedback": d["feedback"]}
 
 
 def _inspect(args) -> int:
@@ -197,15 +247,13 @@ def _inspect(args) -> int:
     import mujoco
     import numpy as np
 
-    from .dynamics.kinematics import kinematics
-    from .model import compile_model, load_model
-    from .nlp.solve import check_model
+    from .model import load_model
+    from .nlp.checks import check_model
     from .scenario import resolve_model_path
-    from .units import coordinates
 
     path = resolve_model_path(args.model, Path("."))
-    raw = compile_model(path)
-    m = load_model(path)
+    model = load_model(path)
+    raw, m = model.written, model.mj
     integrator = mujoco.mjtIntegrator(raw.opt.integrator).name.removeprefix("mjINT_")
     print(f"{path}: nq={m.nq}, nv={m.nv}, nu={m.nu}, timestep {raw.opt.timestep:g} s, {integrator}")
     for j in range(m.njnt):
@@ -229,25 +277,25 @@ def _inspect(args) -> int:
         print(f"  actuator {name}: gear {m.actuator_gear[a][0]:g}, ctrl in [{lo:g}, {hi:g}]")
     kin = None
     try:
-        check_model(m, "mujoco")
-        kin = kinematics(m)
+        check_model(model, "mujoco")
+        kin = model.kinematics
     except ValueError as exc:
         print(f"  cannot be used: {exc}")
     if kin is not None:
         print(f"  sites: {', '.join(kin.site_names) or 'none'}")
-        print(f"  pose coordinates: {', '.join(coordinates(m).names)} (m, deg)")
+        print(f"  pose coordinates: {', '.join(model.coordinates.names)} (m, deg)")
         if kin.unmodelled_actuators:
             print(f"  objectives power/force unavailable: {kin.unmodelled_actuators}")
-    for note in model_notes(path):
+    for note in model.notes:
         print(f"  note: {note}")
     return 0 if kin is not None else EXIT_INPUT
 
 
 def _print_solution(sol, out) -> None:
-    p = sol.problem
+    p, o = sol.problem, sol.options
     print(f"{p.name}: {sol.status} ({sol.ipopt_status}) - {sol.message}")
     print(
-        f"  transcription {p.transcription}, {p.partitions} partitions, backend {p.backend}, "
+        f"  transcription {o.transcription}, {o.partitions} partitions, backend {o.backend}, "
         f"mode {p.mode}"
     )
     print(
@@ -258,9 +306,7 @@ def _print_solution(sol, out) -> None:
         f" max dynamics residual {sol.max_dynamics_residual:.3g} N.m"
     )
     if sol.trajectory.ctrl.size:
-        from .model import controls_are_stiffness, load_model
-
-        stiffness = controls_are_stiffness(load_model(p.model_path))
+        stiffness = sol.model.controls_are_stiffness
         unit = "stiffness, N.m/rad" if stiffness else "ctrl"
         print(
             f"  control range {sol.trajectory.ctrl.min():.4g} .. "
@@ -269,83 +315,91 @@ def _print_solution(sol, out) -> None:
     print(f"  written to {out}")
 
 
-def _problem(args):
-    """The problem from --example or --scenario, with the command line's overrides."""
-    import dataclasses
+def _options_overrides(args) -> dict:
+    """The SolveOptions fields the command line sets (flag --x-y is field x_y, see
+    options.FLAGS)."""
+    from .options import FLAGS
 
-    overrides = {
-        k: v
-        for k, v in (
-            ("transcription", args.transcription),
-            ("backend", args.backend),
-            ("partitions", args.partitions),
-            ("max_iter", args.max_iter),
-            ("tol", args.tol),
-        )
-        if v is not None
-    }
+    out = {}
+    for field in FLAGS:
+        value = getattr(args, field, None)
+        if value is not None:
+            out[field] = value
+    if "ipopt" in out:
+        out["ipopt"] = dict(out["ipopt"])
+    return out
+
+
+def _scenario(args):
+    """The Scenario from --example or --scenario, with the command line's overrides."""
+    overrides = _options_overrides(args)
     if args.scenario:
         from .scenario import load_scenario
 
         if args.mode:
             raise ValueError("--mode is for examples; a scenario sets mode in its file")
-        return dataclasses.replace(load_scenario(args.scenario), **overrides)
-    return example_problem(args.example or "MPA1c", mode=args.mode or "default", **overrides)
+        return load_scenario(args.scenario).replace(**overrides)
+    return get_example(args.example or "MPA1c", mode=args.mode or "default").replace(**overrides)
 
 
 def _solve(args) -> int:
     from .nlp.solve import solve
 
-    problem = _problem(args)
+    scenario = _scenario(args)
+    problem = scenario.problem
     out = args.out or f"runs/{problem.name}"
     check_writable(Path(out), overwrite=args.overwrite)
     _thresholds(args)  # bad thresholds are refused before the solve
     warm = None
     if args.warm_start:
-        from .solution import read_run
+        from .runs import load_run
 
-        warm = read_run(args.warm_start)
+        warm = load_run(args.warm_start)
         if not warm.success:
             print(f"stc-mj: note: warm start from a run that is {warm.status}", file=sys.stderr)
-    notes = model_notes(problem.model_path)
+    notes = list(problem.model.notes)
     for note in notes:
         print(f"stc-mj: note: {note}", file=sys.stderr)
-    sol = solve(problem, verbose=args.verbose, warm=warm)
-    v, extra = (None, None) if args.no_validate else _validate_into(sol, args, reference=True)
-    write_run(
+    sol = solve(scenario, verbose=args.verbose, warm=warm)
+    v = ref = extra = None
+    if not args.no_validate:
+        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+    save_run(
         sol,
         out,
         overwrite=args.overwrite,
         extra=extra,
-        summary_extra=(_verdict_keys(v) if v else {}) | {"model_notes": notes},
+        summary_extra=(_verdict_keys(v, ref) if v else {}) | {"model_notes": notes},
     )
     _print_solution(sol, out)
     if v is not None:
-        _print_validation(v)
-    return EXIT[sol.status]
+        _print_validation(v, ref)
+    return Status(sol.status).exit_code
 
 
 def _validate(args) -> int:
-    from .solution import read_run
-    from .validation import table_solution, write_validation
+    from .runs import load_run
+    from .thesis.tables import table_solution
 
     if args.thesis_table:
         sol = table_solution(args.thesis_table)
         out = Path(args.out or f"runs/thesis-{args.thesis_table}")
         check_writable(out, overwrite=args.overwrite)
-        v, extra = _validate_into(sol, args, reference=not args.no_reference)
-        write_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=_verdict_keys(v))
+        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+        save_run(
+            sol, out, overwrite=args.overwrite, extra=extra, summary_extra=_verdict_keys(v, ref)
+        )
     elif args.run_dir:
         out = Path(args.run_dir)
-        sol = read_run(out)
-        v, _ = _validate_into(sol, args, reference=not args.no_reference)
-        write_validation(v, out)
+        sol = load_run(out)
+        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+        extra(out)
     else:
         raise ValueError("give a run folder or --thesis-table NAME")
     print(f"{sol.problem.name}: solution {sol.status}; {sol.message}")
-    _print_validation(v)
+    _print_validation(v, ref)
     print(f"  written to {out}")
-    return 0 if v.verdict == "realisable" else EXIT_NOT_REALISABLE
+    return 0 if v.verdict is Verdict.REALISABLE else EXIT_NOT_REALISABLE
 
 
 def _sweep(args) -> int:
@@ -399,7 +453,7 @@ def _sweep(args) -> int:
         f"sweep: {len(rows)} runs in {wall:.1f} s; {conv} converged, {real} realisable; "
         f"report {out / 'report.md'}"
     )
-    return 0 if all(r.get("status") != "error" for r in rows) else EXIT["failed"]
+    return 0 if all(r.get("status") != "error" for r in rows) else Status.FAILED.exit_code
 
 
 def _floats(text: str, name: str, n: int) -> tuple[float, ...]:

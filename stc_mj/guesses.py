@@ -20,12 +20,29 @@ import numpy as np
 
 from .dynamics.kinematics import Kinematics
 from .objectives import path_targets
-from .problem import Problem
+from .options import GUESSES, SolveOptions
+from .problem import OBJECTIVES, Problem, objective_terms
 from .solution import Solution
 from .transcription import Points, get_transcription
 
-GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")
 THESIS_GUESS = {"power": "linear", "base_path": "base_path", "com_path": "com_path"}
+
+
+def auto_guess(problem: Problem) -> str:
+    """The thesis's guess for the objective: of a weighted sum, the term with the largest weight
+    decides (ties: the first in OBJECTIVES), whatever the order the terms are written in;
+    linear for every other objective and for models that are not planar chains."""
+    if not problem.model.is_planar_chain:
+        return "linear"
+    w, name = max(objective_terms(problem.objective), key=lambda t: (t[0], -OBJECTIVES.index(t[1])))
+    return THESIS_GUESS.get(name, "linear")
+
+
+def ctrl_start(problem: Problem, options: SolveOptions) -> np.ndarray:
+    """(nu,) the controls' starting value: options.ctrl_guess, else 0 clipped into the bounds."""
+    if options.ctrl_guess is not None:
+        return np.array(options.ctrl_guess, float)
+    return np.clip(0.0, np.array(problem.ctrl_lower), np.array(problem.ctrl_upper))
 
 
 def _linear_q(problem: Problem, t: np.ndarray) -> np.ndarray:
@@ -49,19 +66,20 @@ def _com_offset(kin: Kinematics, q: np.ndarray) -> np.ndarray:
     return _com_xz(kin, q) - q[0:2, :]
 
 
-def initial_guess(problem: Problem, t: np.ndarray, kin: Kinematics, kind: str = "auto") -> Points:
-    """Guess at times t (npts,) of the given kind (see module docstring)."""
+def initial_guess(problem: Problem, options: SolveOptions, t: np.ndarray) -> Points:
+    """Guess of kind options.guess at times t (npts,) (see module docstring)."""
+    kind, kin = options.guess, problem.model.kinematics
     if kind not in GUESSES:
         raise ValueError(f"unknown guess '{kind}'; accepted: {', '.join(GUESSES)}")
     if kind == "auto":
-        last = problem.objective.split("*")[-1].strip()
-        kind = THESIS_GUESS.get(last, "linear") if kin.planar else "linear"
-    if kind != "linear" and not kin.planar:
+        kind = auto_guess(problem)
+    if kind != "linear" and not problem.model.is_planar_chain:
         raise ValueError(
             f"guess '{kind}' moves a planar chain's base; this model is not one: use linear"
         )
-    nu = len(problem.ctrl_guess)
-    ctrl = np.repeat(np.array(problem.ctrl_guess, float)[:, None], t.size, axis=1)
+    c0 = ctrl_start(problem, options)
+    nu = c0.size
+    ctrl = np.repeat(c0[:, None], t.size, axis=1)
     q = _linear_q(problem, t)
     if kind == "linear":
         q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
@@ -84,9 +102,9 @@ def initial_guess(problem: Problem, t: np.ndarray, kin: Kinematics, kind: str = 
 def warm_start(previous: Solution, t: np.ndarray) -> Points:
     """An earlier solution resampled at times t with its own transcription's interpolant (any
     mesh: coarse-to-fine included); accelerations linear between its points."""
-    p = previous.problem
-    tr = get_transcription(p.transcription)
-    lay = tr.layout(p.duration, p.partitions)
+    p, o = previous.problem, previous.options
+    tr = get_transcription(o.transcription)
+    lay = tr.layout(p.duration, o.partitions)
     if abs(t[-1] - p.duration) > 1e-9:
         raise ValueError(f"warm start: the earlier run lasts {p.duration} s, this one {t[-1]} s")
     q, v, ctrl = tr.sample(lay, previous.trajectory.points(), t)

@@ -1,12 +1,38 @@
-"""The packaged lamp model and name look-ups."""
+"""The MuJoCo model as stc_mj uses it: resolved once into a frozen, hashable `Model` handle.
+
+`load_model` accepts an MJCF path, an MJCF string, a compiled `mujoco.MjModel` or a
+`mujoco.MjSpec` and compiles it once. The handle keeps the model's exact binary (MuJoCo's MJB,
+which holds meshes and other assets) and its MJCF text (includes and assets resolved, from
+`MjSpec.to_xml`), so a run folder can carry its own copy of the model and be judged, plotted and
+played anywhere; everything else (names, coordinates, kinematics, actuator descriptions,
+contact pairs, notes) is derived from the compiled model on first use and kept.
+
+Two compiled views exist: `written` is the model as its file says; `mj` is the model as stc_mj
+optimises and replays it, with contacts disabled (trajectories are contact-free; a floor is a
+constraint on the sites' heights). Neither may be mutated: copy first (`copy.copy(model.mj)`).
+"""
 
 from __future__ import annotations
 
+import copy
+import functools
+import hashlib
+import warnings
+from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+
+if TYPE_CHECKING:
+    from .dynamics.kinematics import Kinematics
+    from .units import Coordinates
+
+LAMP_SOURCE = "stc_mj:luxo.xml"  # source of the packaged thesis lamp
+PLANAR_CHAIN, GENERIC = "planar_chain", "generic"  # Model.kind
 
 
 def lamp_model_path() -> Path:
@@ -14,32 +40,235 @@ def lamp_model_path() -> Path:
     return Path(str(resources.files("stc_mj") / "data" / "luxo.xml"))
 
 
-def compile_model(path: str | Path | None = None) -> mujoco.MjModel:
-    """Compile an MJCF file as written (the packaged lamp when path is None)."""
-    path = Path(path) if path is not None else lamp_model_path()
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A compiled MuJoCo model with everything stc_mj reads from it, resolved once.
+
+    Attributes:
+        mjb: the model's exact binary (`mujoco.mj_saveModel`); it recompiles bit-identically.
+        xml: its MJCF text with includes and assets resolved ("" if MuJoCo cannot write it,
+            e.g. a model given as a compiled MjModel); readable, portable, not bit-exact.
+        source: where it came from (a file path, "<xml>", "<MjModel>", "<MjSpec>", a run
+            folder's model.mjb, or LAMP_SOURCE).
+
+    Equal and hashed by the SHA-256 of `mjb`: two handles of the same compiled model are equal.
+    """
+
+    mjb: bytes
+    xml: str
+    source: str
+
+    # -- identity -------------------------------------------------------------------------
+    @cached_property
+    def digest(self) -> str:
+        """SHA-256 of the exact binary, hex."""
+        return hashlib.sha256(self.mjb).hexdigest()
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Model) and other.digest == self.digest
+
+    def __hash__(self) -> int:
+        return hash(self.digest)
+
+    def __repr__(self) -> str:
+        m = self.written
+        return (
+            f"Model({self.source!r}, nq={m.nq}, nv={m.nv}, nu={m.nu}, kind={self.kind!r}, "
+            f"sha256={self.digest[:12]})"
+        )
+
+    # -- compiled views -------------------------------------------------------------------
+    @cached_property
+    def written(self) -> mujoco.MjModel:
+        """The model as written (contacts as the file sets them). Do not mutate."""
+        return mujoco.MjModel.from_binary_path("model.mjb", {"model.mjb": self.mjb})
+
+    @cached_property
+    def mj(self) -> mujoco.MjModel:
+        """The model as stc_mj optimises and replays it: contacts disabled. Do not mutate."""
+        m = copy.copy(self.written)
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        return m
+
+    # -- names and structure --------------------------------------------------------------
+    @cached_property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names in joint order (a nameless joint is '#i')."""
+        return joint_names(self.written)
+
+    @cached_property
+    def actuator_names(self) -> tuple[str, ...]:
+        """Actuator names in ctrl order (a nameless actuator is '#i')."""
+        return actuator_names(self.written)
+
+    @cached_property
+    def site_names(self) -> tuple[str, ...]:
+        """Site names in site order."""
+        return names(self.written, mujoco.mjtObj.mjOBJ_SITE, self.written.nsite)
+
+    @cached_property
+    def kind(self) -> str:
+        """PLANAR_CHAIN (a lamp-like chain in the x-z plane: thesis coordinates, absolute
+        angles, a floor by default) or GENERIC (any other hinge/slide model). The one answer
+        to "is this like the lamp?"."""
+        from .dynamics.kinematics import is_planar_chain
+
+        return PLANAR_CHAIN if is_planar_chain(self.mj) else GENERIC
+
+    @property
+    def is_planar_chain(self) -> bool:
+        """`kind == PLANAR_CHAIN`."""
+        return self.kind == PLANAR_CHAIN
+
+    @cached_property
+    def coordinates(self) -> Coordinates:
+        """The coordinates a person reads (thesis coordinates for a planar chain)."""
+        from .units import coordinates
+
+        return coordinates(self.mj)
+
+    @cached_property
+    def kinematics(self) -> Kinematics:
+        """Forward kinematics and actuator models in CasADi symbols (built once)."""
+        from .dynamics.kinematics import kinematics
+
+        return kinematics(self.mj)
+
+    @cached_property
+    def stiffness_per_ctrl(self) -> np.ndarray:
+        """(nu,) joint stiffness per unit ctrl; see `stiffness_per_ctrl`. Read-only."""
+        k = stiffness_per_ctrl(self.written)
+        k.setflags(write=False)
+        return k
+
+    @cached_property
+    def controls_are_stiffness(self) -> bool:
+        """Every control is a spring's stiffness (the lamp, a [figure]): the modes' stiffness
+        bounds, the k labels of table.csv, plots and viewer, and N.m/rad apply. The one
+        predicate for it."""
+        return controls_are_stiffness(self.written)
+
+    @cached_property
+    def contact_pairs(self) -> tuple[tuple[str, str], ...]:
+        """Geom pairs that could touch in the model as written (see `contact_pairs`)."""
+        return tuple(contact_pairs(self.written))
+
+    @cached_property
+    def notes(self) -> tuple[str, ...]:
+        """What stc_mj does to the model as written, in words (empty for the packaged lamp)."""
+        return tuple(model_notes(self))
+
+    def min_effective_inertia(self, dofs: tuple[int, ...]) -> np.ndarray:
+        """Smallest 1/(M^-1)_jj over poses for each dof (kg.m^2 or kg), computed once per
+        dofs (see nlp.resolution.min_effective_inertia)."""
+        cache = self.__dict__.setdefault("_min_inertia", {})
+        if dofs not in cache:
+            from .nlp.resolution import min_effective_inertia
+
+            cache[dofs] = min_effective_inertia(self.mj, list(dofs))
+        return cache[dofs]
+
+
+# -- loading ------------------------------------------------------------------------------
+def _binary(m: mujoco.MjModel) -> bytes:
+    buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
+    mujoco.mj_saveModel(m, None, buf)
+    return buf.tobytes()
+
+
+def _spec_xml(spec: mujoco.MjSpec) -> str:
+    """MuJoCo's own MJCF writer; "" when it cannot write this model."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # deprecated compiler attributes are re-read only
+            return spec.to_xml()
+    except Exception:  # MuJoCo raises plain exceptions for unwritable models
+        return ""
+
+
+def _compile_error(what: str, exc: Exception) -> ValueError:
+    text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    return ValueError(f"model {what} does not compile: {text or 'unknown error'}")
+
+
+def _from_file(path: Path, source: str) -> Model:
     if not path.is_file():
         raise FileNotFoundError(f"model file not found: {path}")
     try:
-        return mujoco.MjModel.from_xml_path(str(path))
+        m = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
-        text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-        raise ValueError(f"model {path} does not compile: {text or 'unknown error'}") from None
+        raise _compile_error(str(path), exc) from None
+    try:
+        xml = _spec_xml(mujoco.MjSpec.from_file(str(path)))
+    except Exception:
+        xml = ""
+    return Model(_binary(m), xml, source)
 
 
-def load_model(path: str | Path | None = None) -> mujoco.MjModel:
-    """The model as stc_mj optimises and replays it: compiled, with contacts disabled.
+@functools.cache
+def lamp() -> Model:
+    """The packaged thesis lamp (an immutable handle, loaded once per process)."""
+    return _from_file(lamp_model_path(), LAMP_SOURCE)
 
-    Trajectories are contact-free: the floor of the lamp's problems is a constraint on the
-    sites' heights, not a contact. See `contact_pairs` for what a model loses by this.
+
+def load_model(
+    source: str | Path | mujoco.MjModel | mujoco.MjSpec | Model | None = None,
+    *,
+    assets: dict[str, bytes] | None = None,
+) -> Model:
+    """Resolve a model once into a `Model` handle.
+
+    Args:
+        source: None (the packaged lamp); a path to an MJCF (.xml) or MJB (.mjb) file; an MJCF
+            string (text starting with "<"); a compiled MjModel; an MjSpec (compiled here); or
+            a Model (returned as is).
+        assets: file name -> bytes for an MJCF string that references meshes or textures.
+
+    Raises:
+        FileNotFoundError: no such file. ValueError: the model does not compile.
     """
-    m = compile_model(path)
-    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    return m
+    if source is None:
+        return lamp()
+    if isinstance(source, Model):
+        return source
+    if isinstance(source, mujoco.MjModel):
+        return Model(_binary(source), "", "<MjModel>")
+    if isinstance(source, mujoco.MjSpec):
+        try:
+            m = source.compile()
+        except ValueError as exc:
+            raise _compile_error("<MjSpec>", exc) from None
+        return Model(_binary(m), _spec_xml(source), "<MjSpec>")
+    if isinstance(source, str) and source.lstrip().startswith("<"):
+        try:
+            m = mujoco.MjModel.from_xml_string(source, assets or {})
+            xml = _spec_xml(mujoco.MjSpec.from_string(source, assets=assets or {}))
+        except ValueError as exc:
+            raise _compile_error("<xml>", exc) from None
+        return Model(_binary(m), xml or source, "<xml>")
+    path = Path(source)
+    if path == lamp_model_path():
+        return lamp()
+    if path.suffix == ".mjb":
+        if not path.is_file():
+            raise FileNotFoundError(f"model file not found: {path}")
+        try:
+            m = mujoco.MjModel.from_binary_path(str(path))
+        except ValueError as exc:
+            raise _compile_error(str(path), exc) from None
+        return Model(_binary(m), "", str(path))
+    return _from_file(path, str(path))
 
 
-def model_notes(path: str | Path | None = None) -> list[str]:
-    """What stc_mj does to the model as written, in words (empty for the lamp)."""
-    m = compile_model(path)
+def compile_model(source: str | Path | Model | None = None) -> mujoco.MjModel:
+    """The model as written (contacts as its file says): `load_model(source).written`."""
+    return load_model(source).written
+
+
+# -- descriptions -------------------------------------------------------------------------
+def model_notes(model: Model) -> list[str]:
+    """What stc_mj does to the model as written, in words (empty for the packaged lamp)."""
+    m = model.written
     notes = []
     pairs = contact_pairs(m)
     if pairs:
@@ -48,7 +277,7 @@ def model_notes(path: str | Path | None = None) -> list[str]:
             f"contacts are not modelled: {len(pairs)} geom pair(s) of the model could touch "
             f"({shown}); optimisation and replay are contact-free (contacts disabled)"
         )
-    if path is None:
+    if model.source == LAMP_SOURCE:
         return notes
     if m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         notes.append(
@@ -102,8 +331,7 @@ def stiffness_per_ctrl(m: mujoco.MjModel) -> np.ndarray:
 
 
 def controls_are_stiffness(m: mujoco.MjModel) -> bool:
-    """Every control is a spring's stiffness (the lamp, a [figure]): the modes' stiffness bounds
-    and the N.m/rad labels apply."""
+    """Every control is a spring's stiffness (see `Model.controls_are_stiffness`)."""
     return m.nu > 0 and bool(np.all(stiffness_per_ctrl(m) > 0))
 
 
@@ -123,12 +351,15 @@ def inverse_mass_diagonal(m: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
 
 
 def names(m: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> tuple[str, ...]:
+    """Names of `count` objects of type obj ('#i' for a nameless one)."""
     return tuple(mujoco.mj_id2name(m, obj, i) or f"#{i}" for i in range(count))
 
 
 def joint_names(m: mujoco.MjModel) -> tuple[str, ...]:
+    """Joint names in joint order."""
     return names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt)
 
 
 def actuator_names(m: mujoco.MjModel) -> tuple[str, ...]:
+    """Actuator names in ctrl order."""
     return names(m, mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu)

@@ -1,20 +1,21 @@
-"""The spacetime-constraints problem as a frozen record, checked on creation.
+"""The spacetime-constraints problem, the physics statement, as a frozen hashable record.
 
 All quantities in MuJoCo units and order: qpos in metres and radians (relative hinge angles),
-ctrl in the actuators' units (the lamp's springs: stiffness in N.m/rad), time in seconds.
+ctrl in the actuators' units (the lamp's springs: stiffness in N.m/rad), time in seconds. How to
+solve it (mesh, transcription, backend, solver settings) is `options.SolveOptions`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, fields
+from typing import Any
 
-MAX_PARTITIONS = 4096
+from .model import Model, load_model
+
+# The objectives' registry: name -> integrand (objectives.INTEGRANDS holds the same names).
 OBJECTIVES = ("power", "base_path", "com_path", "effort", "force", "site_path")
-GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")
-HESSIANS = ("auto", "exact", "limited-memory")
 PATH_TIMINGS = ("arc_length", "parameter")
-BACKENDS = ("mujoco", "symbolic")
 
 
 @dataclass(frozen=True)
@@ -44,71 +45,60 @@ class Keyframe:
             _finite(f"keyframe at t={self.t} value", v)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Problem:
     """Find q(t), ctrl(t) on [0, duration] from initial_qpos to final_qpos obeying the dynamics.
 
-    Velocities at both ends are free (take-off and landing speeds are part of the answer) unless
-    a velocity keyframe (order 1) fixes some of them.
-    ctrl_lower/upper bound every control at every point; ctrl_guess starts the solver.
-    floor: no site of the model below z = 0 at any point but the two pose instants.
-    hessian: "exact" (symbolic: automatic differentiation; mujoco: central differences of
-    MuJoCo's Jacobians), "limited-memory" (IPOPT's L-BFGS) or "auto" (see collocation.py).
-    max_stiffness_omega_h / max_angle_step are the mesh-resolution bounds (None: off): the
-    springs' natural frequency times the step, and the change of any absolute angle per step.
+    model: the mechanism (a `Model`; a path, MJCF string or MjModel is resolved on creation;
+    None: the packaged lamp). Velocities at both ends are free (take-off and landing speeds are
+    part of the answer) unless a velocity keyframe (order 1) fixes some of them.
+    ctrl_lower/upper bound every control at every point (the actuators' units).
+    floor: no moving site of the model below z = 0 m at any point but the two pose instants.
+    max_stiffness_omega_h / max_angle_step are the mesh-resolution bounds (None: off): each
+    spring's natural frequency times the mesh step (rad), and the change of any absolute angle
+    per step (rad); they scale with the step the solve options choose.
+    mode: "default" or "thesis", the formulation the bounds came from (a label).
+    bound_ctrl_interpolant: the controls between points stay within the bounds too.
+    Hashable: equal problems (same model, same numbers) hash alike.
     """
 
+    model: Model = None  # type: ignore[assignment]  # None -> the packaged lamp
     duration: float
-    partitions: int
     initial_qpos: tuple[float, ...]
     final_qpos: tuple[float, ...]
     ctrl_lower: tuple[float, ...]
     ctrl_upper: tuple[float, ...]
-    ctrl_guess: tuple[float, ...]
     keyframes: tuple[Keyframe, ...] = ()
     name: str = "custom"
     objective: str = "power"
-    transcription: str = "hermite_simpson"
-    backend: str = "mujoco"
     mode: str = "default"
     floor: bool = True
-    model_path: str | None = None
     max_stiffness_omega_h: float | None = None
     max_angle_step: float | None = None
-    max_iter: int = 1000
-    tol: float = 1e-6
-    ipopt_options: dict = field(default_factory=dict)
     bezier: tuple[tuple[float, ...], tuple[float, ...]] = ((1.0, 1.0), (3.0, 1.5))
     path_point: str | None = None  # site_path: the site (or body centre of mass) that follows
     path_samples: tuple[tuple[float, float, float, float], ...] = ()  # (t s, x, y, z m)
     path_timing: str = "arc_length"
-    guess: str = "auto"
-    hessian: str = "auto"
-    bound_ctrl_interpolant: bool = True  # the controls between points stay within the bounds
+    bound_ctrl_interpolant: bool = True
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "model", load_model(self.model))
+        for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper"):
+            object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
         _finite("duration", self.duration)
         if self.duration <= 0:
             raise ValueError(f"duration must be > 0 s (got {self.duration})")
-        if not isinstance(self.partitions, int) or not 2 <= self.partitions <= MAX_PARTITIONS:
-            raise ValueError(
-                f"partitions must be an integer in [2, {MAX_PARTITIONS}] (got {self.partitions!r})"
-            )
         nq = len(self.initial_qpos)
         if len(self.final_qpos) != nq:
             raise ValueError(f"final_qpos has {len(self.final_qpos)} entries, initial_qpos {nq}")
-        for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper", "ctrl_guess"):
+        for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper"):
             for i, x in enumerate(getattr(self, name)):
                 _finite(f"{name}[{i}]", x, allow_inf=name in ("ctrl_lower", "ctrl_upper"))
-        nu = len(self.ctrl_lower)
-        if len(self.ctrl_upper) != nu or len(self.ctrl_guess) != nu:
-            raise ValueError("ctrl_lower, ctrl_upper and ctrl_guess need one entry per actuator")
-        bounds = zip(self.ctrl_lower, self.ctrl_upper, self.ctrl_guess, strict=True)
-        for i, (lo, hi, g) in enumerate(bounds):
+        if len(self.ctrl_upper) != len(self.ctrl_lower):
+            raise ValueError("ctrl_lower and ctrl_upper need one entry per actuator")
+        for i, (lo, hi) in enumerate(zip(self.ctrl_lower, self.ctrl_upper, strict=True)):
             if not lo < hi:
                 raise ValueError(f"ctrl bound {i}: lower {lo} must be < upper {hi}")
-            if not lo <= g <= hi:
-                raise ValueError(f"ctrl_guess[{i}] = {g} is outside [{lo}, {hi}]")
         for k in self.keyframes:
             if not 0 <= k.t <= self.duration:
                 raise ValueError(
@@ -117,10 +107,14 @@ class Problem:
             if any(len(r) != nq for r in k.rows):
                 raise ValueError(f"keyframe '{k.label}': rows need {nq} entries")
         objective_terms(self.objective)
-        _choice("guess", self.guess, GUESSES)
-        _choice("hessian", self.hessian, HESSIANS)
-        _choice("backend", self.backend, BACKENDS)
         _choice("path_timing", self.path_timing, PATH_TIMINGS)
+        self._check_path()
+        for name in ("max_stiffness_omega_h", "max_angle_step"):
+            x = getattr(self, name)
+            if x is not None and (not math.isfinite(x) or x <= 0):
+                raise ValueError(f"{name} must be > 0 or None (got {x})")
+
+    def _check_path(self) -> None:
         if len(self.bezier) != 2 or any(len(b) not in (2, 3) for b in self.bezier):
             raise ValueError(
                 "bezier needs the two interior control points P1, P2 as (x, z) m, or (x, y, z) m "
@@ -146,25 +140,39 @@ class Problem:
             raise ValueError(
                 f"path_samples must cover [0, {self.duration}] s (got {times[0]}..{times[-1]})"
             )
-        for name in ("max_stiffness_omega_h", "max_angle_step"):
-            x = getattr(self, name)
-            if x is not None and (not math.isfinite(x) or x <= 0):
-                raise ValueError(f"{name} must be > 0 or None (got {x})")
-        if not isinstance(self.max_iter, int) or not 1 <= self.max_iter <= 100000:
-            raise ValueError(f"max_iter must be an integer in [1, 100000] (got {self.max_iter!r})")
-        if not (math.isfinite(self.tol) and 1e-14 <= self.tol <= 1.0):
-            raise ValueError(f"tol must be in [1e-14, 1] (got {self.tol})")
 
-    @property
-    def h(self) -> float:
-        return self.duration / self.partitions
+    def __repr__(self) -> str:
+        return (
+            f"Problem({self.name!r}, objective={self.objective!r}, duration={self.duration:g} s, "
+            f"model={self.model.source!r}, mode={self.mode!r})"
+        )
 
-    def to_dict(self) -> dict:
-        return asdict(self)
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields; the model as its source and SHA-256 (the run folder holds it)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            x = getattr(self, f.name)
+            if f.name == "model":
+                out["model"] = {"source": x.source, "sha256": x.digest}
+            elif f.name == "keyframes":
+                out["keyframes"] = [
+                    {
+                        "t": k.t,
+                        "rows": k.rows,
+                        "values": k.values,
+                        "label": k.label,
+                        "order": k.order,
+                    }
+                    for k in x
+                ]
+            else:
+                out[f.name] = x
+        return out
 
     @staticmethod
-    def from_dict(d: dict) -> Problem:
-        d = dict(d)
+    def from_dict(d: dict[str, Any], model: Model | None) -> Problem:
+        """Inverse of to_dict, with the model read from the run folder."""
+        d = {k: v for k, v in d.items() if k in _PROBLEM_FIELDS and k != "model"}
         d["keyframes"] = tuple(
             Keyframe(
                 k["t"],
@@ -175,12 +183,10 @@ class Problem:
             )
             for k in d.get("keyframes", ())
         )
-        for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper", "ctrl_guess"):
-            d[name] = tuple(d[name])
         if "bezier" in d:
             d["bezier"] = tuple(tuple(b) for b in d["bezier"])
         d["path_samples"] = tuple(tuple(r) for r in d.get("path_samples", ()))
-        return Problem(**d)
+        return Problem(model=model, **d)
 
 
 def objective_terms(text: str) -> tuple[tuple[float, str], ...]:
@@ -214,3 +220,6 @@ def _finite(name: str, x: float, allow_inf: bool = False) -> None:
 def _choice(name: str, value: str, accepted: tuple[str, ...]) -> None:
     if value not in accepted:
         raise ValueError(f"unknown {name} '{value}'; accepted: {', '.join(accepted)}")
+
+
+_PROBLEM_FIELDS = frozenset(f.name for f in fields(Problem))

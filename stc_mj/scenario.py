@@ -53,28 +53,25 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .model import actuator_names, controls_are_stiffness, load_model
-from .problem import (
+from .model import Model, load_model
+from .options import (
     BACKENDS,
     GUESSES,
     HESSIANS,
     MAX_PARTITIONS,
-    OBJECTIVES,
-    PATH_TIMINGS,
-    Keyframe,
-    Problem,
-    objective_terms,
+    TRANSCRIPTIONS,
+    Scenario,
+    SolveOptions,
 )
-from .thesis.examples import DURATION, FINAL_POSE, MODES, get_example, mode_settings
-from .transcription import TRANSCRIPTIONS
-from .units import Coordinates, coordinates, thesis_coords
+from .problem import OBJECTIVES, PATH_TIMINGS, Keyframe, Problem, objective_terms
+from .thesis.examples import DURATION, FINAL_POSE, MODES, mode_settings, thesis_example
+from .units import Coordinates, thesis_coords
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -234,7 +231,7 @@ def resolve_model_path(text: str, base_dir: Path | None) -> Path:
     return Path(list(spec.submodule_search_locations)[0]) / inner
 
 
-def load_scenario(path: str | Path) -> Problem:
+def load_scenario(path: str | Path) -> Scenario:
     """Read and check a scenario file."""
     path = Path(path)
     if not path.is_file():
@@ -248,7 +245,8 @@ def load_scenario(path: str | Path) -> Problem:
 
 def scenario_problem(
     data: dict, *, source: str = "scenario", base_dir: Path | None = None
-) -> Problem:
+) -> Scenario:
+    """The Scenario (problem and options) of parsed TOML data; every error names the field."""
     r = _Reader(source)
     r.keys(data, TOP, "")
     for name, allowed in TABLES.items():
@@ -256,26 +254,15 @@ def scenario_problem(
             if not isinstance(data[name], dict):
                 r.fail(name, "a table", data[name])
             r.keys(data[name], allowed, f"{name}.")
-    model_path = None
-    if "model" in data and "figure" in data:
-        raise ScenarioError(f"{source}: give either model (an MJCF file) or [figure], not both")
-    if "figure" in data:
-        model_path = str(_figure_model(r, data["figure"]))
-    if "model" in data:
-        if not isinstance(data["model"], str):
-            r.fail("model", "a path to an MJCF file", data["model"])
-        model_path = str(resolve_model_path(data["model"], base_dir))
-    try:
-        m = load_model(model_path)
-        cs = coordinates(m)
-    except (ValueError, FileNotFoundError) as exc:
-        raise ScenarioError(f"{source}: model: {exc}") from None
+    model = _scenario_model(r, data, base_dir)
+    m = model.mj
+    cs = model.coordinates
     nu = m.nu
-    lamp = cs.kind == "thesis"  # a planar chain: the lamp's units, springs and floor
+    lamp = model.is_planar_chain  # the lamp's units, springs and floor
 
     mode = r.choice(data.get("mode", "default"), "mode", MODES)
     fields: dict[str, Any] = mode_settings(mode)
-    springs = controls_are_stiffness(m)  # the lamp's: the modes' stiffness bounds apply
+    springs = model.controls_are_stiffness  # the lamp's: the modes' stiffness bounds apply
     if lamp and springs:
         fields["ctrl_lower"], fields["ctrl_upper"], fields["ctrl_guess"] = (
             (fields[k][0],) * nu for k in ("ctrl_lower", "ctrl_upper", "ctrl_guess")
@@ -288,7 +275,7 @@ def scenario_problem(
         raise ScenarioError(f"{source}: give [stiffness] or [controls], not both")
     table_name = "stiffness" if "stiffness" in data else "controls"
     stiff = data.get(table_name, {})
-    names = actuator_names(m)
+    names = model.actuator_names
     for key, name in (("lower", "ctrl_lower"), ("upper", "ctrl_upper"), ("guess", "ctrl_guess")):
         if key in stiff:
             fields[name] = r.per_actuator(stiff[key], f"{table_name}.{key}", names, fields[name])
@@ -369,44 +356,67 @@ def scenario_problem(
     name = data.get("name", Path(source).stem)
     if not isinstance(name, str):
         r.fail("name", "a string", name)
+    ctrl_guess = fields.pop("ctrl_guess")
     try:
-        return Problem(
+        problem = Problem(
+            model=model,
             duration=duration,
-            partitions=partitions,
             initial_qpos=poses[0],
             final_qpos=poses[1],
             keyframes=tuple(keyframes),
             name=name,
             objective=_objective(r, data.get("objective", "power")),
-            transcription=r.choice(
-                data.get("transcription", "hermite_simpson"), "transcription", tuple(TRANSCRIPTIONS)
-            ),
-            backend=r.choice(data.get("backend", "mujoco"), "backend", BACKENDS),
             mode=mode,
             floor=floor,
-            model_path=model_path,
-            max_iter=max_iter,
-            tol=tol,
-            ipopt_options=dict(ipopt),
             bezier=bezier,
             path_point=point,
             path_samples=samples,
             path_timing=r.choice(path.get("timing", "arc_length"), "path.timing", PATH_TIMINGS),
-            guess=r.choice(data.get("guess", "auto"), "guess", GUESSES),
-            hessian=r.choice(solver.get("hessian", "auto"), "solver.hessian", HESSIANS),
             **fields,
         )
+        options = SolveOptions(
+            partitions=partitions,
+            transcription=r.choice(
+                data.get("transcription", "hermite_simpson"), "transcription", TRANSCRIPTIONS
+            ),
+            backend=r.choice(data.get("backend", "mujoco"), "backend", BACKENDS),
+            hessian=r.choice(solver.get("hessian", "auto"), "solver.hessian", HESSIANS),
+            guess=r.choice(data.get("guess", "auto"), "guess", GUESSES),
+            ctrl_guess=ctrl_guess,
+            max_iter=max_iter,
+            tol=tol,
+            ipopt=dict(ipopt),
+        )
+        return Scenario(problem, options)
     except ScenarioError:
         raise
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
 
 
-def _figure_model(r: _Reader, table: dict) -> Path:
-    """Build the [figure] table's MJCF into a content-addressed cache file (stable across runs,
-    so run folders that name it stay valid)."""
-    import hashlib
+def _scenario_model(r: _Reader, data: dict, base_dir: Path | None) -> Model:
+    """The scenario's model: its MJCF file, its [figure], or the packaged lamp."""
+    if "model" in data and "figure" in data:
+        raise ScenarioError(f"{r.source}: give either model (an MJCF file) or [figure], not both")
+    try:
+        if "figure" in data:
+            model = load_model(_figure_xml(r, data["figure"]))
+        elif "model" in data:
+            if not isinstance(data["model"], str):
+                r.fail("model", "a path to an MJCF file", data["model"])
+            model = load_model(resolve_model_path(data["model"], base_dir))
+        else:
+            model = load_model()
+        model.coordinates  # noqa: B018  # refuses joints other than hinges and slides
+        return model
+    except (ValueError, FileNotFoundError) as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError(f"{r.source}: model: {exc}") from None
 
+
+def _figure_xml(r: _Reader, table: dict) -> str:
+    """The [figure] table's MJCF (built in memory; the run folder keeps the compiled model)."""
     from .figure import Figure, build_xml
 
     def numbers(key, positive=True):
@@ -454,14 +464,7 @@ def _figure_model(r: _Reader, table: dict) -> Path:
         xml = build_xml(fig)
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{r.source}: [figure]: {exc}") from None
-    cache = Path(os.environ.get("STC_MJ_CACHE", Path.home() / ".cache" / "stc_mj")) / "figures"
-    cache.mkdir(parents=True, exist_ok=True)
-    path = cache / f"{hashlib.sha256(xml.encode()).hexdigest()[:16]}.xml"
-    if not path.exists():
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(xml)
-        os.replace(tmp, path)
-    return path
+    return xml
 
 
 def _objective(r: _Reader, value: Any) -> str:
@@ -506,7 +509,7 @@ def example_scenario(
     """A thesis example written out as a scenario file (TOML text)."""
     import tomli_w
 
-    ex = get_example(name)
+    ex = thesis_example(name)
     settings = mode_settings(mode)
     coords = thesis_coords(len(FINAL_POSE))
     data: dict[str, Any] = {

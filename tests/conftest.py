@@ -14,7 +14,7 @@ from stc_mj.dynamics.symbolic import symbolic_model
 
 @pytest.fixture(scope="session")
 def model() -> mujoco.MjModel:
-    return load_model()
+    return load_model().mj
 
 
 @pytest.fixture(scope="session")

@@ -128,12 +128,11 @@ def test_scenario_naming_what_the_model_lacks(tmp_path, capsys):
 
 
 def test_problem_for_another_model_lists_joints_and_actuators(tmp_path):
-    import dataclasses
 
     from stc_mj import example_problem, solve
 
     (tmp_path / "one.xml").write_text(ONE_LINK)
-    p = dataclasses.replace(example_problem("MPA1a"), model_path=str(tmp_path / "one.xml"))
+    p = example_problem("MPA1a").replace(model=str(tmp_path / "one.xml"))
     with pytest.raises(ValueError, match=r"nq=3 \(joints: x, z, a\) and nu=0 \(actuators: none"):
         solve(p)
 

@@ -66,7 +66,7 @@ def test_bezier_timing_is_uniform_in_arc_length():
         # Our table has 4001 samples: chord-length error ~(du)^2, well below 1e-6 m.
         assert np.linalg.norm(c - _bezier_de_casteljau(control, lo)) < 1e-6
     assert np.allclose(targets[[0, -1]], [p.initial_qpos[:2], p.final_qpos[:2]], atol=1e-12)
-    param = path_targets(dataclasses.replace(p, path_timing="parameter"), t)
+    param = path_targets(dataclasses.replace(p.problem, path_timing="parameter"), t)
     assert np.allclose(param[10], _bezier_de_casteljau(control, 0.5), atol=1e-12)
 
 
@@ -93,14 +93,14 @@ def test_objective_matches_independent_evaluation(model, name):
         else:
             values.append(np.sum((d.subtree_com[1, [0, 2]] - targets[i]) ** 2))
     values = np.array(values)
-    expected = np.dot(_simpson_weights(tr.t.size, p.h), values)
+    expected = np.dot(_simpson_weights(tr.t.size, sol.h), values)
     assert sol.objective == pytest.approx(expected, rel=1e-9, abs=1e-15)  # same formula
     assert sol.objective_node_sum == pytest.approx(values[tr.is_node].sum(), rel=1e-9, abs=1e-15)
 
 
 def test_warm_start_from_itself_takes_very_few_iterations():
     first = solved("MTB2b", "hermite_simpson", "mujoco")
-    again = solve(first.problem, warm=first)
+    again = solve(first.problem, first.options, warm=first)
     assert again.status == "converged"
     assert again.iterations <= 3
     assert np.abs(again.trajectory.qpos - first.trajectory.qpos).max() < 1e-6

@@ -26,7 +26,7 @@ def cache(tmp_path, monkeypatch):
 
 def test_builder_writes_the_packaged_lamp():
     built = mujoco.MjModel.from_xml_string(build_xml(thesis_lamp()))
-    lamp = load_model()
+    lamp = load_model().mj
     for n in ("nq", "nv", "nu", "nbody", "njnt", "nsite"):
         assert getattr(built, n) == getattr(lamp, n), n
     for obj, count in (
@@ -111,7 +111,7 @@ def test_built_figures_jump_and_validate(links):
             },
             source="two_link",
         )
-    m = load_model(problem.model_path)
+    m = problem.model.mj
     assert (m.nq, m.nu) == (links + 2, links - 1)
     sol = solve(problem)
     assert sol.status == "converged", sol.message

@@ -13,11 +13,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from stc_mj import Problem, solve
+from stc_mj import Problem, SolveOptions, solve
 from stc_mj.dynamics.inverse import derivative_model, residuals
 from stc_mj.dynamics.kinematics import kinematics
 from stc_mj.model import compile_model, contact_pairs, load_model
-from stc_mj.nlp.solve import build_nlp
+from stc_mj.nlp import build_nlp
 from stc_mj.scenario import ScenarioError, scenario_problem
 from stc_mj.units import coordinates
 from stc_mj.validation import validate
@@ -92,7 +92,7 @@ def _write(tmp_path, name, xml):
 
 
 def test_kinematics_match_mujoco_on_a_3d_chain(tmp_path):
-    m = load_model(_write(tmp_path, "chain", CHAIN))
+    m = load_model(_write(tmp_path, "chain", CHAIN)).mj
     d = mujoco.MjData(m)
     kin = kinematics(m)
     rng = np.random.default_rng(3)
@@ -116,7 +116,7 @@ def test_kinematics_match_mujoco_on_a_3d_chain(tmp_path):
 def test_residual_respects_damping_springs_and_armature(tmp_path):
     """At MuJoCo's own forward-dynamics acceleration the residual vanishes, so passive forces
     (joint springs, damping, armature) are on the same side as in the simulator."""
-    m = load_model(_write(tmp_path, "chain", CHAIN))
+    m = load_model(_write(tmp_path, "chain", CHAIN)).mj
     d = mujoco.MjData(m)
     md = derivative_model(m)
     rng = np.random.default_rng(4)
@@ -232,7 +232,10 @@ def test_site_path_objective_follows_sampled_curve(tmp_path):
     # samples only in the target: deviation is the chord's sagitta, < 0.8 (2 deg)^2 / 8 m.
     nodes = sol.trajectory.is_node
     bob = np.array(
-        [kinematics(load_model(path)).site_positions(q)[:, 0] for q in sol.trajectory.qpos[nodes]]
+        [
+            kinematics(load_model(path).mj).site_positions(q)[:, 0]
+            for q in sol.trajectory.qpos[nodes]
+        ]
     )
     target = np.array(
         [np.interp(sol.trajectory.t[nodes], t, np.array(samples)[:, k]) for k in (1, 2, 3)]
@@ -242,7 +245,7 @@ def test_site_path_objective_follows_sampled_curve(tmp_path):
 
 def test_joint_coordinates_and_partial_keyframes(tmp_path):
     path = _write(tmp_path, "chain", CHAIN)
-    m = load_model(path)
+    m = load_model(path).mj
     cs = coordinates(m)
     assert cs.kind == "joints" and cs.names == ("s1", "h1", "h2")
     assert list(cs.is_angle) == [False, True, True] and cs.position == (0,)
@@ -267,7 +270,7 @@ def test_joint_coordinates_and_partial_keyframes(tmp_path):
     assert not problem.floor  # a model that is not a planar chain has no floor by default
     sol = solve(problem)
     assert sol.status == "converged"
-    nlp = build_nlp(problem)
+    nlp = build_nlp(problem.problem, problem.options)
     assert any(label.startswith("velocity") for label in nlp.labels)
 
 
@@ -315,11 +318,11 @@ def test_unsupported_models_are_refused(tmp_path):
         "</actuator>", "</actuator><equality><joint joint1='h1' joint2='h2'/></equality>"
     )
     problem = Problem(
-        1.0, 4, (0, 0, 0), (0, 0, 0), (-1,) * 3, (1,) * 3, (0,) * 3,
-        model_path=_write(tmp_path, "eq", eq), objective="effort", floor=False,
+        duration=1.0, initial_qpos=(0, 0, 0), final_qpos=(0, 0, 0), ctrl_lower=(-1,) * 3,
+        ctrl_upper=(1,) * 3, model=_write(tmp_path, "eq", eq), objective="effort", floor=False,
     )  # fmt: skip
     with pytest.raises(ValueError, match="equality constraint"):
-        solve(problem)
+        solve(problem, SolveOptions(partitions=4))
 
 
 def test_contacts_are_listed_and_disabled(tmp_path):
@@ -331,7 +334,7 @@ def test_contacts_are_listed_and_disabled(tmp_path):
         contact_pairs(compile_model(path)) == [("floor", "geom1")]
         or len(contact_pairs(compile_model(path))) == 1
     )
-    m = load_model(path)
+    m = load_model(path).mj
     assert m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     assert contact_pairs(m) == []
 
@@ -352,7 +355,7 @@ def test_force_and_power_objectives_are_mujocos_quadrature(tmp_path):
     )
     sol = solve(problem)
     assert sol.status == "converged"
-    m = load_model(path)
+    m = load_model(path).mj
     d = mujoco.MjData(m)
     tr = sol.trajectory
     integrand = []
@@ -361,7 +364,7 @@ def test_force_and_power_objectives_are_mujocos_quadrature(tmp_path):
         mujoco.mj_forward(m, d)
         f = d.actuator_force
         integrand.append(f @ f + 0.5 * (f @ d.actuator_velocity) ** 2)
-    h = problem.h
+    h = sol.h
     w = np.where(tr.is_node, h / 3, 2 * h / 3)  # Simpson's weights on nodes and midpoints
     w[[0, -1]] = h / 6
     # Same formulas in double precision on both sides: round-off only.
@@ -444,10 +447,9 @@ def test_feedback_without_authority_says_so(swing_up):
     u = swing_up.trajectory.ctrl[:, 0]
     pinned = dataclasses.replace(
         swing_up.problem, ctrl_lower=(float(u.min()),), ctrl_upper=(float(u.min()) + 1e-9,),
-        ctrl_guess=(float(u.min()),),
     )  # fmt: skip
     sol = dataclasses.replace(swing_up, problem=pinned)
-    fb = track(sol, schedule(sol, load_model(pinned.model_path)), Thresholds())
+    fb = track(sol, schedule(sol, pinned.model.mj), Thresholds())
     assert fb.saturated_fraction > 0.9 and not fb.tracked
     assert "not even with feedback" in fb.summary()
 
@@ -456,10 +458,10 @@ def test_feedback_without_authority_says_so(swing_up):
 def test_viewer_plays_a_generic_model_under_xvfb(swing_up, tmp_path):
     """The interactive viewer (model as ghost, actuator names in the overlay) on a virtual
     screen: it opens, plays and closes by itself."""
-    from stc_mj import write_run
+    from stc_mj import save_run
 
     run = tmp_path / "swing"
-    write_run(swing_up, run)
+    save_run(swing_up, run)
     env = dict(os.environ, MUJOCO_GL="glfw")
     cmd = ["xvfb-run", "-a", "-s", "-screen 0 800x600x24", sys.executable, "-m", "stc_mj.cli",
            "view", str(run), "--max-seconds", "1"]  # fmt: skip
@@ -492,13 +494,13 @@ def test_planar_chain_with_motors_keeps_thesis_coordinates_and_its_ctrlrange(tmp
 def test_a_one_joint_model_writes_all_its_figures(swing_up, tmp_path):
     """nq = 1: every figure of a validated run folder is written (matplotlib returns a bare
     Axes for one subplot)."""
-    from stc_mj import write_run
+    from stc_mj import save_run
     from stc_mj.validation import validate, write_validation
     from stc_mj.viewer.plots import plot_run
 
     v = validate(swing_up)
     run = tmp_path / "one"
-    write_run(swing_up, run, extra=lambda folder: write_validation(v, folder))
+    save_run(swing_up, run, extra=lambda folder: write_validation(v, folder))
     names = {p.name for p in plot_run(run)}
     assert {"trajectory.png", "replay.png", "stiffness.png", "deviation.png"} <= names
 

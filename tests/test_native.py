@@ -49,7 +49,7 @@ MOTORS = '<actuator><motor joint="x" gear="2"/><motor joint="theta"/></actuator>
 
 
 def lamp_model() -> mujoco.MjModel:
-    return derivative_model(load_model())
+    return derivative_model(load_model().mj)
 
 
 def cart_model(actuated: bool) -> mujoco.MjModel:
@@ -151,7 +151,7 @@ def test_velocity_probes_without_dfda_drop_only_rounding_noise() -> None:
 
 
 def test_residual_reports_its_implementation(monkeypatch: pytest.MonkeyPatch) -> None:
-    m = load_model()
+    m = load_model().mj
     monkeypatch.setenv("STC_MJ_THREADS", "2")
     assert MujocoResidual("r", m, 4).implementation == "native, 2 threads"
     monkeypatch.setenv("STC_MJ_THREADS", "1")

@@ -3,21 +3,19 @@ the constraints) or return an honest non-converged status; nothing else escapes.
 
 from __future__ import annotations
 
-import dataclasses
-
 import mujoco
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from stc_mj import Problem, load_model, solve, write_run
+from stc_mj import Problem, Scenario, SolveOptions, load_model, save_run, solve
 from stc_mj.dynamics.inverse import residuals
 from stc_mj.dynamics.kinematics import kinematics
-from stc_mj.nlp.solve import check_problem
+from stc_mj.nlp import check_problem
 from stc_mj.units import thesis_to_qpos
 
-MODEL = load_model()
+MODEL = load_model().mj
 KIN = kinematics(MODEL)
 EXAMPLES = 30  # each solve is capped at 200 iterations: ~0.1-2 s
 
@@ -37,19 +35,23 @@ def pose(draw, x_range):
 @st.composite
 def problems(draw) -> Problem:
     upper = draw(st.floats(0.5, 1000.0))
-    return Problem(
-        duration=draw(st.floats(0.4, 3.0)),
-        partitions=draw(st.integers(4, 24)),
-        initial_qpos=tuple(pose(draw, (-1.0, 1.0))),
-        final_qpos=tuple(pose(draw, (0.0, 4.0))),
-        ctrl_lower=(0.0, 0.0),
-        ctrl_upper=(upper, upper),
-        ctrl_guess=(draw(st.floats(0.0, upper)),) * 2,
-        transcription=draw(st.sampled_from(["trapezoidal", "hermite_simpson", "thesis_fd"])),
-        backend=draw(st.sampled_from(["symbolic", "mujoco"])),
-        max_stiffness_omega_h=draw(st.sampled_from([None, 0.25, 0.5])),
-        max_angle_step=draw(st.sampled_from([None, 0.25])),
-        max_iter=200,
+    return Scenario(
+        Problem(
+            duration=draw(st.floats(0.4, 3.0)),
+            initial_qpos=tuple(pose(draw, (-1.0, 1.0))),
+            final_qpos=tuple(pose(draw, (0.0, 4.0))),
+            ctrl_lower=(0.0, 0.0),
+            ctrl_upper=(upper, upper),
+            max_stiffness_omega_h=draw(st.sampled_from([None, 0.25, 0.5])),
+            max_angle_step=draw(st.sampled_from([None, 0.25])),
+        ),
+        SolveOptions(
+            partitions=draw(st.integers(4, 24)),
+            ctrl_guess=(draw(st.floats(0.0, upper)),) * 2,
+            transcription=draw(st.sampled_from(["trapezoidal", "hermite_simpson", "thesis_fd"])),
+            backend=draw(st.sampled_from(["symbolic", "mujoco"])),
+            max_iter=200,
+        ),
     )
 
 
@@ -91,9 +93,9 @@ def test_random_problems_converge_or_say_why(problem):
 def test_same_problem_gives_bit_identical_arrays(tmp_path, backend):
     from stc_mj import example_problem
 
-    p = dataclasses.replace(example_problem("MPA2b"), backend=backend)
+    p = example_problem("MPA2b").replace(backend=backend)
     for name in ("a", "b"):
-        write_run(solve(p), tmp_path / name)
+        save_run(solve(p), tmp_path / name)
     with (
         np.load(tmp_path / "a" / "solution.npz") as a,
         np.load(tmp_path / "b" / "solution.npz") as b,

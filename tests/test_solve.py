@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from conftest import solved
 
-from stc_mj import Problem, read_run, solve, write_run
-from stc_mj.nlp.solve import classify
+from stc_mj import Problem, Scenario, SolveOptions, load_run, save_run, solve
+from stc_mj.nlp import classify
 from stc_mj.units import thesis_to_qpos
 
 TRANSCRIPTIONS = ("trapezoidal", "hermite_simpson", "thesis_fd")
@@ -40,17 +40,18 @@ def test_zero_stiffness_motion_is_the_free_flight(model, transcription, backend)
     q0 = thesis_to_qpos([0.0, 0.4, 80.0, 70.0, 50.0])
     v0 = np.array([1.0, 2.5, 0.8, -1.5, 2.0])
     flight = simulate_unpowered(model, q0, v0, duration)
-    problem = Problem(
-        duration=duration,
-        partitions=20,
-        initial_qpos=tuple(q0),
-        final_qpos=tuple(flight[-1]),
-        ctrl_lower=(0.0, 0.0),
-        ctrl_upper=(1e-9, 1e-9),
-        ctrl_guess=(0.0, 0.0),
-        transcription=transcription,
-        backend=backend,
-        floor=False,
+    problem = Scenario(
+        Problem(
+            duration=duration,
+            initial_qpos=tuple(q0),
+            final_qpos=tuple(flight[-1]),
+            ctrl_lower=(0.0, 0.0),
+            ctrl_upper=(1e-9, 1e-9),
+            floor=False,
+        ),
+        SolveOptions(
+            partitions=20, ctrl_guess=(0.0, 0.0), transcription=transcription, backend=backend
+        ),
     )
     sol = solve(problem)
     assert sol.status == "converged", sol.message
@@ -86,7 +87,7 @@ def test_saved_arrays_obey_mujoco_inverse_dynamics(model, tmp_path, transcriptio
     """Recompute qfrc_inverse - qfrc_actuator with plain MuJoCo from solution.npz at the points
     the summary says the dynamics are enforced."""
     sol = solved("MPA1b", transcription, "mujoco")
-    write_run(sol, tmp_path / "run")
+    save_run(sol, tmp_path / "run")
     with np.load(tmp_path / "run" / "solution.npz") as z:
         qpos, qvel, qacc, ctrl, dyn = (
             z[k] for k in ("qpos", "qvel", "qacc", "ctrl", "dynamics_enforced")
@@ -124,8 +125,8 @@ def test_symbolic_solution_obeys_mujoco_dynamics(model):
 
 def test_run_folder_round_trip(tmp_path):
     sol = solved("MPA1a", "hermite_simpson", "mujoco")
-    write_run(sol, tmp_path / "r")
-    back = read_run(tmp_path / "r")
+    save_run(sol, tmp_path / "r")
+    back = load_run(tmp_path / "r")
     for k in ("t", "qpos", "qvel", "qacc", "ctrl", "is_node", "dynamics_enforced"):
         assert np.array_equal(getattr(back.trajectory, k), getattr(sol.trajectory, k))
     assert back.problem == sol.problem
@@ -139,18 +140,18 @@ def test_run_folder_round_trip(tmp_path):
 
 def test_existing_result_is_not_overwritten(tmp_path):
     sol = solved("MPA1a", "hermite_simpson", "mujoco")
-    write_run(sol, tmp_path / "r")
+    save_run(sol, tmp_path / "r")
     before = (tmp_path / "r" / "solution.npz").read_bytes()
     with pytest.raises(FileExistsError, match="--overwrite"):
-        write_run(sol, tmp_path / "r")
+        save_run(sol, tmp_path / "r")
     assert (tmp_path / "r" / "solution.npz").read_bytes() == before
-    write_run(sol, tmp_path / "r", overwrite=True)
+    save_run(sol, tmp_path / "r", overwrite=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no temporary leftovers
 
 
 def test_stopped_early_is_not_reported_as_converged():
-    p = dataclasses.replace(solved("MPA1c", "hermite_simpson", "symbolic").problem, max_iter=3)
-    sol = solve(p)
+    base = solved("MPA1c", "hermite_simpson", "symbolic")
+    sol = solve(base.problem, dataclasses.replace(base.options, max_iter=3))
     assert sol.ipopt_status == "Maximum_Iterations_Exceeded"
     assert sol.status in ("suboptimal", "failed") and not sol.success
     assert sol.iterations == 3
@@ -174,8 +175,8 @@ def test_keyframe_is_met():
 
     free = solved("MPA1a", "hermite_simpson", "symbolic", mode="thesis")
     p = free.problem
-    tr = get_transcription(p.transcription)
-    lay = tr.layout(p.duration, p.partitions)
+    tr = get_transcription(free.options.transcription)
+    lay = tr.layout(p.duration, free.options.partitions)
     rows = thesis_rows(5, ("y0", "q1"))
     t_key = 0.9  # between the midpoint 0.875 s and the node 1.0 s
     before = rows @ tr.interpolate(lay, free.trajectory.points(), t_key)[0]
@@ -183,7 +184,7 @@ def test_keyframe_is_met():
     # move the base, so ask for a small change (+3 cm, +5 deg).
     target = before + np.array([0.03, np.radians(5.0)])
     key = Keyframe(t=t_key, rows=tuple(map(tuple, rows)), values=tuple(target), label="y0,q1")
-    sol = solve(dataclasses.replace(p, keyframes=(key,)))
+    sol = solve(dataclasses.replace(p, keyframes=(key,)), free.options)
     assert sol.status == "converged", sol.message
     q = tr.interpolate(lay, sol.trajectory.points(), t_key)[0]
     assert rows @ q == pytest.approx(target, abs=1e-6)  # IPOPT tolerance
@@ -198,7 +199,7 @@ def test_results_get_the_umasks_permissions(tmp_path):
     old = os.umask(0o022)
     try:
         sol = solved("MPA1a", "hermite_simpson", "mujoco")
-        run = write_run(sol, tmp_path / "r")
+        run = save_run(sol, tmp_path / "r")
         write_validation(validate(sol), run, plots=False)
     finally:
         os.umask(old)

@@ -37,7 +37,7 @@ needs_dm_control = pytest.mark.skipif(
 )
 def test_scenario_solves_and_replays_realisably(scenario, sizes, integrator, tmp_path, capsys):
     problem = load_scenario(EXAMPLES / f"{scenario}.toml")
-    m = compile_model(problem.model_path)
+    m = problem.model.written
     assert (m.nq, m.nv, m.nu) == sizes
     out = tmp_path / scenario
     code = cli.main(["solve", "--scenario", str(EXAMPLES / f"{scenario}.toml"), "--out", str(out)])
@@ -64,7 +64,7 @@ def test_rk4_models_say_what_the_derivatives_use(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "derivatives use a copy with the Euler integrator" in err
     assert json.loads((out / "summary.json").read_text())["model_notes"]
-    assert Path(problem.model_path).name == "cartpole.xml"
+    assert Path(problem.model.source).name == "cartpole.xml"
 
 
 @needs_dm_control

@@ -10,16 +10,11 @@ import numpy as np
 import pytest
 from conftest import solved
 
-from stc_mj import Problem, load_model, solve
+from stc_mj import Problem, Scenario, SolveOptions, load_model, solve
 from stc_mj.cli import main
+from stc_mj.thesis.tables import table_names, table_solution
 from stc_mj.units import thesis_to_qpos
-from stc_mj.validation import (
-    Thresholds,
-    table_names,
-    table_solution,
-    unpowered_problem,
-    validate,
-)
+from stc_mj.validation import Thresholds, unpowered_problem, validate
 from stc_mj.validation.replay import (
     initial_state,
     physics_timestep,
@@ -78,17 +73,18 @@ def test_replay_error_falls_at_the_transcription_order(model, transcription, ord
     q0, q1 = _constant_stiffness_flight(model, k, duration)
     errors = []
     for n in (16, 32, 64):
-        p = Problem(
-            duration=duration,
-            partitions=n,
-            initial_qpos=tuple(q0),
-            final_qpos=tuple(q1),
-            ctrl_lower=k,
-            ctrl_upper=tuple(x + 1e-9 for x in k),
-            ctrl_guess=k,
-            transcription=transcription,
-            backend="symbolic",
-            floor=False,
+        p = Scenario(
+            Problem(
+                duration=duration,
+                initial_qpos=tuple(q0),
+                final_qpos=tuple(q1),
+                ctrl_lower=k,
+                ctrl_upper=tuple(x + 1e-9 for x in k),
+                floor=False,
+            ),
+            SolveOptions(
+                partitions=n, ctrl_guess=k, transcription=transcription, backend="symbolic"
+            ),
         )
         sol = solve(p)
         assert sol.status == "converged"
@@ -100,8 +96,8 @@ def test_replay_error_falls_at_the_transcription_order(model, transcription, ord
 
 
 def test_passive_flight_keeps_its_momenta(model):
-    base = solved("MPA1b", "hermite_simpson", "symbolic").problem
-    sol = solve(unpowered_problem(base))
+    base = solved("MPA1b", "hermite_simpson", "symbolic")
+    sol = solve(unpowered_problem(base.problem, base.options))
     assert sol.status == "converged"
     v = validate(sol)
     assert v.verdict == "realisable"
@@ -116,7 +112,7 @@ def test_passive_flight_keeps_its_momenta(model):
 
 def test_fast_replay_equals_naive_loop_bit_for_bit():
     sol = solved("MPA1c", "hermite_simpson", "mujoco")
-    m0 = load_model()
+    m0 = load_model().mj
     sch = schedule(sol, m0)
     m = replay_model(sol, sch)
     s0 = initial_state(m, sol.trajectory.qpos[0], sol.trajectory.qvel[0])
@@ -230,6 +226,6 @@ def test_feedback_on_a_wild_plan_reports_loss_and_logs_nothing(tmp_path, monkeyp
         ctrl = sol.trajectory.ctrl.copy()
         ctrl[0, 1] = np.nan
         sol = dataclasses.replace(sol, trajectory=dataclasses.replace(sol.trajectory, ctrl=ctrl))
-    fb = track(sol, schedule(sol, load_model()), Thresholds())
+    fb = track(sol, schedule(sol, load_model().mj), Thresholds())
     assert not fb.tracked
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from stc_mj import example_problem, load_model, read_run, solve, write_run  # noqa: E402
+from stc_mj import example_problem, load_model, load_run, save_run, solve  # noqa: E402
 from stc_mj.transcription import get_transcription  # noqa: E402
 from stc_mj.validation import validate, write_validation  # noqa: E402
 from stc_mj.viewer import commands, playback, plots, render, scene  # noqa: E402
@@ -52,7 +52,7 @@ def run_dir(tmp_path_factory):
     """A validated run folder: MPA1a, Hermite-Simpson, 8 partitions, 2 s of motion."""
     d = tmp_path_factory.mktemp("viewer") / "MPA1a"
     sol = solve(example_problem("MPA1a", backend="symbolic"))
-    write_run(sol, d)
+    save_run(sol, d)
     write_validation(validate(sol), d, plots=False)
     return d
 
@@ -62,7 +62,7 @@ def plan_only_dir(run_dir, tmp_path_factory):
     """The same run without its validation (no replay.npz)."""
     d = tmp_path_factory.mktemp("viewer") / "plan-only"
     d.mkdir()
-    for name in ("solution.npz", "summary.json", "table.csv"):
+    for name in ("solution.npz", "summary.json", "table.csv", "model.mjb", "model.xml"):
         shutil.copy(run_dir / name, d / name)
     return d
 
@@ -70,7 +70,7 @@ def plan_only_dir(run_dir, tmp_path_factory):
 @pytest.fixture(scope="module")
 def gl():
     try:
-        render.Offscreen(load_model(), SMALL).close()
+        render.Offscreen(load_model().mj, SMALL).close()
     except render.GLUnavailableError as exc:
         pytest.skip(f"no OpenGL backend can create a context here: {exc}")
 
@@ -83,7 +83,7 @@ def test_pose_at_nodes_is_the_stored_node_value_and_between_it_is_the_interpolan
     run_dir, transcription
 ):
     if transcription == "hermite_simpson":
-        sol = read_run(run_dir)
+        sol = load_run(run_dir)
     else:
         sol = solve(example_problem("MPA1a", backend="symbolic", transcription=transcription))
     traj, p = sol.trajectory, sol.problem
@@ -93,11 +93,11 @@ def test_pose_at_nodes_is_the_stored_node_value_and_between_it_is_the_interpolan
     q_end, u_end = playback.planned_pose(sol, p.duration)  # float in, (nq,), (nu,) out
     assert q_end.shape == (5,) and np.array_equal(q_end, traj.qpos[-1])
 
-    tr = get_transcription(p.transcription)
-    layout = tr.layout(p.duration, p.partitions)
+    tr = get_transcription(sol.options.transcription)
+    layout = tr.layout(p.duration, sol.options.partitions)
     h = layout.h
     times = np.sort(np.random.default_rng(0).uniform(0, p.duration, 50))
-    times = np.concatenate([times, np.arange(p.partitions) * h + 0.37 * h])
+    times = np.concatenate([times, np.arange(sol.options.partitions) * h + 0.37 * h])
     q, u = playback.planned_pose(sol, times)
     for k, t in enumerate(times):  # the per-time interpolant: a separate code path
         qi, _, ui = tr.interpolate(layout, traj.points(), float(t))
@@ -211,7 +211,7 @@ def test_advance_plays_in_real_time_and_loops_or_stops():
 
 def test_overlay_adds_traces_and_ghost_and_respects_a_full_scene(run_dir):
     run = playback.load_run(run_dir)
-    model = load_model()
+    model = load_model().mj
     ov = scene.make_overlay(run, model)
     n, m = ov.style.trace_points, len(ov.simulated_base)
     assert ov.planned_base.shape == (n, 3) and ov.simulated_base.shape == (m, 3)
@@ -236,8 +236,8 @@ def test_overlay_adds_traces_and_ghost_and_respects_a_full_scene(run_dir):
 
 
 def test_render_of_a_known_pose_puts_the_lamp_where_the_pose_says(gl, run_dir):
-    model = load_model()
-    sol = read_run(run_dir)
+    model = load_model().mj
+    sol = load_run(run_dir)
     qpos = sol.trajectory.qpos[0]  # standing on the floor at x = 0
     data, ids = mujoco.MjData(model), scene.site_ids(model)
     pts = scene.chain_points(model, data, qpos, ids)
@@ -265,7 +265,7 @@ def test_render_of_a_known_pose_puts_the_lamp_where_the_pose_says(gl, run_dir):
 
 def test_frames_show_the_whole_jump_with_ghost_and_traces(gl, run_dir):
     run = playback.load_run(run_dir)
-    model = load_model()
+    model = load_model().mj
     with render.Offscreen(model, SMALL) as off:
         view = scene.run_camera(run, model, off.aspect)
         off.update(mujoco.MjData(model), view)

@@ -177,29 +177,26 @@ def _hessian_sparsity(npts: int, nz: int, nv: int) -> ca.Sparsity:
     return ca.Sparsity.triplet(nv * npts * nz * npts, nz * npts, rows.tolist(), cols.tolist())
 
 
-STOP = threading.Event()  # set on SIGINT during a solve (collocation._interruptible)
-
-
-def _stopped_or(compute, nan_output):
-    """compute(), or nan_output() once the solve is being interrupted.
+def _stopped_or(stop: threading.Event, compute, nan_output):
+    """compute(), or nan_output() once the solve's cancellation token `stop` is set.
 
     A KeyboardInterrupt escaping a callback makes CasADi print a Python traceback; returning
     NaN instead ends IPOPT at once (invalid number), and the solve then reports the interrupt.
     """
-    if STOP.is_set():
+    if stop.is_set():
         return nan_output()
     try:
         return compute()
     except KeyboardInterrupt:
-        STOP.set()
+        stop.set()
         return nan_output()
 
 
-def _fill(buffer, compute) -> int:
+def _fill(stop: threading.Event, buffer, compute) -> int:
     """Write compute() (a flat array in CasADi's nonzero order) into an output buffer, or NaN
-    once the solve is being interrupted (see _stopped_or); 0 as eval_buffer returns."""
+    once the solve is being cancelled (see _stopped_or); 0 as eval_buffer returns."""
     out = np.frombuffer(buffer, dtype=np.float64)
-    out[:] = _stopped_or(compute, lambda: np.nan)
+    out[:] = _stopped_or(stop, compute, lambda: np.nan)
     return 0
 
 
@@ -273,7 +270,7 @@ class _Jacobian(ca.Callback):
         z = _points(arg[0], o.nz, o.npts)
         # Column-major storage of the block-diagonal matrix visits, for each point and each
         # z_i, the nv residual rows: MuJoCo's transposed block layout, flattened row-major.
-        return _fill(res[0], lambda: o.jacobian_blocks(z).ravel())
+        return _fill(o.stop, res[0], lambda: o.jacobian_blocks(z).ravel())
 
 
 class _JacobianDerivative(ca.Callback):
@@ -320,7 +317,9 @@ class _JacobianDerivative(ca.Callback):
         z = _points(arg[0], o.nz, o.npts)
         # CCS order: for each point p and variable k, the column's rows run over (i, j). The
         # second output (d J / d out) is structurally empty: no buffer to fill.
-        return _fill(res[0], lambda: np.transpose(o.hessian_blocks(z), (0, 3, 1, 2)).ravel())
+        return _fill(
+            o.stop, res[0], lambda: np.transpose(o.hessian_blocks(z), (0, 3, 1, 2)).ravel()
+        )
 
 
 class MujocoResidual(ca.Callback):
@@ -328,6 +327,9 @@ class MujocoResidual(ca.Callback):
 
     second_order=True also provides finite-difference second derivatives (central differences
     of the Jacobian blocks), so IPOPT can use exact-Hessian steps with MuJoCo's dynamics.
+    stop: the solve's cancellation token; once set, every evaluation returns NaN (IPOPT stops).
+    The NLP that builds this callback owns it (nlp.build.Nlp.callbacks): CasADi keeps no Python
+    reference, and the callback must live as long as the solver that calls it.
     """
 
     def __init__(
@@ -337,8 +339,10 @@ class MujocoResidual(ca.Callback):
         npts: int,
         opts: dict | None = None,
         second_order: bool = False,
+        stop: threading.Event | None = None,
     ):
         ca.Callback.__init__(self)
+        self.stop = stop if stop is not None else threading.Event()  # the solve's cancel token
         _check_affine_in_ctrl(m)
         self.m = derivative_model(m)
         self.d = mujoco.MjData(self.m)
@@ -386,7 +390,7 @@ class MujocoResidual(ca.Callback):
     def eval_buffer(self, arg, res) -> int:
         self.evaluations += 1
         z = _points(arg[0], self.nz, self.npts)
-        return _fill(res[0], lambda: self.values(z).T.ravel())  # (nv, npts) column-major
+        return _fill(self.stop, res[0], lambda: self.values(z).T.ravel())  # (nv, npts) column-major
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
         return True

@@ -15,6 +15,7 @@ from importlib import resources
 
 import numpy as np
 
+from ..options import Scenario, SolveOptions
 from ..problem import Problem
 from ..units import thesis_to_qpos
 
@@ -64,7 +65,8 @@ def examples() -> dict[str, Example]:
     return out
 
 
-def get_example(name: str) -> Example:
+def thesis_example(name: str) -> Example:
+    """The thesis's record of example `name` (its definition and the results it reported)."""
     table = examples()
     if name not in table:
         raise ValueError(f"unknown example '{name}'; accepted: {', '.join(table)}")
@@ -72,7 +74,8 @@ def get_example(name: str) -> Example:
 
 
 def mode_settings(mode: str) -> dict:
-    """Problem fields a mode sets: stiffness bounds and guess (N.m/rad), resolution bounds."""
+    """Fields a mode sets: stiffness bounds and guess (N.m/rad), resolution bounds (ctrl_guess
+    belongs to the solve options, the rest to the problem)."""
     if mode not in MODES:
         raise ValueError(f"unknown mode '{mode}'; accepted: {', '.join(MODES)}")
     if mode == "thesis":
@@ -93,7 +96,7 @@ def mode_settings(mode: str) -> dict:
     )
 
 
-def example_problem(
+def get_example(
     name: str,
     *,
     mode: str = "default",
@@ -102,20 +105,30 @@ def example_problem(
     partitions: int | None = None,
     max_iter: int = 1000,
     tol: float = 1e-6,
-) -> Problem:
-    """The Problem of a thesis example in the given mode (see MODES and the README)."""
-    ex = get_example(name)
-    return Problem(
+) -> Scenario:
+    """Thesis example `name` as a Scenario (its Problem in the given mode, see MODES and the
+    README, and the options it is solved with: its own partitions unless given)."""
+    ex = thesis_example(name)
+    settings = mode_settings(mode)
+    ctrl_guess = settings.pop("ctrl_guess")
+    problem = Problem(
         duration=DURATION,
-        partitions=partitions if partitions is not None else ex.partitions,
         initial_qpos=tuple(thesis_to_qpos(np.array(ex.initial_pose))),
         final_qpos=tuple(thesis_to_qpos(np.array(FINAL_POSE))),
         name=name,
         objective=ex.objective,
+        mode=mode,
+        **settings,
+    )
+    options = SolveOptions(
+        partitions=partitions if partitions is not None else ex.partitions,
         transcription=transcription,
         backend=backend,
-        mode=mode,
+        ctrl_guess=ctrl_guess,
         max_iter=max_iter,
         tol=tol,
-        **mode_settings(mode),
     )
+    return Scenario(problem, options)
+
+
+example_problem = get_example  # the name of earlier versions

@@ -92,10 +92,9 @@ def figures(rows: list[dict], out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..solution import read_run
+    from ..runs import load_run as read_run
     from ..units import qpos_to_thesis
-    from ..validation import table_names
-    from .tables import read_table
+    from .tables import read_table, table_names
 
     (out / "figures").mkdir(exist_ok=True)
     written = []
@@ -167,13 +166,13 @@ def figures(rows: list[dict], out: Path) -> list[str]:
         if r["example"].startswith("MPA1") and r.get("status") not in (None, "error")
     )
     if len(scaling) >= 2:
-        from .examples import get_example
+        from .examples import thesis_example
 
         fig, ax = plt.subplots(figsize=(6, 4))
         n, s = np.array(scaling).T
         ax.loglog(n, s, "o-", label="ours (solve + nothing else)")
         thesis = [
-            (get_example(f"MPA1{c}").partitions, get_example(f"MPA1{c}").thesis_cpu_s)
+            (thesis_example(f"MPA1{c}").partitions, thesis_example(f"MPA1{c}").thesis_cpu_s)
             for c in "abc"
         ]
         tn, ts = np.array(thesis).T
@@ -276,9 +275,9 @@ def markdown(
     lines += _differences(main, mode)
     exponent = growth_exponent(rows)
     if math.isfinite(exponent):
-        from .examples import get_example
+        from .examples import thesis_example
 
-        a, c = get_example("MPA1a"), get_example("MPA1c")
+        a, c = thesis_example("MPA1a"), thesis_example("MPA1c")
         thesis_exp = math.log(c.thesis_cpu_s / a.thesis_cpu_s) / math.log(
             c.partitions / a.partitions
         )
@@ -295,9 +294,9 @@ def markdown(
 def _free_flight_rise_and_curve_peak() -> tuple[float, float]:
     """g T^2 / 8 for the examples' duration, and the default Bezier curve's highest point (m)."""
     from ..objectives import path_targets
-    from .examples import example_problem
+    from .examples import get_example
 
-    p = example_problem("MTB1a")
+    p = get_example("MTB1a").problem
     g = 9.81
     peak = float(path_targets(p, np.linspace(0, p.duration, 401))[:, 1].max())
     return g * p.duration**2 / 8, peak

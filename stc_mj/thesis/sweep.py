@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from .examples import get_example
+from .examples import thesis_example
 
 SCALING_PARTITIONS = (64, 128)  # extra MPA1 meshes for the time-vs-partitions figure
 
@@ -44,7 +44,7 @@ def tasks_for(
 ) -> list[Task]:
     names = list(names)
     for n in names:
-        get_example(n)  # unknown names fail here, before anything runs
+        thesis_example(n)  # unknown names fail here, before anything runs
     out = [Task(n, mode, str(out_dir), transcription, backend) for n in names]
     if scaling:
         out += [
@@ -56,11 +56,12 @@ def tasks_for(
 def run_task(task: Task) -> dict:
     """Solve, validate and write one run folder; never raises (an error becomes the row)."""
     from ..nlp.solve import solve
-    from ..solution import write_run
-    from ..validation import table_names, table_solution, validate, write_validation
-    from .examples import example_problem
+    from ..runs import save_run
+    from ..validation import unpowered_reference, validate, write_validation
+    from .examples import get_example
+    from .tables import table_names, table_solution
 
-    ex = get_example(task.example)
+    ex = thesis_example(task.example)
     row: dict = {
         "name": task.label,
         "example": task.example,
@@ -75,33 +76,34 @@ def run_task(task: Task) -> dict:
     }
     start = time.perf_counter()
     try:
-        problem = example_problem(
+        scenario = get_example(
             task.example,
             mode=task.mode,
             transcription=task.transcription,
             backend=task.backend,
             partitions=task.partitions,
         )
-        row["partitions"] = problem.partitions
-        sol = solve(problem)
-        v = validate(sol, reference=task.partitions is None)
+        row["partitions"] = scenario.options.partitions
+        sol = solve(scenario)
+        v = validate(sol)
+        ref = unpowered_reference(sol) if task.partitions is None else None
         folder = Path(task.out_dir) / task.label
-        write_run(
+        save_run(
             sol,
             folder,
             overwrite=True,
-            extra=lambda d: write_validation(v, d, plots=False),
-            summary_extra={"verdict": v.verdict},
+            extra=lambda d: write_validation(v, d, plots=False, reference=ref),
+            summary_extra={"verdict": v.verdict.value},
         )
         row.update(
-            status=sol.status,
+            status=sol.status.value,
             ipopt_status=sol.ipopt_status,
             iterations=sol.iterations,
             objective_value=sol.objective,
             objective_node_sum=sol.objective_node_sum,
             max_violation=sol.max_constraint_violation,
             solve_s=sol.solve_seconds,
-            verdict=v.verdict,
+            verdict=v.verdict.value,
             max_base_dev_m=v.max_base_deviation_m,
             max_angle_dev_deg=v.max_angle_deviation_deg,
             interval_base_m=v.max_interval_error["base_m"],
@@ -109,9 +111,7 @@ def run_task(task: Task) -> dict:
             amplification=v.amplification,
             feedback="" if v.feedback is None else ("tracked" if v.feedback.tracked else "lost"),
             max_stiffness=float(sol.trajectory.ctrl.max()),
-            unpowered_exists=(v.reference or {}).get("status") == "converged"
-            if v.reference
-            else "",
+            unpowered_exists=ref.exists if ref is not None else "",
             run_dir=str(folder),
             error="",
         )
@@ -119,7 +119,7 @@ def run_task(task: Task) -> dict:
             ts = table_solution(task.example)
             tv = validate(ts)
             row.update(
-                thesis_verdict=tv.verdict,
+                thesis_verdict=tv.verdict.value,
                 thesis_base_dev_m=tv.max_base_deviation_m,
                 thesis_angle_dev_deg=tv.max_angle_deviation_deg,
                 thesis_max_omega_h=float(tv.resolution.omega_h.max()),

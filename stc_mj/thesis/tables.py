@@ -16,15 +16,15 @@ import mujoco
 import numpy as np
 
 from ..dynamics.inverse import residuals
-from ..model import load_model
 from ..solution import Solution, Trajectory
 from ..transcription import get_transcription
 from ..transcription.thesis_fd import points_from_positions
 from ..units import thesis_to_qpos
-from .examples import example_problem, get_example
+from .examples import get_example, thesis_example
 
 
 def table_names() -> list[str]:
+    """Names of the examples whose solution table the thesis published."""
     folder = resources.files("stc_mj") / "data" / "thesis" / "tables"
     return sorted(p.name.removesuffix(".csv") for p in folder.iterdir() if p.name.endswith(".csv"))
 
@@ -32,7 +32,7 @@ def table_names() -> list[str]:
 def read_table(name: str) -> np.ndarray:
     """(nodes, 8): t, x0, y0, q1, q2, q3, k1, k2 as published (NaN where missing)."""
     if name not in table_names():
-        get_example(name)  # an unknown name gets the list of examples
+        thesis_example(name)  # an unknown name gets the list of examples
         raise ValueError(
             f"the thesis published no table for {name}; tables: {', '.join(table_names())}"
         )
@@ -42,7 +42,9 @@ def read_table(name: str) -> np.ndarray:
 
 
 def table_solution(name: str) -> Solution:
-    ex = get_example(name)
+    """The thesis's published solution of example `name` as a Solution (thesis mode,
+    thesis_fd); its status is the thesis's, its residual computed here with MuJoCo."""
+    ex = thesis_example(name)
     tab = read_table(name)
     notes = []
     k = tab[:, 6:8]
@@ -54,11 +56,12 @@ def table_solution(name: str) -> Solution:
                 f"k{j + 1} missing in the source at t = "
                 f"{', '.join(f'{t:g}' for t in tab[bad, 0])} s, interpolated"
             )
-    problem = example_problem(name, mode="thesis", transcription="thesis_fd")
-    if len(tab) != problem.partitions + 1:
-        raise ValueError(f"table {name} has {len(tab)} rows, expected {problem.partitions + 1}")
+    scenario = get_example(name, mode="thesis", transcription="thesis_fd")
+    problem, options = scenario.problem, scenario.options
+    if len(tab) != options.partitions + 1:
+        raise ValueError(f"table {name} has {len(tab)} rows, expected {options.partitions + 1}")
     tr = get_transcription("thesis_fd")
-    lay = tr.layout(problem.duration, problem.partitions)
+    lay = tr.layout(problem.duration, options.partitions)
     qpos = thesis_to_qpos(tab[:, 1:6])
     pts = points_from_positions(lay, qpos.T, k.T)
     traj = Trajectory(
@@ -70,7 +73,7 @@ def table_solution(name: str) -> Solution:
         is_node=lay.is_node.copy(),
         dynamics_enforced=lay.dynamics.copy(),
     )
-    m = load_model()
+    m = problem.model.mj
     z = np.hstack([traj.qpos, traj.qvel, traj.qacc, traj.ctrl])[lay.dynamics].T
     resid = float(np.abs(residuals(m, mujoco.MjData(m), z)).max())
     status = {"optimal": "converged", "suboptimal": "suboptimal"}.get(ex.thesis_status, "failed")
@@ -80,6 +83,7 @@ def table_solution(name: str) -> Solution:
     )
     return Solution(
         problem=problem,
+        options=options,
         status=status,
         ipopt_status=f"thesis: {ex.thesis_status}",
         message="; ".join([message, *notes]),

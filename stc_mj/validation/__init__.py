@@ -1,20 +1,24 @@
-"""Physical realisability: replay in MuJoCo, local errors, invariants, resolution, verdict."""
+"""Physical realisability: replay in MuJoCo, local errors, invariants, resolution, verdict; and
+the unpowered reference (a solve of its own, run beside the validation)."""
 
-from ..thesis.tables import table_names, table_solution
+from ..outcome import ReplayIntegrator, Verdict
+from .reference import Reference, unpowered_problem, unpowered_reference
 from .replay import Replay, interval_replay, replay
 from .report import write_validation
-from .verdict import VERDICTS, Thresholds, Validation, unpowered_problem, validate
+from .verdict import VERDICTS, Thresholds, Validation, validate
 
 __all__ = [
     "VERDICTS",
+    "Reference",
     "Replay",
+    "ReplayIntegrator",
     "Thresholds",
     "Validation",
+    "Verdict",
     "interval_replay",
     "replay",
-    "table_names",
-    "table_solution",
     "unpowered_problem",
+    "unpowered_reference",
     "validate",
     "write_validation",
 ]

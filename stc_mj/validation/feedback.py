@@ -31,7 +31,6 @@ import numpy as np
 from ..dynamics.inverse import derivative_model
 from ..solution import Solution
 from ..transcription import get_transcription
-from ..units import coordinates
 from .replay import Schedule, collected_warnings, position_angle, replay_model
 
 CORRECTION_SHARE = 0.1  # a threshold-sized error is worth a correction of 10% of the span
@@ -99,12 +98,12 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
     lin = derivative_model(m)  # Euler for RK4 models; the same step
     d_lin = mujoco.MjData(lin)
     nq, nv, nu = m.nq, m.nv, m.nu
-    tr = get_transcription(p.transcription)
-    lay = tr.layout(p.duration, p.partitions)
+    tr = get_transcription(sol.options.transcription)
+    lay = tr.layout(p.duration, sol.options.partitions)
     q_plan, v_plan, _ = tr.sample(lay, sol.trajectory.points(), sch.t)
     u_plan = sch.ctrl
     nstep = len(u_plan)
-    coords = coordinates(m)
+    coords = sol.model.coordinates
     lo, hi, span = _spans(sol, u_plan)
 
     a_mats = np.zeros((nstep, 2 * nv, 2 * nv))
@@ -114,7 +113,7 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
             d_lin.qpos[:], d_lin.qvel[:], d_lin.ctrl[:] = q_plan[k], v_plan[k], u_plan[k]
             mujoco.mjd_transitionFD(lin, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
 
-    q_w = np.diag(_weights(coords, thresholds, p.h))
+    q_w = np.diag(_weights(coords, thresholds, sol.h))
     r_w = np.diag(1.0 / (CORRECTION_SHARE * span) ** 2)
     gains = np.zeros((nstep, nu, 2 * nv))
     pmat = q_w.copy()

@@ -12,7 +12,7 @@ MAX_REPLAY_TIMESTEP (2^-10 s: third-party models often use 0.01 s, whose own int
 control-hold errors an unstable motion amplifies beyond the verdict's limits) and at most
 0.2 / omega_max, so that the stiffest spring of the schedule is itself resolved by the simulation
 (otherwise "diverged" would describe the simulator, not the plan). A step given explicitly that
-does not divide h is refused. Contacts are disabled as in the optimisation (`model.load_model`);
+does not divide h is refused. Contacts are disabled as in the optimisation (`Model.mj`);
 joint limits and control clamping stay as the model has them.
 MuJoCo's warnings are collected into the report instead of being printed or logged to a file.
 """
@@ -20,6 +20,7 @@ MuJoCo's warnings are collected into the report instead of being printed or logg
 from __future__ import annotations
 
 import contextlib
+import copy
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -27,14 +28,14 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from ..model import inverse_mass_diagonal, load_model, stiffness_per_ctrl
+from ..model import inverse_mass_diagonal, stiffness_per_ctrl
+from ..outcome import ReplayIntegrator
 from ..solution import Solution
 from ..transcription import get_transcription
-from ..units import coordinates
 
 SIMULATION_OMEGA_DT = 0.2  # default replay step: stiffest spring's omega * dt at most this (rad)
 MAX_REPLAY_TIMESTEP = 2.0**-10  # s, the default replay step's upper bound (the lamp's own step)
-REPLAY_INTEGRATORS = ("rk4", "model")
+REPLAY_INTEGRATORS = tuple(i.value for i in ReplayIntegrator)
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 
@@ -96,14 +97,15 @@ def schedule(
         raise ValueError(
             f"replay integrator must be one of {', '.join(REPLAY_INTEGRATORS)} (got {integrator!r})"
         )
-    p = sol.problem
-    tr = get_transcription(p.transcription)
-    lay = tr.layout(p.duration, p.partitions)
+    integrator = ReplayIntegrator(integrator)
+    p, o = sol.problem, sol.options
+    tr = get_transcription(o.transcription)
+    lay = tr.layout(p.duration, o.partitions)
     if omega is None:
         omega = spring_omega(model, sol.trajectory.qpos, sol.trajectory.ctrl)
     n = physics_timestep(lay.h, model.opt.timestep, timestep, float(np.nanmax(omega, initial=0)))
     dt = lay.h / n
-    nstep = n * p.partitions
+    nstep = n * o.partitions
     t = np.arange(nstep + 1) * dt
     pts = sol.trajectory.points()
     ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
@@ -131,7 +133,7 @@ def spring_omega(m: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray) -> np.nd
 
 def replay_model(sol: Solution, sch: Schedule) -> mujoco.MjModel:
     """The model as the replay runs it: the schedule's step and integrator, contacts off."""
-    m = load_model(sol.problem.model_path)
+    m = copy.copy(sol.model.mj)
     m.opt.timestep = sch.timestep
     if sch.integrator == "rk4":
         m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
@@ -216,7 +218,7 @@ def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None
 
     sch: the schedule, if already computed (validate shares one between both replays)."""
     if sch is None:
-        sch = schedule(sol, load_model(sol.problem.model_path), timestep)
+        sch = schedule(sol, sol.model.mj, timestep)
     m = replay_model(sol, sch)
     tr = sol.trajectory
     s0 = initial_state(m, tr.qpos[0], tr.qvel[0])
@@ -230,8 +232,8 @@ def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None
         integrator=mujoco.mjtIntegrator(m.opt.integrator).name.removeprefix("mjINT_"),
         timestep=sch.timestep,
         t=sch.t,
-        planned=coordinates(m).from_qpos(sch.planned_qpos),
-        simulated=coordinates(m).from_qpos(qpos),
+        planned=sol.model.coordinates.from_qpos(sch.planned_qpos),
+        simulated=sol.model.coordinates.from_qpos(qpos),
         simulated_qpos=qpos,
         simulated_qvel=qvel,
         ctrl=sch.ctrl,
@@ -256,7 +258,7 @@ def interval_replay(
 ) -> IntervalErrors:
     """Restart at every node from the optimised (qpos, qvel) and simulate one interval."""
     if sch is None:
-        sch = schedule(sol, load_model(sol.problem.model_path), timestep)
+        sch = schedule(sol, sol.model.mj, timestep)
     m = replay_model(sol, sch)
     tr = sol.trajectory
     nodes = np.flatnonzero(tr.is_node)
@@ -266,7 +268,7 @@ def interval_replay(
     with np.errstate(all="ignore"), collected_warnings() as messages:
         states = simulate(m, starts, ctrl)
     times, qpos, qvel = split_state(m, states[:, -1, :])
-    coords = coordinates(m)
+    coords = sol.model.coordinates
     err = coords.from_qpos(qpos) - coords.from_qpos(tr.qpos[nodes[1:]])
     reset = np.abs(times - states[:, 0, 0] - n * sch.timestep) > 1e-6
     diverged = bool(messages) or bool(reset.any()) or not np.isfinite(err).all()

@@ -12,11 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..solution import atomic_write
+from ..runs import atomic_write
+from .reference import Reference
 from .verdict import Validation
 
 
 def replay_arrays(v: Validation) -> dict[str, np.ndarray]:
+    """The arrays of replay.npz (coordinates in m and deg, see Validation)."""
     r = v.replay
     return {
         "t": r.t,
@@ -31,13 +33,28 @@ def replay_arrays(v: Validation) -> dict[str, np.ndarray]:
     }
 
 
-def write_validation(v: Validation, run_dir: str | Path, *, plots: bool = True) -> list[Path]:
-    """Write validation.json and replay.npz (thesis units: m, deg) and the plots."""
+def validation_record(v: Validation, reference: Reference | None = None) -> dict:
+    """validation.json's content: the validation, and the unpowered reference when run."""
+    d = v.to_dict()
+    d["unpowered_reference"] = None if reference is None else reference.to_dict()
+    return d
+
+
+def write_validation(
+    v: Validation,
+    run_dir: str | Path,
+    *,
+    plots: bool = True,
+    reference: Reference | None = None,
+) -> list[Path]:
+    """Write validation.json (with the unpowered reference, if given), replay.npz (m, deg)
+    and the plots."""
     run_dir = Path(run_dir)
     buf = io.BytesIO()
     np.savez(buf, **replay_arrays(v))
     atomic_write(run_dir / "replay.npz", buf.getvalue())
-    atomic_write(run_dir / "validation.json", (json.dumps(v.to_dict(), indent=2) + "\n").encode())
+    record = json.dumps(validation_record(v, reference), indent=2) + "\n"
+    atomic_write(run_dir / "validation.json", record.encode())
     written = [run_dir / "validation.json", run_dir / "replay.npz"]
     if plots:
         from .plots import plot_validation

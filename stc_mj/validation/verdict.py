@@ -24,10 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import actuator_names, controls_are_stiffness, load_model, stiffness_per_ctrl
-from ..problem import Problem
+from ..outcome import Verdict
 from ..solution import Solution
-from ..units import coordinates
+from ..units import Coordinates
 from .checks import Invariants, Resolution, invariants, resolution
 from .feedback import Tracking, track
 from .replay import (
@@ -40,7 +39,7 @@ from .replay import (
     spring_omega,
 )
 
-VERDICTS = ("realisable", "not_realisable", "diverged")
+VERDICTS = tuple(v.value for v in Verdict)
 MAX_INVARIANT_SAMPLES = 4000  # replay states used for the replay's own invariant drifts
 
 
@@ -63,7 +62,10 @@ class Thresholds:
 
 @dataclass(frozen=True, eq=False)
 class Validation:
-    verdict: str
+    """MuJoCo's judgement of a Solution: the verdict, its reasons, and every measurement behind
+    them (deviations in m and deg; see the module docstring)."""
+
+    verdict: Verdict
     reasons: tuple[str, ...]
     thresholds: Thresholds
     replay: Replay
@@ -78,16 +80,23 @@ class Validation:
     final_pose_error: dict
     max_interval_error: dict
     amplification: float
-    reference: dict | None = None
-    coordinates: object = None  # units.Coordinates of the deviations (None: the lamp's)
-    stiffness_controls: bool = True  # model.controls_are_stiffness: labels the figures
+    coordinates: Coordinates  # of the deviations (the model's: thesis coordinates for the lamp)
+    stiffness_controls: bool = True  # Model.controls_are_stiffness: labels the figures
     feedback: Tracking | None = None  # the replay with LQR feedback (when not realisable)
+
+    def __repr__(self) -> str:
+        return (
+            f"Validation({self.verdict.value}: replay {self.replay.integrator} dt "
+            f"{self.replay.timestep:.3g} s, max position {self.max_base_deviation_m:.3g} m, max "
+            f"angle {self.max_angle_deviation_deg:.3g} deg, amplification "
+            f"{self.amplification:.3g}x; {len(self.reasons)} reason(s))"
+        )
 
     def to_dict(self) -> dict:
         """JSON-ready; a non-finite number (a diverged replay) becomes None."""
         return _json_safe(
             {
-                "verdict": self.verdict,
+                "verdict": self.verdict.value,
                 "reasons": list(self.reasons),
                 "thresholds": dataclasses.asdict(self.thresholds),
                 "integrator": self.replay.integrator,
@@ -107,7 +116,6 @@ class Validation:
                 },
                 "simulator_warnings": list(self.replay.warnings),
                 "feedback": None if self.feedback is None else self.feedback.to_dict(),
-                "unpowered_reference": self.reference,
             }
         )
 
@@ -133,20 +141,21 @@ def validate(
     *,
     thresholds: Thresholds | None = None,
     timestep: float | None = None,
-    reference: bool = False,
     integrator: str = "rk4",
 ) -> Validation:
-    """Judge a solution; reference=True also solves and replays the unpowered flight;
-    integrator: the replay's, "rk4" (default) or "model" (see replay.py)."""
+    """Judge a solution by replaying it in MuJoCo; solves nothing (see reference.py for the
+    unpowered reference). timestep: the replay's physics step (s, must divide the mesh step;
+    None: chosen, see replay.py); integrator: the replay's, "rk4" (default) or "model"."""
     th = thresholds or Thresholds()
-    m = load_model(sol.problem.model_path)
+    model = sol.model
+    m = model.mj
     tr = sol.trajectory
     omega = spring_omega(m, tr.qpos, tr.ctrl)
     sch = schedule(sol, m, timestep, omega, integrator)
     rep = replay(sol, sch=sch)
     loc = interval_replay(sol, sch=sch)
     dev = rep.deviation
-    cs = coordinates(m)
+    cs = model.coordinates
     coords = cs.names
     base, angle = position_angle(cs, dev)
     g_base, g_angle = _finite_max(base), _finite_max(angle)
@@ -157,7 +166,7 @@ def validate(
     i_base = int(np.nanargmax(loc.base_m)) if np.isfinite(loc.base_m).any() else 0
     i_angle = int(np.nanargmax(loc.angle_deg)) if np.isfinite(loc.angle_deg).any() else 0
     l_base, l_angle = _finite_max(loc.base_m), _finite_max(loc.angle_deg)
-    h = sol.problem.h
+    h = sol.h
     local = {
         "base_m": l_base,
         "base_interval": i_base,
@@ -167,7 +176,7 @@ def validate(
         "angle_t_s": i_angle * h,
     }
 
-    res = resolution(omega, tr.t, sol.problem.partitions, h, th.max_omega_h, actuator_names(m))
+    res = resolution(omega, tr.t, sol.options.partitions, h, th.max_omega_h, model.actuator_names)
     inv = invariants(m, tr.t, tr.qpos, tr.qvel)
     stride = max(1, len(rep.t) // MAX_INVARIANT_SAMPLES)
     with np.errstate(all="ignore"):
@@ -183,7 +192,7 @@ def validate(
     reasons: list[str] = []
     unresolved = res.unresolved()
     if rep.diverged:
-        verdict = "diverged"
+        verdict = Verdict.DIVERGED
         reasons.append(f"the replay diverged: {rep.divergence}")
     else:
         globally_ok = g_base <= th.max_base_deviation_m and g_angle <= th.max_angle_deviation_deg
@@ -192,7 +201,7 @@ def validate(
             and l_angle <= th.max_interval_angle_error_deg
             and not loc.diverged
         )
-        verdict = "realisable" if globally_ok and locally_ok else "not_realisable"
+        verdict = Verdict.REALISABLE if globally_ok and locally_ok else Verdict.NOT_REALISABLE
         where = "base" if cs.kind == "thesis" else "position"
         reasons.append(
             f"open-loop replay deviates by at most {g_base:.3g} m ({where}) and {g_angle:.3g} deg "
@@ -211,7 +220,7 @@ def validate(
             )
     reasons.extend(unresolved)
     lower = np.array(sol.problem.ctrl_lower)
-    spring = stiffness_per_ctrl(m) > 0
+    spring = model.stiffness_per_ctrl > 0
     below = rep.ctrl.min(axis=0) < lower - 1e-9 * np.maximum(1.0, np.abs(lower))
     for j in np.flatnonzero(below):
         reasons.append(
@@ -227,17 +236,12 @@ def validate(
     )
     # Feedback answers "sound but unstable?"; a plan that one interval alone cannot reproduce
     # does not obey the dynamics, and correcting it would only make another motion.
-    if verdict != "realisable" and consistent:
+    if verdict is not Verdict.REALISABLE and consistent:
         tracking = track(sol, sch, th)
         reasons.append(tracking.summary())
     dev_max = {c: _finite_max(np.abs(dev[:, k])) for k, c in enumerate(coords)}
     with np.errstate(all="ignore"):
         rms = {c: float(np.sqrt(np.mean(dev[:, k] ** 2))) for k, c in enumerate(coords)}
-    # The unpowered flight is the lamp's lower bound of the power objective; for other models
-    # "unpowered" is not a meaningful reference (a fixed base hangs still).
-    ref = unpowered_reference(sol.problem, th) if reference and cs.kind == "thesis" else None
-    if ref is not None:
-        reasons.append(ref["summary"])
     return Validation(
         verdict=verdict,
         reasons=tuple(reasons),
@@ -254,60 +258,7 @@ def validate(
         final_pose_error={c: float(final_err[k]) for k, c in enumerate(coords)},
         max_interval_error=local,
         amplification=float(amplification),
-        reference=ref,
         coordinates=cs,
-        stiffness_controls=controls_are_stiffness(m),
+        stiffness_controls=model.controls_are_stiffness,
         feedback=tracking,
     )
-
-
-def unpowered_problem(problem: Problem) -> Problem:
-    """The same poses and mesh with every spring held at ~0 (1e-9 N.m/rad): free flight.
-
-    Solved with Hermite-Simpson and exact derivatives (symbolic backend); MuJoCo judges it.
-    """
-    nu = len(problem.ctrl_lower)
-    return dataclasses.replace(
-        problem,
-        name=f"{problem.name} (unpowered)",
-        ctrl_lower=(0.0,) * nu,
-        ctrl_upper=(1e-9,) * nu,
-        ctrl_guess=(0.0,) * nu,
-        transcription="hermite_simpson",
-        backend="symbolic",
-        max_stiffness_omega_h=None,
-        max_angle_step=None,
-        ipopt_options={},
-    )
-
-
-def unpowered_reference(problem: Problem, thresholds: Thresholds) -> dict:
-    """Does an unpowered flight between the same poses exist, and does MuJoCo reproduce it?"""
-    from ..nlp.solve import solve
-
-    sol = solve(unpowered_problem(problem))
-    out = {
-        "status": sol.status,
-        "iterations": sol.iterations,
-        "objective": sol.objective,
-        "solve_seconds": sol.solve_seconds,
-    }
-    if sol.status != "converged":
-        out["summary"] = (
-            f"no unpowered flight found between these poses ({sol.status}): the "
-            "power objective's lower bound 0 may not be reachable"
-        )
-        return out
-    v = validate(sol, thresholds=thresholds)
-    out.update(
-        verdict=v.verdict,
-        max_base_deviation_m=v.max_base_deviation_m,
-        max_angle_deviation_deg=v.max_angle_deviation_deg,
-        takeoff_qvel=[float(x) for x in sol.trajectory.qvel[0]],
-    )
-    out["summary"] = (
-        f"an unpowered flight (power 0, the objective's lower bound) exists between these poses; "
-        f"MuJoCo replays it to {v.max_base_deviation_m:.2g} m / "
-        f"{v.max_angle_deviation_deg:.2g} deg ({v.verdict})"
-    )
-    return out

@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..solution import Solution, read_run
+from ..runs import load_run as read_run
+from ..solution import Solution
 from ..transcription import get_transcription
 
 FRAME_STEP = 1.0 / 60.0  # s of trajectory time per single-step key press
@@ -127,8 +128,8 @@ def planned_pose(sol: Solution, t: float | np.ndarray) -> tuple[np.ndarray, np.n
     scalar = np.ndim(t) == 0
     times = np.atleast_1d(np.asarray(t, float))
     p = sol.problem
-    tr = get_transcription(p.transcription)
-    layout = tr.layout(p.duration, p.partitions)
+    tr = get_transcription(sol.options.transcription)
+    layout = tr.layout(p.duration, sol.options.partitions)
     q, _, ctrl = tr.sample(layout, sol.trajectory.points(), times)
     traj = sol.trajectory
     node_t = traj.t[traj.is_node]

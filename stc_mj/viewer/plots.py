@@ -14,15 +14,15 @@
 
 from __future__ import annotations
 
+import copy
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..model import actuator_names, controls_are_stiffness, load_model
-from ..solution import atomic_write
-from ..units import coordinates
+from ..model import actuator_names, controls_are_stiffness
+from ..runs import atomic_write
 from ..validation.verdict import Thresholds
 from .playback import Run, load_run, planned_pose, simulated_pose
 
@@ -70,7 +70,7 @@ def stored_validation(run: Run) -> StoredValidation | None:
         replay = StoredReplay(z["t"], z["planned"], z["simulated"], z["ctrl"])
     report = run.run_dir / "validation.json"
     info = json.loads(report.read_text()) if report.is_file() else {}
-    model = load_model(run.solution.problem.model_path)
+    model = copy.copy(run.solution.model.mj)
     names = tuple(info.get("max_omega_h") or ())
     if len(names) != replay.ctrl.shape[1]:
         names = actuator_names(model)
@@ -80,7 +80,7 @@ def stored_validation(run: Run) -> StoredValidation | None:
         thresholds,
         replay,
         StoredResolution(names),
-        coordinates(model),
+        run.solution.model.coordinates,
         controls_are_stiffness(model),
     )
 
@@ -103,8 +103,8 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     sol, traj = run.solution, run.solution.trajectory
     t = np.linspace(0.0, run.duration, 401)
     q, ctrl = planned_pose(sol, t)
-    model = load_model(sol.problem.model_path)
-    coords = coordinates(model)
+    model = sol.model.mj
+    coords = sol.model.coordinates
     plan, mesh = coords.from_qpos(q), coords.from_qpos(traj.qpos)
     nq, nu = plan.shape[1], ctrl.shape[1]
     sim = None if run.replay is None else coords.from_qpos(simulated_pose(run.replay, t))
@@ -140,9 +140,9 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     axes[0].legend(fontsize=7, loc="best")
-    p = sol.problem
+    p, o = sol.problem, sol.options
     axes[0].set_title(
-        f"{p.name}: {sol.status}, {p.transcription}, {p.partitions} partitions, {p.backend}"
+        f"{p.name}: {sol.status}, {o.transcription}, {o.partitions} partitions, {o.backend}"
     )
     fig.tight_layout()
     png = _png(fig)

@@ -17,6 +17,7 @@ yuv420p), whose wheels ship an ffmpeg binary: `pip install 'stc_mj[media]'`.
 
 from __future__ import annotations
 
+import copy
 import io
 import os
 import re
@@ -26,8 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ..model import load_model
-from ..solution import atomic_write
+from ..runs import atomic_write
 from .playback import Run, frame_times, load_run, poses_at
 from .scene import (
     CameraView,
@@ -255,7 +255,7 @@ def _prepare(run_dir, simulated):
         raise FileNotFoundError(
             f"{run.run_dir} has no replay.npz for --simulated; run `stc-mj validate {run_dir}`"
         )
-    model = load_model(run.solution.problem.model_path)
+    model = copy.copy(run.solution.model.mj)
     return run, model
 
 

@@ -14,6 +14,7 @@ Shift+Tab show them. Under no display, run it with
 
 from __future__ import annotations
 
+import copy
 import os
 import queue
 import sys
@@ -23,7 +24,6 @@ from pathlib import Path
 
 import mujoco
 
-from ..model import load_model
 from .playback import (
     KEY_L,
     PlaybackState,
@@ -77,7 +77,7 @@ def view(
         )
     import mujoco.viewer as mj_viewer  # needs glfw and a display: imported only here
 
-    model = load_model(run.solution.problem.model_path)
+    model = copy.copy(run.solution.model.mj)
     data, ghost = mujoco.MjData(model), Ghost(model)
     names, unit = control_labels(model)
     overlay = make_overlay(run, model, simulated=simulated)

@@ -1,0 +1,238 @@
+"""The NLP's constraint families, one small builder each, and their assembly into g(w).
+
+Every family returns `Block`s: an expression (rows x columns, CasADi MX), its bounds, and labels
+so that the worst violation can be named ("floor z[tip3] at t=0.25s"). Units are the
+constraint's own: N and N.m (dynamics), m and rad (poses, keyframes, floor, ranges), rad/s
+(angular speed), the actuators' units (control hull). Contact forces will be the next family.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import mujoco
+import numpy as np
+
+from ..dynamics.inverse import MujocoResidual
+from ..dynamics.symbolic import SymbolicModel
+from ..model import Model
+from ..options import SolveOptions
+from ..problem import Problem
+from ..transcription import Layout, Points, Transcription
+
+
+@dataclass(frozen=True, eq=False)
+class Context:
+    """What every family builds from: the statement, the options and the transcribed points."""
+
+    problem: Problem
+    options: SolveOptions
+    model: Model
+    transcription: Transcription
+    layout: Layout
+    points: Points
+    ctrl_upper: np.ndarray  # (nu,) after the resolution bounds
+    symbolic: SymbolicModel | None  # the symbolic backend's dynamics (None for mujoco)
+    stop: threading.Event  # the solve's cancellation token
+
+    @property
+    def point_labels(self) -> list[str]:
+        """'t=0.125s' for every point."""
+        return [f"t={t:.6g}s" for t in self.layout.t]
+
+    @property
+    def interval_labels(self) -> list[str]:
+        """'interval i' for every mesh interval."""
+        return [f"interval {i}" for i in range(self.layout.partitions)]
+
+
+@dataclass(frozen=True, eq=False)
+class Block:
+    """lower <= expr <= upper, expr (n_rows, n_cols); bounds broadcast per row."""
+
+    name: str
+    expr: ca.MX
+    lower: object
+    upper: object
+    rows: Sequence[str]
+    cols: Sequence[str]
+    is_dynamics: bool = False
+    owner: object = None  # a CasADi callback the block's expression calls: kept alive with it
+
+
+def defects(c: Context) -> list[Block]:
+    """The transcription's defects (its integration rule), per interval."""
+    names = c.model.joint_names
+    return [
+        Block(name, expr, 0.0, 0.0, names, c.interval_labels)
+        for name, expr in c.transcription.defects(c.layout, c.points)
+    ]
+
+
+def dynamics(c: Context) -> list[Block]:
+    """qfrc_inverse - qfrc_actuator = 0 at the transcription's dynamics points (N, N.m)."""
+    p, m = c.points, c.model.mj
+    idx = np.flatnonzero(c.layout.dynamics)
+    z = ca.vertcat(p.q, p.v, p.a, p.ctrl)[:, idx.tolist()]
+    owner = None
+    if c.options.backend == "mujoco":
+        owner = MujocoResidual(
+            "mujoco_residual",
+            m,
+            idx.size,
+            second_order=c.options.hessian_approximation() == "exact",
+            stop=c.stop,
+        )
+        r = owner(z)
+    else:
+        assert c.symbolic is not None
+        r = c.symbolic.residual.map(idx.size)(z)
+    labels = c.point_labels
+    cols = [labels[i] for i in idx]
+    return [Block("dynamics", r, 0.0, 0.0, c.model.joint_names, cols, True, owner)]
+
+
+def poses(c: Context) -> list[Block]:
+    """The initial and final pose, exactly (m, rad)."""
+    p, n, names = c.points, c.layout.npts, c.model.joint_names
+    return [
+        Block("initial pose", p.q[:, 0] - ca.DM(c.problem.initial_qpos), 0.0, 0.0, names, ["t=0"]),
+        Block(
+            "final pose",
+            p.q[:, n - 1] - ca.DM(c.problem.final_qpos),
+            0.0,
+            0.0,
+            names,
+            [c.point_labels[-1]],
+        ),
+    ]
+
+
+def keyframes(c: Context) -> list[Block]:
+    """rows @ qpos(t) = values (poses) or rows @ qvel(t) = values (velocities), by the
+    transcription's interpolant between points."""
+    out = []
+    for k in c.problem.keyframes:
+        xk = c.transcription.interpolate(c.layout, c.points, k.t)[k.order]
+        out.append(
+            Block(
+                f"{'keyframe' if k.order == 0 else 'velocity'} {k.label}",
+                ca.DM(np.array(k.rows)) @ xk - ca.DM(k.values),
+                0.0,
+                0.0,
+                [str(i) for i in range(len(k.values))],
+                [f"t={k.t:.6g}s"],
+            )
+        )
+    return out
+
+
+def floor(c: Context) -> list[Block]:
+    """Every moving site at z >= 0 m at every point but the two pose instants."""
+    kin, m = c.model.kinematics, c.model.mj
+    moving = list(kin.moving_sites)
+    if not c.problem.floor or not moving:
+        return []
+    inner = list(range(1, c.layout.npts - 1))
+    sites = kin.site_positions.map(len(inner))(c.points.q[:, inner])  # (3, nsite * len(inner))
+    z_sites = ca.reshape(sites[2, :], m.nsite, len(inner))[moving, :]
+    names = [kin.site_names[s] for s in moving]
+    return [Block("floor z", z_sites, 0.0, np.inf, names, [c.point_labels[i] for i in inner])]
+
+
+def joint_ranges(c: Context) -> list[Block]:
+    """The model's joint ranges hold at every point (MuJoCo enforces them in the replay)."""
+    m = c.model.mj
+    kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    limited = [j for j in range(m.njnt) if m.jnt_limited[j] and int(m.jnt_type[j]) in kinds]
+    if not limited:
+        return []
+    adr = [int(m.jnt_qposadr[j]) for j in limited]
+    names = c.model.joint_names
+    return [
+        Block(
+            "joint range",
+            c.points.q[adr, :],
+            m.jnt_range[limited, 0],
+            m.jnt_range[limited, 1],
+            [names[a] for a in adr],
+            c.point_labels,
+        )
+    ]
+
+
+def control_hull(c: Context) -> list[Block]:
+    """The controls between points (the transcription's interpolant) within their bounds."""
+    if not c.problem.bound_ctrl_interpolant:
+        return []
+    lo, hi = np.array(c.problem.ctrl_lower, float), c.ctrl_upper
+    finite = [j for j in range(len(lo)) if np.isfinite(lo[j]) or np.isfinite(hi[j])]
+    if not finite:
+        return []
+    names = [c.model.actuator_names[j] for j in finite]
+    return [
+        Block("ctrl interpolant", e[finite, :], lo[finite], hi[finite], names, c.interval_labels)
+        for e in c.transcription.ctrl_hull(c.layout, c.points)
+    ]
+
+
+def angular_speed(c: Context) -> list[Block]:
+    """Resolution bound on motion: every absolute angle (a generic model's hinges) changes by
+    at most max_angle_step rad per mesh step."""
+    coords = c.model.coordinates
+    if c.problem.max_angle_step is None or not coords.is_angle.any():
+        return []
+    w_max = c.problem.max_angle_step / (c.problem.duration / c.options.partitions)
+    names = [n for n, is_a in zip(coords.names, coords.is_angle, strict=True) if is_a]
+    rows = ca.DM(coords.angle_rows())
+    return [Block("angular speed", rows @ c.points.v, -w_max, w_max, names, c.point_labels)]
+
+
+# In this order the rows of g are laid out (dynamics second: as before the split).
+FAMILIES: tuple[Callable[[Context], list[Block]], ...] = (
+    defects,
+    dynamics,
+    poses,
+    keyframes,
+    floor,
+    joint_ranges,
+    control_hull,
+    angular_speed,
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Constraints:
+    """lower <= g <= upper, with a label per row and the rows of the equations of motion."""
+
+    g: ca.MX
+    lower: np.ndarray
+    upper: np.ndarray
+    labels: tuple[str, ...]
+    dynamics: np.ndarray  # bool mask of the equation-of-motion rows
+    owners: tuple[object, ...]  # callbacks g calls (they must outlive every solver of g)
+
+
+def assemble(blocks: list[Block]) -> Constraints:
+    """Stack the blocks column by column (CasADi's vec order) into one vector g."""
+    g, lo, hi, labels, dyn = [], [], [], [], []
+    for b in blocks:
+        n_r, n_c = b.expr.shape
+        g.append(ca.vec(b.expr))
+        lo.append(np.broadcast_to(b.lower, (n_c, n_r)).ravel())
+        hi.append(np.broadcast_to(b.upper, (n_c, n_r)).ravel())
+        labels.extend(
+            f"{b.name}[{b.rows[r]}] at {b.cols[k]}" for k in range(n_c) for r in range(n_r)
+        )
+        dyn.extend([b.is_dynamics] * (n_r * n_c))
+    return Constraints(
+        ca.vertcat(*g),
+        np.concatenate(lo),
+        np.concatenate(hi),
+        tuple(labels),
+        np.array(dyn, bool),
+        tuple(b.owner for b in blocks if b.owner is not None),
+    )

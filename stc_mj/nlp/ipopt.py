@@ -1,0 +1,131 @@
+"""The IPOPT call: its options, Ctrl-C and cancellation, and the mapping of IPOPT's return
+status onto `Status` with the measured constraint violation."""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..outcome import Status
+from ..solution import Solution
+from .build import Nlp
+
+# IPOPT return statuses that mean "stopped before convergence, the point may still be usable".
+STOPPED_EARLY = frozenset(
+    {
+        "Solved_To_Acceptable_Level",
+        "Maximum_Iterations_Exceeded",
+        "Maximum_CpuTime_Exceeded",
+        "Maximum_WallTime_Exceeded",
+        "Search_Direction_Becomes_Too_Small",
+        "Feasible_Point_Found",
+        "User_Requested_Stop",
+        "Restoration_Failed",
+    }
+)
+INFEASIBLE = frozenset({"Infeasible_Problem_Detected"})
+FEASIBILITY_TOL = 1e-6  # largest violation (N.m, m, rad) of a point we call feasible
+
+
+def classify(ipopt_status: str, violation: float) -> tuple[Status, str]:
+    """(status, message) from IPOPT's return status and the measured max violation."""
+    if ipopt_status == "Solve_Succeeded":
+        if violation <= FEASIBILITY_TOL:
+            return Status.CONVERGED, "IPOPT converged to the requested tolerance"
+        return Status.SUBOPTIMAL, f"IPOPT reported success but the max violation is {violation:.3g}"
+    if ipopt_status in INFEASIBLE:
+        return Status.INFEASIBLE, "IPOPT converged to a point of locally minimal infeasibility"
+    if ipopt_status in STOPPED_EARLY:
+        if violation <= FEASIBILITY_TOL:
+            return Status.SUBOPTIMAL, f"stopped early ({ipopt_status}) at a feasible point"
+        return Status.FAILED, f"stopped early ({ipopt_status}) at an infeasible point"
+    return Status.FAILED, f"IPOPT failed: {ipopt_status}"
+
+
+def warm_duals(nlp: Nlp, warm: Solution | None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(x0, multipliers): an earlier solution on the same mesh and transcription restarts from
+    its own x (and, when it converged, its multipliers); otherwise nlp.x0 and none."""
+    x0, duals = nlp.x0, {}
+    if (
+        warm is not None
+        and warm.nlp is not None
+        and warm.nlp["lam_g"].size == nlp.lbg.size
+        and warm.nlp["x"].size == x0.size
+        and warm.options.transcription == nlp.options.transcription
+    ):
+        x0 = np.clip(warm.nlp["x"], nlp.lbx, nlp.ubx)
+        if warm.success:  # multipliers of an unconverged point would mislead the barrier
+            duals = {"lam_x0": warm.nlp["lam_x"], "lam_g0": warm.nlp["lam_g"]}
+    return x0, duals
+
+
+def ipopt_options(nlp: Nlp, *, verbose: bool, warm_started: bool) -> dict[str, Any]:
+    """CasADi nlpsol options: tolerance, Hessian, printing, warm-start settings, then the
+    options' own IPOPT settings (which win)."""
+    o = nlp.options
+    opts: dict[str, Any] = {
+        "ipopt.max_iter": o.max_iter,
+        "ipopt.tol": o.tol,
+        "ipopt.constr_viol_tol": min(o.tol, 1e-6),
+        "ipopt.print_level": 5 if verbose else 0,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        "ipopt.hessian_approximation": o.hessian_approximation(),
+    }
+    if warm_started:  # a converged point with its multipliers: start near the central path's end
+        opts.update(
+            {
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-7,
+                "ipopt.warm_start_bound_push": 1e-9,
+                "ipopt.warm_start_mult_bound_push": 1e-9,
+                "ipopt.warm_start_slack_bound_push": 1e-9,
+            }
+        )
+    opts.update({f"ipopt.{k}": v for k, v in o.ipopt})
+    return opts
+
+
+@contextlib.contextmanager
+def interruptible(stop: threading.Event) -> Iterator[list[bool]]:
+    """Record SIGINT during the solve and set the solve's token: CasADi catches the
+    KeyboardInterrupt and IPOPT returns an ordinary failure, which must not be mistaken for a
+    result. Off the main thread only the token (set by the caller) stops the solve."""
+    hits: list[bool] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hits
+        return
+
+    def handler(signum, frame):
+        hits.append(True)
+        stop.set()  # MuJoCo callbacks return NaN from now on (no traceback from CasADi)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield hits
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def run_ipopt(
+    nlp: Nlp, x0: np.ndarray, duals: dict[str, np.ndarray], opts: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any], float]:
+    """(result, stats, seconds of the IPOPT call itself). Raises KeyboardInterrupt when
+    interrupted (SIGINT or the cancellation token), so that no partial result is mistaken for
+    an answer."""
+    solver = ca.nlpsol("stc", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, opts)
+    start = time.perf_counter()
+    with interruptible(nlp.stop) as interrupted:
+        res = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **duals)
+    seconds = time.perf_counter() - start
+    if interrupted or nlp.stop.is_set():
+        raise KeyboardInterrupt("solve interrupted")
+    return res, solver.stats(), seconds

@@ -1,0 +1,156 @@
+"""How to solve a problem: mesh, transcription, backend, solver settings; and a `Scenario`, a
+problem with the options it is meant to be solved with (a thesis example, a scenario file).
+
+Every field of `SolveOptions` is one command-line flag of `stc-mj solve` (`FLAGS`), so the CLI,
+scenario files and Python say the same thing the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+from .problem import Problem
+
+MAX_PARTITIONS = 4096
+BACKENDS = ("mujoco", "symbolic")  # dynamics/: MuJoCo's inverse dynamics, or the Lagrangian
+HESSIANS = ("auto", "exact", "limited-memory")
+GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")  # guesses.py
+TRANSCRIPTIONS = ("trapezoidal", "hermite_simpson", "thesis_fd")  # transcription/
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolveOptions:
+    """Settings of one solve; frozen and hashable.
+
+    partitions: mesh intervals N (the step is duration / N s), in [2, MAX_PARTITIONS].
+    transcription: one of TRANSCRIPTIONS. backend: one of BACKENDS ("mujoco": MuJoCo's inverse
+    dynamics; "symbolic": an independent Lagrangian derivation, planar chains only).
+    hessian: "exact" (symbolic: automatic differentiation; mujoco: central differences of
+    MuJoCo's Jacobians), "limited-memory" (IPOPT's L-BFGS) or "auto" (= exact).
+    guess: the initial guess (guesses.py); ctrl_guess: the controls' start (None: 0 clipped into
+    the bounds), one per actuator. max_iter, tol: IPOPT's iteration limit and tolerance.
+    ipopt: further IPOPT options, name -> value (stored as sorted pairs; `ipopt_options` gives
+    a dict).
+    """
+
+    partitions: int = 32
+    transcription: str = "hermite_simpson"
+    backend: str = "mujoco"
+    hessian: str = "auto"
+    guess: str = "auto"
+    ctrl_guess: tuple[float, ...] | None = None
+    max_iter: int = 1000
+    tol: float = 1e-6
+    ipopt: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if isinstance(self.ipopt, Mapping):
+            object.__setattr__(self, "ipopt", tuple(sorted(self.ipopt.items())))
+        else:
+            object.__setattr__(self, "ipopt", tuple(sorted(tuple(p) for p in self.ipopt)))
+        if self.ctrl_guess is not None:
+            object.__setattr__(self, "ctrl_guess", tuple(float(x) for x in self.ctrl_guess))
+            for i, x in enumerate(self.ctrl_guess):
+                if not math.isfinite(x):
+                    raise ValueError(f"ctrl_guess[{i}] must be a finite number (got {x!r})")
+        p = self.partitions
+        if isinstance(p, bool) or not isinstance(p, int) or not 2 <= p <= MAX_PARTITIONS:
+            raise ValueError(f"partitions must be an integer in [2, {MAX_PARTITIONS}] (got {p!r})")
+        for name, accepted in (
+            ("transcription", TRANSCRIPTIONS),
+            ("backend", BACKENDS),
+            ("hessian", HESSIANS),
+            ("guess", GUESSES),
+        ):
+            value = getattr(self, name)
+            if value not in accepted:
+                raise ValueError(f"unknown {name} '{value}'; accepted: {', '.join(accepted)}")
+        if not isinstance(self.max_iter, int) or not 1 <= self.max_iter <= 100000:
+            raise ValueError(f"max_iter must be an integer in [1, 100000] (got {self.max_iter!r})")
+        tol = self.tol
+        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and 1e-14 <= tol <= 1.0):
+            raise ValueError(f"tol must be in [1e-14, 1] (got {tol})")
+
+    @property
+    def ipopt_options(self) -> dict[str, Any]:
+        """The extra IPOPT options as a dict."""
+        return dict(self.ipopt)
+
+    def hessian_approximation(self) -> str:
+        """IPOPT's hessian_approximation. "auto" is "exact" for both backends. Measured on the
+        27 examples, IPOPT's L-BFGS is 2x faster per solve on the power examples but stops at
+        1000 iterations on the centre-of-mass-path ones, and starting exact steps from where
+        L-BFGS stopped was slower than exact from the start."""
+        return "exact" if self.hessian == "auto" else self.hessian
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields (ipopt as a table)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["ipopt"] = dict(self.ipopt)
+        return out
+
+    @staticmethod
+    def from_dict(d: Mapping[str, Any]) -> SolveOptions:
+        """Inverse of to_dict (unknown keys are ignored: a run of an older version)."""
+        known = {f.name for f in fields(SolveOptions)}
+        kw = {k: v for k, v in d.items() if k in known}
+        if kw.get("ctrl_guess") is not None:
+            kw["ctrl_guess"] = tuple(kw["ctrl_guess"])
+        return SolveOptions(**kw)
+
+
+# Command-line flag of `stc-mj solve` for each SolveOptions field (cli.py builds them from this).
+FLAGS = {
+    "partitions": "--partitions",
+    "transcription": "--transcription",
+    "backend": "--backend",
+    "hessian": "--hessian",
+    "guess": "--guess",
+    "ctrl_guess": "--ctrl-guess",
+    "max_iter": "--max-iter",
+    "tol": "--tol",
+    "ipopt": "--ipopt",
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A problem with the options it is meant to be solved with (a thesis example, a scenario
+    file). `solve(scenario)` uses both; `replace` routes each field to the one that has it."""
+
+    problem: Problem
+    options: SolveOptions = SolveOptions()
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with fields of the problem or of the options changed, by name."""
+        opt_names = {f.name for f in fields(SolveOptions)}
+        opt = {k: v for k, v in changes.items() if k in opt_names}
+        prob = {k: v for k, v in changes.items() if k not in opt_names}
+        return Scenario(
+            dataclasses.replace(self.problem, **prob) if prob else self.problem,
+            dataclasses.replace(self.options, **opt) if opt else self.options,
+        )
+
+    @property
+    def name(self) -> str:
+        """The problem's name."""
+        return self.problem.name
+
+    @property
+    def h(self) -> float:
+        """The mesh step, s."""
+        return self.problem.duration / self.options.partitions
+
+    def __getattr__(self, name: str) -> Any:
+        """Read a field of the problem or of the options by name (scenario.partitions,
+        scenario.initial_qpos); a field is in exactly one of the two."""
+        if name.startswith("__") or name in ("problem", "options"):
+            raise AttributeError(name)
+        for part in (self.problem, self.options):
+            if name in {f.name for f in fields(part)}:
+                return getattr(part, name)
+        raise AttributeError(f"'Scenario' has no field '{name}' in its problem or options")

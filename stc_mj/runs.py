@@ -1,0 +1,272 @@
+"""Run folders on disk: plain .npz + JSON + the model's own copy, written atomically.
+
+A run folder holds:
+  solution.npz  t (n,), qpos (n, nq), qvel (n, nv), qacc (n, nv), ctrl (n, nu) at every mesh point
+                (collocation midpoints included, in time order), is_node (n,) and
+                dynamics_enforced (n,) booleans. MuJoCo order and units. No pickle.
+  summary.json  the problem, the options, the outcome, which points carry the dynamics, and the
+                SHA-256 of solution.npz and model.mjb.
+  model.mjb     the model exactly as solved (MuJoCo's binary: meshes and assets inside).
+  model.xml     the same model as MJCF text (MuJoCo's writer: readable, portable, not bit-exact).
+  table.csv     the thesis's table format at the nodes: t, coordinates (m, deg), controls.
+Everything that reads a run (validate, plot, render, view) uses the folder's own model, so a run
+folder moved, copied or sent to another machine still works; model.xml is the fallback when
+model.mjb cannot be read (another MuJoCo version).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .model import Model, load_model
+from .options import SolveOptions
+from .problem import Problem
+from .solution import ARRAYS, Solution, Trajectory
+
+_OPTION_KEYS = ("partitions", "transcription", "backend", "hessian", "guess", "max_iter", "tol")
+
+
+def table_csv(sol: Solution) -> str:
+    """The thesis's table format at the nodes: t_s, coordinates (_m, _deg), controls (k1.. in
+    N.m/rad when the controls are stiffnesses, else ctrl_<actuator>)."""
+    model = sol.model
+    coords = model.coordinates
+    tab = sol.trajectory.node_table(coords)
+    header = ["t_s"] + [
+        f"{c}_deg" if a else f"{c}_m" for c, a in zip(coords.names, coords.is_angle, strict=True)
+    ]
+    if model.controls_are_stiffness:
+        header += [f"k{j + 1}_Nm_per_rad" for j in range(model.mj.nu)]
+    else:
+        header += [f"ctrl_{name}" for name in model.actuator_names]
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(header)
+    for row in tab:
+        w.writerow([f"{x:.10g}" for x in row])
+    return out.getvalue()
+
+
+def default_mode(directory: bool = False) -> int:
+    """The permissions a plain open() or mkdir() would give under the current umask
+    (tempfile's mkstemp/mkdtemp use owner-only 0600/0700, which would hide results)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return (0o777 if directory else 0o666) & ~umask
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write bytes to path via a temporary file in the same folder, renamed when complete."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, default_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_run(
+    sol: Solution,
+    run_dir: str | Path,
+    *,
+    overwrite: bool = False,
+    extra: Callable[[Path], object] | None = None,
+    summary_extra: dict | None = None,
+) -> Path:
+    """Write a run folder atomically: into a temporary sibling, then renamed into place.
+
+    extra(folder) may add files (e.g. the validation) before the rename; summary_extra adds keys
+    to summary.json. An existing result is refused unless overwrite; with overwrite it is
+    replaced only once the new folder is complete.
+    """
+    run_dir = Path(run_dir)
+    check_writable(run_dir, overwrite=overwrite)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.incomplete-", dir=run_dir.parent))
+    try:
+        os.chmod(tmp, default_mode(directory=True))  # mkdtemp's 0700 would hide the result
+        tr = sol.trajectory
+        arrays = {k: getattr(tr, k) for k in ARRAYS}
+        arrays.update({f"nlp_{k}": v for k, v in (sol.nlp or {}).items()})
+        np.savez(tmp / "solution.npz", **arrays)
+        digest = hashlib.sha256((tmp / "solution.npz").read_bytes()).hexdigest()
+        (tmp / "model.mjb").write_bytes(sol.model.mjb)
+        if sol.model.xml:
+            (tmp / "model.xml").write_text(sol.model.xml)
+        summary = (
+            sol.summary()
+            | (summary_extra or {})
+            | {"solution_sha256": digest, "model_sha256": sol.model.digest}
+        )
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (tmp / "table.csv").write_text(table_csv(sol))
+        if extra is not None:
+            extra(tmp)
+        replace_dir(tmp, run_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return run_dir
+
+
+def replace_dir(new: Path, target: Path) -> None:
+    """Move the complete folder `new` to `target`, replacing any old one last."""
+    if target.exists():
+        old = target.with_name(f".{target.name}.old-{os.getpid()}")
+        target.rename(old)
+        new.rename(target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        new.rename(target)
+
+
+def check_writable(run_dir: Path, *, overwrite: bool) -> None:
+    """Refuse a folder that holds a result (unless overwrite) or that cannot be written."""
+    run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise FileExistsError(f"output path {run_dir} exists and is not a folder")
+    if run_dir.is_dir() and any(run_dir.iterdir()) and not overwrite:
+        raise FileExistsError(
+            f"output folder {run_dir} already holds a result; pass --overwrite to replace it"
+        )
+    for ancestor in run_dir.parents:
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise PermissionError(
+                    f"output folder {run_dir} cannot be written: {ancestor} is a file, not a folder"
+                )
+            break
+    try:
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        probe = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.probe-", dir=run_dir.parent))
+        probe.rmdir()
+    except OSError as exc:
+        raise PermissionError(
+            f"output folder {run_dir} cannot be written: {exc.strerror or exc}"
+        ) from None
+
+
+def _damaged(path: Path, why: str) -> ValueError:
+    return ValueError(f"{path} is damaged or not a run file ({why})")
+
+
+def _run_model(run_dir: Path, summary: dict[str, Any]) -> Model:
+    """The run's own model: model.mjb (exact; checked against summary.json), else model.xml;
+    a run of format 1 (no copy) names its model file in the problem."""
+    mjb, xml = run_dir / "model.mjb", run_dir / "model.xml"
+    if mjb.is_file():
+        data = mjb.read_bytes()
+        digest = summary.get("model_sha256")
+        if digest is not None and hashlib.sha256(data).hexdigest() != digest:
+            raise _damaged(mjb, "its checksum differs from summary.json's: changed after writing")
+        source = (summary.get("problem", {}).get("model") or {}).get("source", str(mjb))
+        model = Model(data, xml.read_text() if xml.is_file() else "", source)
+        try:
+            model.written  # noqa: B018  # compile: another MuJoCo version's binary fails here
+            return model
+        except ValueError:
+            pass  # the MJCF text below
+    if xml.is_file():
+        return load_model(xml)
+    if summary.get("format_version", 1) == 1:
+        path = summary["problem"].get("model_path")
+        return load_model(path)  # None: the packaged lamp
+    raise FileNotFoundError(f"{run_dir} is not a complete run folder: model.mjb missing")
+
+
+def load_run(run_dir: str | Path) -> Solution:
+    """Load a run folder written by save_run (no pickle); refuse a damaged or changed one."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run folder not found: {run_dir}")
+    spath, npath = run_dir / "summary.json", run_dir / "solution.npz"
+    for f in (spath, npath):
+        if not f.is_file():
+            raise FileNotFoundError(f"{run_dir} is not a complete run folder: {f.name} missing")
+    try:
+        summary = json.loads(spath.read_text())
+        model = _run_model(run_dir, summary)
+        pd = dict(summary["problem"])
+        od = summary.get("options") or {k: pd[k] for k in _OPTION_KEYS if k in pd}
+        if "options" not in summary:  # format 1: options and ctrl_guess inside the problem
+            od = dict(od, ctrl_guess=pd.get("ctrl_guess"), ipopt=pd.get("ipopt_options", {}))
+        problem = Problem.from_dict(pd, model)
+        options = SolveOptions.from_dict(od)
+        fields = {
+            k: summary[k]
+            for k in (
+                "status",
+                "ipopt_status",
+                "message",
+                "iterations",
+                "objective",
+                "max_constraint_violation",
+                "worst_constraint",
+                "max_dynamics_residual",
+                "solve_seconds",
+            )
+        }
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise _damaged(spath, f"not JSON: {exc}") from None
+    except KeyError as exc:
+        raise _damaged(spath, f"no field {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise _damaged(spath, str(exc)) from None
+    data = npath.read_bytes()
+    digest = summary.get("solution_sha256")
+    if digest is not None and hashlib.sha256(data).hexdigest() != digest:
+        raise _damaged(npath, "its checksum differs from summary.json's: changed after writing")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            missing = [k for k in ARRAYS if k not in z.files]
+            if missing:
+                raise _damaged(npath, f"arrays {missing} missing")
+            tr = Trajectory(**{k: z[k] for k in ARRAYS})
+            nlp = {k[4:]: z[k] for k in z.files if k.startswith("nlp_")} or None
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise _damaged(npath, f"unreadable: {exc}") from None
+    n, nq, nu = tr.t.size, len(problem.initial_qpos), len(problem.ctrl_lower)
+    shapes = {
+        "qpos": (n, nq),
+        "qvel": (n, nq),
+        "qacc": (n, nq),
+        "ctrl": (n, nu),
+        "is_node": (n,),
+        "dynamics_enforced": (n,),
+    }
+    for k, shape in shapes.items():
+        if getattr(tr, k).shape != shape:
+            raise _damaged(npath, f"{k} has shape {getattr(tr, k).shape}, expected {shape}")
+    for k in ("t", "qpos", "qvel", "qacc", "ctrl"):
+        if not np.isfinite(getattr(tr, k)).all():
+            raise _damaged(npath, f"{k} holds NaN or inf")
+    return Solution(
+        problem=problem,
+        options=options,
+        status=fields["status"],
+        ipopt_status=fields["ipopt_status"],
+        message=fields["message"],
+        iterations=int(fields["iterations"]),
+        objective=float(fields["objective"]),
+        max_constraint_violation=float(fields["max_constraint_violation"]),
+        worst_constraint=fields["worst_constraint"],
+        max_dynamics_residual=float(fields["max_dynamics_residual"]),
+        solve_seconds=float(fields["solve_seconds"]),
+        trajectory=tr,
+        objective_node_sum=float(summary.get("objective_node_sum", float("nan"))),
+        nlp=nlp,
+    )

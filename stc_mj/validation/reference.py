@@ -1,0 +1,112 @@
+"""The unpowered reference: does a flight with every spring at ~0 exist between the same poses,
+and does MuJoCo reproduce it? When it does, its power is 0, the power objective's lower bound,
+so every powered "optimum" between those poses is a local minimum.
+
+A solve of its own (run by the CLI and the sweep beside `validate`, which solves nothing), on
+the same backend family as every default solve: MuJoCo's inverse dynamics with exact-Hessian
+steps, Hermite-Simpson, on the plan's mesh. Only planar chains (the lamp, a [figure]) have it:
+for other models "unpowered" is not a meaningful reference (a fixed base hangs still).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from ..options import Scenario, SolveOptions
+from ..outcome import Status, Verdict
+from ..problem import Problem
+from ..solution import Solution
+from .verdict import Thresholds, validate
+
+UNPOWERED_CTRL = 1e-9  # N.m/rad: the springs' upper bound in the reference (0 would be lo = hi)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference's outcome; deviations of its MuJoCo replay in m and deg."""
+
+    status: Status
+    iterations: int
+    objective: float
+    solve_seconds: float
+    verdict: Verdict | None = None
+    max_base_deviation_m: float = math.nan
+    max_angle_deviation_deg: float = math.nan
+    takeoff_qvel: tuple[float, ...] = ()
+
+    @property
+    def exists(self) -> bool:
+        """An unpowered flight between the poses was found (the solve converged)."""
+        return self.status is Status.CONVERGED
+
+    @property
+    def summary(self) -> str:
+        """One sentence for the verdict's reasons."""
+        if not self.exists:
+            return (
+                f"no unpowered flight found between these poses ({self.status.value}): the "
+                "power objective's lower bound 0 may not be reachable"
+            )
+        return (
+            "an unpowered flight (power 0, the power objective's lower bound) exists between "
+            f"these poses; MuJoCo replays it to {self.max_base_deviation_m:.2g} m / "
+            f"{self.max_angle_deviation_deg:.2g} deg ({self.verdict})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready, with the summary sentence."""
+        d = dataclasses.asdict(self)
+        d["status"] = self.status.value
+        d["verdict"] = None if self.verdict is None else self.verdict.value
+        d["takeoff_qvel"] = list(self.takeoff_qvel)
+        d["summary"] = self.summary
+        return {
+            k: (None if isinstance(x, float) and not math.isfinite(x) else x) for k, x in d.items()
+        }
+
+
+def unpowered_problem(problem: Problem, options: SolveOptions) -> Scenario:
+    """The same poses and mesh with every spring held at ~0 (UNPOWERED_CTRL): free flight,
+    Hermite-Simpson on the MuJoCo backend with exact-Hessian steps, no resolution bounds."""
+    nu = len(problem.ctrl_lower)
+    p = dataclasses.replace(
+        problem,
+        name=f"{problem.name} (unpowered)",
+        ctrl_lower=(0.0,) * nu,
+        ctrl_upper=(UNPOWERED_CTRL,) * nu,
+        max_stiffness_omega_h=None,
+        max_angle_step=None,
+    )
+    o = dataclasses.replace(
+        options,
+        transcription="hermite_simpson",
+        backend="mujoco",
+        hessian="exact",
+        ctrl_guess=(0.0,) * nu,
+        ipopt=(),
+    )
+    return Scenario(p, o)
+
+
+def unpowered_reference(sol: Solution, thresholds: Thresholds | None = None) -> Reference | None:
+    """Solve and replay the unpowered flight between sol's poses; None for a model that is not
+    a planar chain."""
+    from ..nlp.solve import solve
+
+    if not sol.model.is_planar_chain:
+        return None
+    ref = solve(unpowered_problem(sol.problem, sol.options))
+    out = Reference(ref.status, ref.iterations, ref.objective, ref.solve_seconds)
+    if not out.exists:
+        return out
+    v = validate(ref, thresholds=thresholds)
+    return dataclasses.replace(
+        out,
+        verdict=v.verdict,
+        max_base_deviation_m=v.max_base_deviation_m,
+        max_angle_deviation_deg=v.max_angle_deviation_deg,
+        takeoff_qvel=tuple(float(x) for x in ref.trajectory.qvel[0]),
+    )
