@@ -18,7 +18,7 @@ import copy
 import functools
 import hashlib
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -54,8 +54,8 @@ class Model:
     Equal and hashed by the SHA-256 of `mjb`: two handles of the same compiled model are equal.
     """
 
-    mjb: bytes
-    xml: str
+    mjb: bytes = field(repr=False)
+    xml: str = field(repr=False)
     source: str
 
     # -- identity -------------------------------------------------------------------------

@@ -64,7 +64,7 @@ def problems(draw) -> Problem:
 @given(problems())
 def test_random_problems_converge_or_say_why(problem):
     try:
-        check_problem(problem, MODEL, KIN)
+        check_problem(problem.problem, problem.options)
     except ValueError as exc:
         assume("below the floor" not in str(exc))  # a pose under the floor is refused input
         raise
