@@ -87,10 +87,7 @@ def _plot_paths(ax_list, t, s, style, label, color):
 
 def figures(rows: list[dict], out: Path) -> list[str]:
     """Write the PNGs into out/figures; return their paths relative to out."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: the caller's backend and figures stay
 
     from ..solution import read_run
     from ..units import qpos_to_thesis
@@ -101,7 +98,8 @@ def figures(rows: list[dict], out: Path) -> list[str]:
     written = []
     colors = {"a": "tab:blue", "b": "tab:orange", "c": "tab:green"}
     for fam, members in sorted(_families(rows).items()):
-        fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True)
+        fig = Figure(figsize=(8, 10))
+        axes = fig.subplots(5, 1, sharex=True)
         for letter, r in sorted(members.items()):
             tr = read_run(r["run_dir"]).trajectory
             n = tr.is_node
@@ -127,7 +125,6 @@ def figures(rows: list[dict], out: Path) -> list[str]:
         fig.tight_layout()
         name = f"figures/{fam}_meshes.png"
         fig.savefig(out / name, dpi=90)
-        plt.close(fig)
         written.append(name)
 
     by_name = {r["name"]: r for r in rows if r.get("status") not in (None, "error")}
@@ -136,7 +133,8 @@ def figures(rows: list[dict], out: Path) -> list[str]:
             names = [f"{o}{pose}{letter}" for o in ("MPA", "MTB", "MTC")]
             present = [n for n in names if n in by_name]
             if len(present) >= 2:
-                fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True)
+                fig = Figure(figsize=(8, 10))
+                axes = fig.subplots(5, 1, sharex=True)
                 for n, color in zip(present, ("tab:blue", "tab:red", "tab:purple"), strict=False):
                     tr = read_run(by_name[n]["run_dir"]).trajectory
                     m = tr.is_node
@@ -157,7 +155,6 @@ def figures(rows: list[dict], out: Path) -> list[str]:
                 fig.tight_layout()
                 name = f"figures/pose{pose}{letter}_objectives.png"
                 fig.savefig(out / name, dpi=90)
-                plt.close(fig)
                 written.append(name)
                 break
 
@@ -169,7 +166,8 @@ def figures(rows: list[dict], out: Path) -> list[str]:
     if len(scaling) >= 2:
         from .examples import get_example
 
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig = Figure(figsize=(6, 4))
+        ax = fig.subplots()
         n, s = np.array(scaling).T
         ax.loglog(n, s, "o-", label="ours (solve + nothing else)")
         thesis = [
@@ -185,7 +183,6 @@ def figures(rows: list[dict], out: Path) -> list[str]:
         ax.legend()
         fig.tight_layout()
         fig.savefig(out / "figures/time_vs_partitions.png", dpi=90)
-        plt.close(fig)
         written.append("figures/time_vs_partitions.png")
     return written
 

@@ -16,10 +16,7 @@ def _png(fig) -> bytes:
 
 
 def plot_validation(v: Validation) -> dict[str, bytes]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: the caller's backend and figures stay
 
     r = v.replay
     n = r.planned.shape[1]
@@ -32,7 +29,8 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
     where = "base point" if names[:2] == ["x0", "y0"] else "position"
     out = {}
 
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * max(n, 2)), sharex=True, squeeze=False)
+    fig = Figure(figsize=(8, 1.8 * max(n, 2)))
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     axes = axes[:, 0]  # one coordinate (a single pendulum) gives one Axes, not an array
     for k, ax in enumerate(axes):
         ax.plot(r.t, r.planned[:, k], label="optimised", lw=2)
@@ -44,9 +42,9 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
     axes[-1].set_xlabel("t (s)")
     fig.tight_layout()
     out["replay.png"] = _png(fig)
-    plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(8, 3))
+    fig = Figure(figsize=(8, 3))
+    ax = fig.subplots()
     tm = r.t[:-1] + np.diff(r.t) / 2
     for j, name in enumerate(v.resolution.actuator_names):
         ax.plot(tm, r.ctrl[:, j], label=name)
@@ -59,9 +57,9 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     out["stiffness.png"] = _png(fig)
-    plt.close(fig)
 
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+    fig = Figure(figsize=(8, 4.5))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     dev = r.deviation
     base = np.linalg.norm(dev[:, position], axis=1) if position else np.zeros(len(r.t))
     a1.plot(r.t, base, label=where)
@@ -79,5 +77,4 @@ def plot_validation(v: Validation) -> dict[str, bytes]:
         a.grid(alpha=0.3)
     fig.tight_layout()
     out["deviation.png"] = _png(fig)
-    plt.close(fig)
     return out

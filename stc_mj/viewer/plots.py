@@ -95,10 +95,7 @@ def _png(fig) -> bytes:
 
 def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes:
     """trajectory.png (see module docstring) as PNG bytes; stored: its replayed stiffness."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: the caller's backend and figures stay
 
     sol, traj = run.solution, run.solution.trajectory
     t = np.linspace(0.0, run.duration, 401)
@@ -110,7 +107,8 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     sim = None if run.replay is None else coords.from_qpos(simulated_pose(run.replay, t))
     nodes = traj.is_node
     names = coords.names
-    fig, axes = plt.subplots(nq + 1, 1, figsize=(8, 1.7 * (nq + 1)), sharex=True)
+    fig = Figure(figsize=(8, 1.7 * (nq + 1)))
+    axes = fig.subplots(nq + 1, 1, sharex=True)
     for k, ax in enumerate(axes[:nq]):
         ax.plot(t, plan[:, k], lw=2, label="optimised (interpolant)")
         ax.plot(traj.t[nodes], mesh[nodes, k], "o", ms=3.5, color="C0", label="nodes")
@@ -146,7 +144,6 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     )
     fig.tight_layout()
     png = _png(fig)
-    plt.close(fig)
     return png
 
 
