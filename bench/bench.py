@@ -41,9 +41,9 @@ import numpy as np  # noqa: E402
 
 import stc_mj.dynamics.inverse as residual_module  # noqa: E402
 import stc_mj.dynamics.native as native_module  # noqa: E402
-from stc_mj import example_problem, load_model, solve  # noqa: E402
+from stc_mj import get_example, load_model, solve  # noqa: E402
 from stc_mj.nlp import build_nlp  # noqa: E402
-from stc_mj.problem import Problem  # noqa: E402
+from stc_mj.options import Scenario  # noqa: E402
 from stc_mj.solution import Solution  # noqa: E402
 from stc_mj.validation import validate  # noqa: E402
 
@@ -127,27 +127,27 @@ def mujoco_kernel() -> str:
     return residual_module.MujocoResidual("probe", load_model().mj, 1).implementation
 
 
-def timed_solve(problem: Problem, warm: Solution | None = None) -> tuple[Solution, float]:
+def timed_solve(scenario: Scenario, warm: Solution | None = None) -> tuple[Solution, float]:
     """(solution, wall s of the whole solve() call: NLP build + IPOPT + unpacking)."""
     start = time.perf_counter()
-    sol = solve(problem, warm=warm)
+    sol = solve(scenario, warm=warm)
     return sol, time.perf_counter() - start
 
 
 def solve_row(section: str, config: str, rep: int, sol: Solution, wall: float, **extra) -> Row:
     """One raw CSV row for a solve."""
-    p = sol.problem
+    p, o = sol.problem, sol.options
     row = {
         "section": section,
         "config": config,
         "repeat": rep,
         "example": p.name,
-        "transcription": p.transcription,
-        "backend": p.backend,
+        "transcription": o.transcription,
+        "backend": o.backend,
         "mode": p.mode,
-        "partitions": p.partitions,
+        "partitions": o.partitions,
         "solver": "ipopt",
-        "status": sol.status,
+        "status": sol.status.value,
         "iterations": sol.iterations,
         "objective": sol.objective,
         "max_violation": sol.max_constraint_violation,
@@ -190,13 +190,13 @@ class Bench:
             for config in order:
                 be = "symbolic" if config == "symbolic" else "mujoco"
                 with python_kernel() if config == "mujoco_python" else contextlib.nullcontext():
-                    sol, wall = timed_solve(example_problem(name, backend=be))
+                    sol, wall = timed_solve(get_example(name, backend=be))
                 t0 = time.perf_counter()
                 v = validate(sol)
                 vs = time.perf_counter() - t0
                 how = {"mujoco": kernel, "mujoco_python": python}.get(config, "")
                 row = solve_row(
-                    "1_backends", config, rep, sol, wall, validate_s=vs, verdict=v.verdict
+                    "1_backends", config, rep, sol, wall, validate_s=vs, verdict=v.verdict.value
                 )
                 row["kernel"] = how
                 per[config].append(row)
@@ -304,11 +304,11 @@ class Bench:
         }
         out_rows = []
         for name, n in cases:
-            problem = example_problem(name, backend="symbolic", partitions=n)
-            nlp = build_nlp(problem)
+            scenario = get_example(name, backend="symbolic", partitions=n)
+            nlp = build_nlp(scenario.problem, scenario.options)
             ip_rows, sq_rows = [], []
             for rep in range(self.repeats):
-                sol, wall = timed_solve(problem)
+                sol, wall = timed_solve(scenario)
                 ip = solve_row("2_slsqp", f"ipopt N={n}", rep, sol, wall)
                 sq_res = solve_slsqp(nlp, maxiter=SLSQP_MAXITER, time_limit_s=SLSQP_TIME_LIMIT_S)
                 sq = {
@@ -401,7 +401,7 @@ class Bench:
                 for tr in TRANSCRIPTIONS:
                     for n in sizes:
                         sol, wall = timed_solve(
-                            example_problem("MPA1c", transcription=tr, backend=be, partitions=n)
+                            get_example("MPA1c", transcription=tr, backend=be, partitions=n)
                         )
                         row = solve_row("3_scaling", f"{be} {tr} N={n}", rep, sol, wall)
                         data.setdefault((be, tr, n), []).append(row)
@@ -556,8 +556,8 @@ class Bench:
         n_coarse, fine = (8, 16 if self.quick else 32)
         if self.args.warm_meshes:
             n_coarse, fine = (int(x) for x in self.args.warm_meshes.split(","))
-        coarse_p = example_problem("MPA1c", partitions=n_coarse)
-        fine_p = example_problem("MPA1c", partitions=fine)
+        coarse_p = get_example("MPA1c", partitions=n_coarse)
+        fine_p = get_example("MPA1c", partitions=fine)
         cold, coarse, warm = [], [], []
         for rep in range(self.repeats):
             runs = ("cold", "warm") if rep % 2 == 0 else ("warm", "cold")
@@ -576,7 +576,7 @@ class Bench:
             {k: a[k] + b[k] for k in ("solve_s", "wall_s", "iterations")}
             for a, b in zip(coarse, warm, strict=True)
         ]
-        summ: dict[str, Any] = {"fine_partitions": fine, "tol": fine_p.tol}
+        summ: dict[str, Any] = {"fine_partitions": fine, "tol": fine_p.options.tol}
         out_rows = []
         for label, rows in (
             (f"cold N={fine}", cold),
@@ -612,7 +612,7 @@ class Bench:
         self.say(
             table(
                 f"4. coarse-to-fine warm start vs cold: MPA1 hermite_simpson, MuJoCo backend, "
-                f"default mode, tol {fine_p.tol:g}, {self.repeats} repeats",
+                f"default mode, tol {fine_p.options.tol:g}, {self.repeats} repeats",
                 ["run", "ipopt_s", "solve()_wall_s", "iterations", "status", "objective"],
                 out_rows,
             )
@@ -622,12 +622,12 @@ class Bench:
     def breakdown(self) -> None:
         """Where one MPA1c MuJoCo-backend solve spends its time (quick: MPA1a)."""
         name = "MPA1a" if self.quick else "MPA1c"
-        problem = example_problem(name)
+        scenario = get_example(name)
         kernel = mujoco_kernel()
         reps: list[Row] = []
         for rep in range(self.repeats):
             with profiled_solve() as (prof, solvers):
-                sol, wall = timed_solve(problem)
+                sol, wall = timed_solve(scenario)
             t0 = time.perf_counter()
             validate(sol)
             vs = time.perf_counter() - t0
@@ -763,13 +763,13 @@ class Bench:
             dk, ours = [], []
             for rep in range(self.repeats):
                 try:
-                    res = drake_lamp.solve_lamp(example_problem("MPA1c", partitions=n))
+                    res = drake_lamp.solve_lamp(get_example("MPA1c", partitions=n))
                 except Exception as exc:  # noqa: BLE001 - an optional comparison: report, go on
                     reason = f"drake_lamp failed: {type(exc).__name__}: {exc}"
                     self.summary["6_drake"] = {"status": "skipped", "reason": reason}
                     self.say(f"\n== 6. drake: not installed/skipped ({reason})")
                     return
-                sol, wall = timed_solve(example_problem("MPA1c", partitions=n))
+                sol, wall = timed_solve(get_example("MPA1c", partitions=n))
                 dk.append(
                     {
                         **res,
@@ -1015,7 +1015,7 @@ def _json_default(x: Any) -> Any:
 # ----------------------------------------------------------------------------- profiling hooks
 @contextlib.contextmanager
 def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
-    """Time stc_mj.dynamics.inverse's evaluation functions and keep the solvers casadi.nlpsol builds.
+    """Time stc_mj.dynamics.inverse's evaluation functions; keep the solvers ca.nlpsol builds.
 
     MujocoResidual looks these functions up in its module at call time, so replacing the module
     attributes is enough; public functions named like a Hessian are wrapped too, and the C
@@ -1191,7 +1191,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     start = time.perf_counter()
     for be in ("mujoco", "symbolic"):  # warm-up (imports, caches): not recorded
-        solve(example_problem("MPA1a", backend=be))
+        solve(get_example("MPA1a", backend=be))
     bench.say(f"warm-up solves (not recorded): {time.perf_counter() - start:.2f} s")
     chosen = [s.strip() for s in args.sections.split(",")]
     for key in SECTIONS:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,8 +43,10 @@ def version() -> str:
         return "unknown"
 
 
-def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
-    """Transcribe and solve `problem` (an stc_mj Problem, power objective) with Drake + IPOPT.
+def solve_lamp(problem: Any, options: Any = None, *, tol: float | None = None) -> dict:
+    """Transcribe and solve `problem` (an stc_mj Problem with its SolveOptions, or a Scenario
+    such as `stc_mj.get_example(...)`; power objective) with Drake + IPOPT, on the options' mesh
+    (partitions) with their max_iter and tol (`tol` overrides it).
 
     Returns solve_s (the Solve call, s), build_s (s), status, objective (Drake's cost),
     iterations (-1: Drake does not report IPOPT's count) and the max constraint violation at the
@@ -59,17 +62,27 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
     )
     from pydrake.symbolic import sin
 
-    from stc_mj.dynamics.kinematics import kinematics
-    from stc_mj.model import lamp_model_path, load_model
+    from stc_mj.model import LAMP_SOURCE, lamp_model_path
     from stc_mj.nlp import resolution_ctrl_bounds
+    from stc_mj.options import Scenario, SolveOptions
+
+    if isinstance(problem, Scenario):
+        options = options if options is not None else problem.options
+        problem = problem.problem
+    options = options if options is not None else SolveOptions()
 
     logging.getLogger("drake").setLevel(logging.ERROR)  # the MJCF parser's "unsupported" notes
     if problem.objective != "power" or problem.keyframes:
         raise ValueError("drake_lamp handles the power objective without keyframes only")
     build_start = time.perf_counter()
     plant = MultibodyPlant(0.0)
-    path = problem.model_path if problem.model_path is not None else lamp_model_path()
-    Parser(plant).AddModels(str(path))
+    model = problem.model
+    if model.source == LAMP_SOURCE:
+        Parser(plant).AddModels(str(lamp_model_path()))
+    elif Path(model.source).suffix == ".xml" and Path(model.source).is_file():
+        Parser(plant).AddModels(model.source)
+    else:
+        raise ValueError(f"drake_lamp parses an MJCF file; the model came from {model.source}")
     for name, joint in (("spring1", "joint2"), ("spring2", "joint3")):
         plant.AddJointActuator(name, plant.GetJointByName(joint))
     plant.Finalize()
@@ -80,8 +93,8 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
     nq = plant.num_positions()
     vi = [nq + plant.GetJointByName(n).velocity_start() for n in ("q1", "joint2", "joint3")]
     context = plant.CreateDefaultContext()
-    n_knots = problem.partitions + 1
-    h = problem.h
+    n_knots = options.partitions + 1
+    h = problem.duration / options.partitions
     dircol = DirectCollocation(
         plant,
         context,
@@ -99,8 +112,7 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
     prog.AddBoundingBoxConstraint(q0, q0, x0_q)
     prog.AddBoundingBoxConstraint(qf, qf, xf_q)
 
-    m = problem.model.mj
-    k_hi = resolution_ctrl_bounds(problem, kinematics(m), m)
+    k_hi = resolution_ctrl_bounds(model, problem.ctrl_upper, problem.max_stiffness_omega_h, h)
     k_lo = np.array(problem.ctrl_lower, float)
     stiff = prog.NewContinuousVariables(2, n_knots, "k")
     w_max = problem.max_angle_step / h if problem.max_angle_step is not None else None
@@ -140,9 +152,9 @@ def solve_lamp(problem: Any, *, tol: float | None = None) -> dict:
 
     solver = IpoptSolver()
     opts = SolverOptions()
-    opts.SetOption(solver.solver_id(), "tol", tol if tol is not None else problem.tol)
-    opts.SetOption(solver.solver_id(), "constr_viol_tol", min(problem.tol, 1e-6))  # as stc_mj
-    opts.SetOption(solver.solver_id(), "max_iter", problem.max_iter)
+    opts.SetOption(solver.solver_id(), "tol", tol if tol is not None else options.tol)
+    opts.SetOption(solver.solver_id(), "constr_viol_tol", min(options.tol, 1e-6))  # as stc_mj
+    opts.SetOption(solver.solver_id(), "max_iter", options.max_iter)
     opts.SetOption(solver.solver_id(), "print_level", 0)
     build_s = time.perf_counter() - build_start
     start = time.perf_counter()

@@ -1,6 +1,7 @@
 """Measure solve outcome and physical realisability per formulation, transcription and backend.
 
-Run on demand (not in CI):  .venv/bin/python bench/formulations.py [--quick] [--out FILE.csv]
+Run on demand (not in CI):  .venv/bin/python bench/formulations.py [--examples MPA1a,...]
+    [--formulations default,...] [--transcriptions ...] [--backends ...] [--out FILE.csv]
 Prints one row per configuration: solver status, iterations, objective, max violation, seconds,
 then the MuJoCo verdict, max base / angle deviation over the flight and the largest one-interval
 error. Formulations: `default` (resolution-bounded stiffness and angular speed, k started at 0),
@@ -12,11 +13,10 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import sys
 import time
 
-from stc_mj import example_problem, solve
+from stc_mj import Scenario, get_example, solve
 from stc_mj.validation import validate
 
 FIELDS = [
@@ -39,12 +39,13 @@ FIELDS = [
 ]
 
 
-def problem(name, formulation, transcription, backend):
+def problem(name: str, formulation: str, transcription: str, backend: str) -> Scenario:
+    """The example as solved under `formulation` (a Scenario: the problem with its options)."""
     mode = "default" if formulation == "default" else "thesis"
-    p = example_problem(name, mode=mode, transcription=transcription, backend=backend)
+    sc = get_example(name, mode=mode, transcription=transcription, backend=backend)
     if formulation == "thesis_k0":
-        p = dataclasses.replace(p, ctrl_guess=(0.0, 0.0), ipopt_options={"mu_init": 1e-9})
-    return p
+        sc = sc.replace(ctrl_guess=(0.0, 0.0), ipopt={"mu_init": 1e-9})
+    return sc
 
 
 def main() -> int:
@@ -70,12 +71,12 @@ def main() -> int:
                         formulation=form,
                         transcription=tr,
                         backend=be,
-                        status=sol.status,
+                        status=sol.status.value,
                         iterations=sol.iterations,
                         objective=f"{sol.objective:.4g}",
                         max_violation=f"{sol.max_constraint_violation:.2g}",
                         solve_s=f"{sol.solve_seconds:.2f}",
-                        verdict=v.verdict,
+                        verdict=v.verdict.value,
                         base_dev_m=f"{v.max_base_deviation_m:.3g}",
                         angle_dev_deg=f"{v.max_angle_deviation_deg:.3g}",
                         interval_base_m=f"{v.max_interval_error['base_m']:.3g}",
