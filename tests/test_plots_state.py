@@ -42,7 +42,7 @@ EXPECTED = {
 def draw_everything(out: Path) -> None:
     """Every library entry point that writes figures, on a real solve (MPA1a, 8 partitions)."""
     import stc_mj
-    from stc_mj import write_run
+    from stc_mj import save_run
     from stc_mj.thesis.report import figures
     from stc_mj.validation import validate, write_validation
     from stc_mj.validation.plots import plot_validation
@@ -54,7 +54,7 @@ def draw_everything(out: Path) -> None:
     for name, png in plot_validation(v).items():
         (out / "validation" / name).write_bytes(png)
     run = out / "run"
-    write_run(sol, run, extra=lambda folder: write_validation(v, folder))
+    save_run(sol, run, extra=lambda folder: write_validation(v, folder))
     plot_run(run, out / "plot_run")
     # The sweep report's rows, by hand: the one solved run stands in for a second objective
     # (MTB1a) and for a scaling point, so all three kinds of report figure are drawn.

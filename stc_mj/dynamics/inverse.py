@@ -372,6 +372,19 @@ class MujocoResidual(ca.Callback):
             )
         self.construct(name, opts or {})
 
+    def release(self) -> None:
+        """Drop what makes reference cycles (the memo closures, the derivative callbacks, the
+        kernel's threads and buffers), so the callback is freed as soon as its NLP is, not at
+        the garbage collector's leisure (it counts Python objects, not CasADi's memory).
+        Evaluating it afterwards raises."""
+        for jac in self._jacobians:
+            jac._owner = None  # type: ignore[assignment]
+        self._jacobians.clear()
+        self.values = self.jacobian_blocks = self.hessian_blocks = None  # type: ignore[assignment]
+        if self.native is not None:
+            self.native.close()
+            self.native = None
+
     def get_n_in(self) -> int:
         return 1
 

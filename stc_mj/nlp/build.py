@@ -48,6 +48,14 @@ class Nlp:
         """The problem's model."""
         return self.problem.model
 
+    def release(self) -> None:
+        """Free the callbacks' resources now (solve() calls it once the answer is unpacked);
+        the NLP's expressions cannot be evaluated afterwards."""
+        for cb in self.callbacks:
+            release = getattr(cb, "release", None)
+            if release is not None:
+                release()
+
 
 def _bounds(lay: Layout, blocks: tuple[str, ...], nq: int, nu: int, size: int, lo, hi):
     """Bounds on the decision vector: only the controls are bounded."""

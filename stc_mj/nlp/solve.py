@@ -105,7 +105,10 @@ def solve(
         problem = problem.problem
     options = options if options is not None else SolveOptions()
     nlp = build_nlp(problem, options, warm=warm, stop=cancel)
-    x0, duals = warm_duals(nlp, warm)
-    opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
-    res, stats, seconds = run_ipopt(nlp, x0, duals, opts)
-    return _unpack(nlp, res, stats, seconds)
+    try:
+        x0, duals = warm_duals(nlp, warm)
+        opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
+        res, stats, seconds = run_ipopt(nlp, x0, duals, opts)
+        return _unpack(nlp, res, stats, seconds)
+    finally:
+        nlp.release()  # memory stays flat over many solves in one process (tested)
