@@ -338,8 +338,13 @@ def _scenario(args):
 
         if args.mode:
             raise ValueError("--mode is for examples; a scenario sets mode in its file")
-        return load_scenario(args.scenario).replace(**overrides)
-    return get_example(args.example or "MPA1c", mode=args.mode or "default").replace(**overrides)
+        scenario = load_scenario(args.scenario)
+    else:
+        scenario = get_example(args.example or "MPA1c", mode=args.mode or "default")
+    guess = overrides.get("ctrl_guess")
+    if guess is not None and len(guess) == 1:  # one value for every actuator
+        overrides["ctrl_guess"] = guess * len(scenario.problem.ctrl_lower)
+    return scenario.replace(**overrides)
 
 
 def _solve(args) -> int:

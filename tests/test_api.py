@@ -1,0 +1,248 @@
+"""The public API and the run folder as a self-contained record: the README's Python snippet, the
+Model handle, hashable Problem/SolveOptions, short reprs, every README solve flag reaching
+summary.json, a damped chain the symbolic backend cannot derive, a run folder moved away from its
+model file, and memory that stays flat over many solves in one process."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import stc_mj
+from stc_mj.cli import _parser, main
+from stc_mj.options import FLAGS
+
+REPO = Path(__file__).resolve().parents[1]
+README = (REPO / "README.md").read_text()
+STC_MJ = [sys.executable, "-m", "stc_mj.cli"]
+
+
+def _damped_lamp(folder: Path) -> Path:
+    """The packaged lamp with damping 0.1 N.m.s/rad and armature 0.01 kg.m^2 on every hinge:
+    passive elements the symbolic backend refuses, MuJoCo's inverse dynamics includes."""
+    xml = stc_mj.lamp_model_path().read_text()
+    plain = '<joint type="hinge" axis="0 -1 0" limited="false"/>'
+    assert plain in xml
+    damped = xml.replace(plain, plain[:-2] + ' damping="0.1" armature="0.01"/>')
+    path = folder / "damped.xml"
+    path.write_text(damped)
+    return path
+
+
+def _damped_scenario(folder: Path) -> Path:
+    _damped_lamp(folder)
+    text = main_output(["examples", "--export", "MPA1a"])
+    text = text.replace('name = "MPA1a"', 'name = "damped"\nmodel = "damped.xml"', 1)
+    text = re.sub(r"^partitions = \d+", "partitions = 32", text, count=1, flags=re.M)
+    path = folder / "damped.toml"
+    path.write_text(text)
+    return path
+
+
+def main_output(argv: list[str]) -> str:
+    out = subprocess.run(
+        [*STC_MJ, *argv], capture_output=True, text=True, check=True, timeout=300
+    )
+    return out.stdout
+
+
+def test_readme_python_snippet_runs_as_written(tmp_path, monkeypatch):
+    """The README's "Python API" block is executed verbatim (in a scratch folder)."""
+    block = README.split("## Python API", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block, "README.md", "exec"), {})
+    assert (tmp_path / "runs" / "api-demo" / "model.mjb").is_file()
+
+
+def test_notebook_line_from_the_issue():
+    sol = stc_mj.solve(stc_mj.get_example("MPA1a"))
+    v = stc_mj.validate(sol)
+    text = repr(v)
+    assert text.startswith("Validation(realisable") and len(text) < 200, text
+    assert repr(sol).startswith("Solution('MPA1a': converged") and len(repr(sol)) < 250
+    assert len(repr(sol.trajectory)) < 120  # no arrays in a repr
+
+
+def test_model_handle_is_resolved_once_from_any_source(tmp_path):
+    lamp = stc_mj.load_model()
+    path = stc_mj.lamp_model_path()
+    from_text = stc_mj.load_model(path.read_text())
+    from_mj = stc_mj.load_model(mujoco.MjModel.from_xml_path(str(path)))
+    from_spec = stc_mj.load_model(mujoco.MjSpec.from_file(str(path)))
+    # Same compiled model, same binary: equal and hashed alike, whatever the source.
+    assert lamp == from_text == from_mj == from_spec
+    assert len({lamp, from_text, from_mj, from_spec}) == 1
+    assert lamp.kind == "planar_chain" and lamp.controls_are_stiffness
+    assert lamp.joint_names == ("base_x", "base_z", "q1", "joint2", "joint3")
+    assert lamp.mj.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    # The exact binary recompiles bit-identically (the run folder's copy is the model solved).
+    again = stc_mj.Model(lamp.mjb, "", "copy")
+    assert np.array_equal(again.written.body_inertia, lamp.written.body_inertia)
+    assert hashlib.sha256(lamp.mjb).hexdigest() == lamp.digest
+    with pytest.raises(FileNotFoundError, match="model file not found"):
+        stc_mj.load_model(tmp_path / "missing.xml")
+    with pytest.raises(ValueError, match="does not compile"):
+        stc_mj.load_model("<mujoco><worldbody><body><joint type='bogus'/></body></worldbody></mujoco>")
+
+
+def test_problem_and_options_are_hashable_and_apart():
+    a, b = stc_mj.get_example("MPA1a"), stc_mj.get_example("MPA1a")
+    assert hash(a.problem) == hash(b.problem) and a.problem == b.problem
+    assert hash(a.options) == hash(b.options) and a.options == b.options
+    assert len({a, b}) == 1
+    finer = a.replace(partitions=32, ipopt={"mu_init": 1e-9})
+    assert finer.problem == a.problem  # the mesh is an option, not the physics
+    assert finer.options.ipopt_options == {"mu_init": 1e-9}
+    with pytest.raises(ValueError, match=r"partitions must be an integer in \[2, 4096\]"):
+        stc_mj.SolveOptions(partitions=1)
+    with pytest.raises(ValueError, match="unknown hessian 'newton'"):
+        stc_mj.SolveOptions(hessian="newton")
+
+
+def _readme_solve_flags() -> list[str]:
+    usage = README.split("stc-mj solve [", 1)[1].split("```", 1)[0]
+    usage = usage.split("stc-mj examples", 1)[0]
+    return sorted(set(re.findall(r"--[a-z][a-z-]+", usage)))
+
+
+# A value for every flag of the README's usage block that takes one.
+FLAG_VALUES = {
+    "--example": "MPA1a",
+    "--scenario": None,  # given below
+    "--out": None,
+    "--transcription": "trapezoidal",
+    "--partitions": "6",
+    "--backend": "symbolic",
+    "--mode": "default",
+    "--max-iter": "400",
+    "--tol": "1e-7",
+    "--hessian": "exact",
+    "--guess": "linear",
+    "--warm-start": None,
+    "--ctrl-guess": "0.001",
+    "--ipopt": "mu_init=1e-5",
+}
+
+
+def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
+    flags = _readme_solve_flags()
+    assert {"--hessian", "--guess", "--no-reference", "--partitions"} <= set(flags)
+    parser = _parser()
+    for flag in flags:  # each parses on its own
+        value = FLAG_VALUES.get(flag, "")
+        if flag in ("--scenario", "--warm-start", "--out"):
+            value = str(tmp_path / "x")
+        argv = ["solve", flag] + ([value] if value else [])
+        if flag == "--scenario":
+            argv = ["solve", "--scenario", value]
+        parser.parse_args(argv)
+    # Every SolveOptions field is a flag, and one solve with all of them set records each.
+    assert set(FLAGS.values()) <= set(flags) | {"--ctrl-guess", "--ipopt"}
+    out = tmp_path / "all-flags"
+    argv = ["solve", "--example", "MPA1a", "--out", str(out), "--no-validate"]
+    for field, flag in FLAGS.items():
+        argv += [flag, FLAG_VALUES[flag]]
+    assert main(argv) in (0, 1)
+    options = json.loads((out / "summary.json").read_text())["options"]
+    assert options == {
+        "partitions": 6,
+        "transcription": "trapezoidal",
+        "backend": "symbolic",
+        "hessian": "exact",
+        "guess": "linear",
+        "ctrl_guess": [0.001, 0.001],
+        "max_iter": 400,
+        "tol": 1e-7,
+        "ipopt": {"mu_init": 1e-5},
+    }
+
+
+def test_damped_chain_solves_and_validates_on_mujoco(tmp_path):
+    """Joint damping and armature are MuJoCo's passive forces: the symbolic backend refuses them,
+    so the unpowered reference (once on that backend) used to refuse a converged solve. At 32
+    partitions the damping's time constant (I/c ~ 0.15 s for link 2) is resolved and the replay
+    stays within 1 deg."""
+    scenario = _damped_scenario(tmp_path)
+    run = tmp_path / "run"
+    code = main(["solve", "--scenario", str(scenario), "--out", str(run)])
+    assert code == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"] == "converged" and summary["verdict"] == "realisable"
+    record = json.loads((run / "validation.json").read_text())
+    assert record["unpowered_reference"]["status"] == "converged"
+    assert main(["validate", str(run)]) == 0
+
+
+def _run(argv: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    return subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=600, env=env, **kw)
+
+
+def test_run_folder_moved_away_from_its_model_still_works(tmp_path):
+    """solve in one folder, move the run elsewhere, delete the model file, then validate, plot,
+    render (and view under Xvfb when available) from a third folder: every reader uses the run's
+    own model.mjb."""
+    first, second, third = (tmp_path / n for n in ("first", "second", "third"))
+    for d in (first, second, third):
+        d.mkdir()
+    _damped_scenario(first)
+    done = _run([*STC_MJ, "solve", "--scenario", "damped.toml", "--out", "run"], first)
+    assert done.returncode == 0, done.stderr
+    shutil.move(str(first / "run"), str(second / "moved"))
+    shutil.rmtree(first)  # the model file is gone too
+    moved = str(second / "moved")
+    done = _run([*STC_MJ, "validate", moved, "--no-reference"], third)
+    assert done.returncode == 0, done.stderr
+    done = _run([*STC_MJ, "plot", moved], third)
+    assert done.returncode == 0, done.stderr
+    assert (second / "moved" / "trajectory.png").stat().st_size > 10_000
+    done = _run([*STC_MJ, "render", moved, "--png", "strip.png", "--size", "320x240"], third)
+    if done.returncode == 7:
+        pytest.skip(f"no OpenGL context here: {done.stderr.strip()}")
+    assert done.returncode == 0, done.stderr
+    assert (third / "strip.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if shutil.which("xvfb-run") is None:
+        return
+    view = subprocess.run(
+        ["xvfb-run", "-a", "-s", "-screen 0 800x600x24", *STC_MJ, "view", moved,
+         "--max-seconds", "1"],
+        cwd=third, capture_output=True, text=True, timeout=120,
+        env=dict(os.environ, MUJOCO_GL="glfw"),
+    )  # fmt: skip
+    assert view.returncode == 0, view.stderr[-2000:]
+    assert "Space" in view.stdout  # the key map it prints on start
+
+
+MEMORY_SCRIPT = """
+import os, stc_mj
+def rss():
+    return int(open("/proc/self/statm").read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+sc = stc_mj.get_example("MPA1b")
+mem = []
+for i in range(20):
+    stc_mj.solve(sc)
+    mem.append(rss())
+print(mem[4], mem[-1])
+"""
+
+
+@pytest.mark.parametrize("backend", ["mujoco"])
+def test_memory_stays_flat_over_20_solves(backend):
+    """Each solve's NLP releases its MuJoCo callbacks: after a warm-up of 5 solves, 15 more
+    add less than 5% to the resident memory (the cyclic garbage of 20 solves used to add 70%)."""
+    out = subprocess.run(
+        [sys.executable, "-c", MEMORY_SCRIPT], capture_output=True, text=True, timeout=600
+    )
+    assert out.returncode == 0, out.stderr
+    after_warmup, last = map(int, out.stdout.split())
+    assert last <= 1.05 * after_warmup, (after_warmup / 2**20, last / 2**20)
