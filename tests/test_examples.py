@@ -122,6 +122,7 @@ def test_failing_example_does_not_stop_the_sweep(tmp_path):
     assert rows[1]["status"] == "error" and "no_such_scheme" in rows[1]["error"]
 
 
+@pytest.mark.slow
 def test_dask_gives_the_same_results_as_the_local_pool(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     names = ["MPA1a", "MTB3a"]
@@ -144,6 +145,7 @@ def test_dask_gives_the_same_results_as_the_local_pool(tmp_path):
         assert np.array_equal(x["qpos"], y["qpos"])
 
 
+@pytest.mark.slow
 def test_sweep_cli_writes_report(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["sweep", "--examples", "MPA1a,MTC3a", "--out", str(out), "--workers", "1"]) == 0

@@ -452,6 +452,7 @@ def test_feedback_without_authority_says_so(swing_up):
     assert "not even with feedback" in fb.summary()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run (Debian's xvfb) is absent")
 def test_viewer_plays_a_generic_model_under_xvfb(swing_up, tmp_path):
     """The interactive viewer (model as ghost, actuator names in the overlay) on a virtual
@@ -489,6 +490,7 @@ def test_planar_chain_with_motors_keeps_thesis_coordinates_and_its_ctrlrange(tmp
     assert problem.ctrl_guess == (0.0, 0.0) and problem.floor
 
 
+@pytest.mark.slow
 def test_a_one_joint_model_writes_all_its_figures(swing_up, tmp_path):
     """nq = 1: every figure of a validated run folder is written (matplotlib returns a bare
     Axes for one subplot)."""

@@ -53,6 +53,7 @@ def problems(draw) -> Problem:
     )
 
 
+@pytest.mark.slow
 @settings(
     max_examples=EXAMPLES,
     deadline=None,

@@ -165,6 +165,7 @@ def test_classify_statuses():
     assert classify("Invalid_Number_Detected", 0.0)[0] == "failed"
 
 
+@pytest.mark.slow
 def test_keyframe_is_met():
     """A partial intermediate keyframe (base height and link-1 angle off the keyframe-free
     motion) holds at the solution, between nodes, where the transcription's interpolant says."""

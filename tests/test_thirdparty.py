@@ -27,6 +27,7 @@ needs_dm_control = pytest.mark.skipif(
 )
 
 
+@pytest.mark.slow
 @needs_dm_control
 @pytest.mark.parametrize(
     "scenario, sizes, integrator",
@@ -67,6 +68,7 @@ def test_rk4_models_say_what_the_derivatives_use(tmp_path, capsys):
     assert Path(problem.model_path).name == "cartpole.xml"
 
 
+@pytest.mark.slow
 @needs_dm_control
 def test_third_party_run_renders(tmp_path):
     from stc_mj.viewer import render

@@ -44,6 +44,7 @@ def test_default_mode_power_examples_are_realisable(name):
     assert v.max_base_deviation_m < 1e-3 and v.max_angle_deviation_deg < 0.5
 
 
+@pytest.mark.slow
 def test_thesis_mode_mpa1c_is_rejected_with_unresolved_springs():
     # Symbolic backend: in thesis mode IPOPT's path is sensitive to round-off in the objective's
     # expression graph; with the MuJoCo backend the same optimum (objective 11.198) ends in
@@ -158,6 +159,7 @@ def test_spring_frequency_uses_mujoco_inertia(model):
     assert w == pytest.approx(np.sqrt(np.array([50.0, 2.0]) * inv[[3, 4], [3, 4]]), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_no_published_thesis_table_is_realisable():
     """Every one of the thesis's 26 tables fails replay (its own finite differences leave a
     residual of 1-150 N.m, mostly on the unactuated base: the centre of mass does not fall

@@ -263,6 +263,7 @@ def test_render_of_a_known_pose_puts_the_lamp_where_the_pose_says(gl, run_dir):
     assert np.array_equal(lamp[far], empty[far])
 
 
+@pytest.mark.slow
 def test_frames_show_the_whole_jump_with_ghost_and_traces(gl, run_dir):
     run = playback.load_run(run_dir)
     model = load_model()
@@ -284,6 +285,7 @@ def test_frames_show_the_whole_jump_with_ghost_and_traces(gl, run_dir):
     assert sim.shape == frames[0].shape
 
 
+@pytest.mark.slow
 def test_mp4_reads_back_with_the_stated_frame_count_and_size(gl, run_dir, tmp_path):
     pytest.importorskip("imageio_ffmpeg", reason="the media extra (imageio-ffmpeg) is missing")
     out = render.write_mp4(run_dir, tmp_path / "jump.mp4", fps=10, size=SMALL)
@@ -365,6 +367,7 @@ def test_view_without_a_display_says_so_instead_of_exiting(run_dir, monkeypatch)
 # ----------------------------------------------------------------------------- plots
 
 
+@pytest.mark.slow
 def test_plot_run_writes_trajectory_and_the_validation_figures(run_dir, plan_only_dir, tmp_path):
     written = plots.plot_run(run_dir, tmp_path / "a")
     names = sorted(p.name for p in written)
