@@ -1015,7 +1015,7 @@ def _json_default(x: Any) -> Any:
 # ----------------------------------------------------------------------------- profiling hooks
 @contextlib.contextmanager
 def profiled_solve() -> Iterator[tuple[dict[str, dict[str, float]], list]]:
-    """Time stc_mj.dynamics.inverse's evaluation functions and keep the solvers casadi.nlpsol builds.
+    """Time stc_mj.dynamics.inverse's evaluation functions, keep the solvers casadi.nlpsol builds.
 
     MujocoResidual looks these functions up in its module at call time, so replacing the module
     attributes is enough; public functions named like a Hessian are wrapped too, and the C

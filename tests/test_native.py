@@ -1,5 +1,6 @@
-"""The C kernel (stc_mj/dynamics/native.py, dynamics/native/inverse.c) against the Python reference loops of
-stc_mj.dynamics.inverse: same numbers, any thread count, the fallbacks, and a whole solve."""
+"""The C kernel (stc_mj/dynamics/native.py, dynamics/native/inverse.c) against the Python
+reference loops of stc_mj.dynamics.inverse: same numbers, any thread count, the fallbacks, and a
+whole solve."""
 
 from __future__ import annotations
 
