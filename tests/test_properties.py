@@ -55,6 +55,7 @@ def problems(draw) -> Problem:
     )
 
 
+@pytest.mark.slow
 @settings(
     max_examples=EXAMPLES,
     deadline=None,
