@@ -34,7 +34,7 @@ EXIT = {s.value: code for s, code in STATUS_EXIT.items()}  # by status name, as 
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="stc-mj", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="stc-mj", description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--version", action="version", version=f"stc-mj {__version__}")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -524,6 +524,7 @@ def _examples(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the `stc-mj` command line on argv (default sys.argv[1:]); returns the exit code."""
     args = _parser().parse_args(argv)
     handlers = {
         "solve": _solve,

@@ -17,11 +17,14 @@ import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 
 TIMESTEP = 2.0**-10  # s: divides every mesh step 2 s / 2^k exactly
-THESIS_LAMP = dict(lengths=(0.4, 0.4, 0.15), radii=(0.02, 0.005, 0.01), densities=(2700.0,) * 3)
+THESIS_LAMP: dict[str, Any] = dict(
+    lengths=(0.4, 0.4, 0.15), radii=(0.02, 0.005, 0.01), densities=(2700.0,) * 3
+)
 
 
 @dataclass(frozen=True)
@@ -75,10 +78,12 @@ class Figure:
 
 
 def thesis_lamp() -> Figure:
+    """The thesis's lamp (Table 5.1): three aluminium links, a spring on each joint."""
     return Figure(name="luxo", **THESIS_LAMP)
 
 
 def build_spec(fig: Figure) -> mujoco.MjSpec:
+    """The figure as an uncompiled MjSpec (see the module docstring for names and conventions)."""
     n = len(fig.lengths)
     spec = mujoco.MjSpec()
     spec.modelname = fig.name

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -234,11 +234,12 @@ def load_model(
     if isinstance(source, mujoco.MjModel):
         return Model(_binary(source), "", "<MjModel>")
     if isinstance(source, mujoco.MjSpec):
+        spec: Any = source  # mujoco is typed Any (typings/mujoco): isinstance cannot narrow
         try:
-            m = source.compile()
+            m = spec.compile()
         except ValueError as exc:
             raise _compile_error("<MjSpec>", exc) from None
-        return Model(_binary(m), _spec_xml(source), "<MjSpec>")
+        return Model(_binary(m), _spec_xml(spec), "<MjSpec>")
     if isinstance(source, str) and source.lstrip().startswith("<"):
         try:
             m = mujoco.MjModel.from_xml_string(source, assets or {})

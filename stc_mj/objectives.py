@@ -19,6 +19,8 @@ compare motions, not these numbers.
 
 from __future__ import annotations
 
+from typing import cast
+
 import casadi as ca
 import numpy as np
 
@@ -31,7 +33,7 @@ def bezier(control: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Points (len(u), d) of the cubic Bezier curve with control points (4, d) at parameters u."""
     u = np.asarray(u, float)[:, None]
     b = [(1 - u) ** 3, 3 * u * (1 - u) ** 2, 3 * u**2 * (1 - u), u**3]
-    return sum(bi * ci for bi, ci in zip(b, control, strict=True))
+    return cast(np.ndarray, sum(bi * ci for bi, ci in zip(b, control, strict=True)))
 
 
 def bezier_targets(control: np.ndarray, s: np.ndarray, timing: str) -> np.ndarray:
@@ -58,6 +60,7 @@ def site_path_targets(problem: Problem, kin: Kinematics, t: np.ndarray) -> np.nd
     if problem.path_samples:
         rows = np.array(problem.path_samples, float)
         return np.column_stack([np.interp(t, rows[:, 0], rows[:, k]) for k in (1, 2, 3)])
+    assert problem.path_point is not None  # Problem requires it for site_path
     point = kin.point(problem.path_point)[0]
     p0 = np.array(point(problem.initial_qpos)).ravel()
     p3 = np.array(point(problem.final_qpos)).ravel()
@@ -83,6 +86,7 @@ def _forces(kin: Kinematics, name: str) -> None:
 def power_integrand(problem, kin: Kinematics, lay: Layout, p: Points) -> ca.MX:
     """P(t)^2 at every point, (1, npts), W^2."""
     _forces(kin, "power")
+    assert kin.power is not None  # modelled together with actuator_force
     return kin.power.map(lay.npts)(p.q, p.v, p.ctrl) ** 2
 
 
@@ -94,6 +98,7 @@ def effort_integrand(problem, kin: Kinematics, lay: Layout, p: Points) -> ca.MX:
 def force_integrand(problem, kin: Kinematics, lay: Layout, p: Points) -> ca.MX:
     """sum_j F_j^2 at every point, (1, npts), N^2 or (N.m)^2."""
     _forces(kin, "force")
+    assert kin.actuator_force is not None  # _forces raised otherwise
     return ca.sum1(kin.actuator_force.map(lay.npts)(p.q, p.v, p.ctrl) ** 2)
 
 
@@ -114,6 +119,7 @@ def com_path_integrand(problem, kin: Kinematics, lay: Layout, p: Points) -> ca.M
 
 def site_path_integrand(problem, kin: Kinematics, lay: Layout, p: Points) -> ca.MX:
     """|p(t) - c(t)|^2 at every point, m^2."""
+    assert problem.path_point is not None  # Problem requires it for site_path
     point = kin.point(problem.path_point)[0]
     c = ca.DM(site_path_targets(problem, kin, lay.t).T)
     return ca.sum1((point.map(lay.npts)(p.q) - c) ** 2)
@@ -134,7 +140,7 @@ def objective_expression(problem: Problem, kin: Kinematics, lay: Layout, p: Poin
     total = 0
     for w, name in objective_terms(problem.objective):
         total += w * ca.dot(ca.DM(lay.weights), ca.vec(INTEGRANDS[name](problem, kin, lay, p)))
-    return total
+    return cast(ca.MX, total)  # objective_terms gives at least one term
 
 
 def node_sum_expression(problem: Problem, kin: Kinematics, lay: Layout, p: Points) -> ca.MX:
@@ -144,4 +150,4 @@ def node_sum_expression(problem: Problem, kin: Kinematics, lay: Layout, p: Point
     nodes = ca.DM(lay.is_node.astype(float))
     for w, name in objective_terms(problem.objective):
         total += w * ca.dot(nodes, ca.vec(INTEGRANDS[name](problem, kin, lay, p)))
-    return total
+    return cast(ca.MX, total)  # objective_terms gives at least one term

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, cast
 
 from .model import Model, load_model
 
@@ -186,7 +186,8 @@ class Problem:
         if "bezier" in d:
             d["bezier"] = tuple(tuple(b) for b in d["bezier"])
         d["path_samples"] = tuple(tuple(r) for r in d.get("path_samples", ()))
-        return Problem(model=model, **d)
+        # None -> the packaged lamp, as the model field's default
+        return Problem(model=cast(Model, model), **d)
 
 
 def objective_terms(text: str) -> tuple[tuple[float, str], ...]:

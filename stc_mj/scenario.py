@@ -55,7 +55,7 @@ import difflib
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -368,9 +368,9 @@ def scenario_problem(
             objective=_objective(r, data.get("objective", "power")),
             mode=mode,
             floor=floor,
-            bezier=bezier,
+            bezier=cast("tuple[tuple[float, ...], tuple[float, ...]]", bezier),  # p1, p2
             path_point=point,
-            path_samples=samples,
+            path_samples=cast("tuple[tuple[float, float, float, float], ...]", samples),
             path_timing=r.choice(path.get("timing", "arc_length"), "path.timing", PATH_TIMINGS),
             **fields,
         )
@@ -385,7 +385,7 @@ def scenario_problem(
             ctrl_guess=ctrl_guess,
             max_iter=max_iter,
             tol=tol,
-            ipopt=dict(ipopt),
+            ipopt=tuple(dict(ipopt).items()),  # SolveOptions sorts them
         )
         return Scenario(problem, options)
     except ScenarioError:

@@ -27,35 +27,50 @@ README = (REPO / "README.md").read_text()
 STC_MJ = [sys.executable, "-m", "stc_mj.cli"]
 
 
-def _damped_lamp(folder: Path) -> Path:
-    """The packaged lamp with damping 0.1 N.m.s/rad and armature 0.01 kg.m^2 on every hinge:
-    passive elements the symbolic backend refuses, MuJoCo's inverse dynamics includes."""
-    xml = stc_mj.lamp_model_path().read_text()
-    plain = '<joint type="hinge" axis="0 -1 0" limited="false"/>'
-    assert plain in xml
-    damped = xml.replace(plain, plain[:-2] + ' damping="0.1" armature="0.01"/>')
-    path = folder / "damped.xml"
-    path.write_text(damped)
-    return path
+STICK = """<mujoco model="damped stick">
+  <option timestep="0.0009765625" integrator="RK4"/>
+  <default><joint damping="0.1" armature="0.01"/></default>
+  <worldbody>
+    <body name="stick">
+      <joint name="base_x" type="slide" axis="1 0 0"/>
+      <joint name="base_z" type="slide" axis="0 0 1"/>
+      <joint name="q1" type="hinge" axis="0 -1 0"/>
+      <geom type="cylinder" fromto="0 0 0 0.4 0 0" size="0.02" density="2700"
+            contype="0" conaffinity="0"/>
+      <site name="base"/>
+      <site name="tip" pos="0.4 0 0"/>
+    </body>
+  </worldbody>
+  <actuator><motor name="torque" joint="q1" ctrlrange="-1 1"/></actuator>
+</mujoco>
+"""
+SCENARIO = """name = "damped stick"
+model = "stick.xml"
+duration = 1.0
+partitions = 16
+objective = "effort"
+[initial]
+x0 = 0.0
+y0 = 0.5
+q1 = 30.0
+[final]
+x0 = 1.0
+y0 = 0.5
+q1 = 120.0
+"""
 
 
 def _damped_scenario(folder: Path) -> Path:
-    _damped_lamp(folder)
-    text = main_output(["examples", "--export", "MPA1a"])
-    text = text.replace('name = "MPA1a"', 'name = "damped"\nmodel = "damped.xml"', 1)
-    text = re.sub(r"^partitions = \d+", "partitions = 32", text, count=1, flags=re.M)
-    path = folder / "damped.toml"
-    path.write_text(text)
+    """A slide-slide-hinge chain (a thrown stick with a torque motor) whose joints have damping
+    0.1 and armature 0.01: passive elements the symbolic backend refuses and MuJoCo's inverse
+    dynamics includes."""
+    (folder / "stick.xml").write_text(STICK)
+    path = folder / "stick.toml"
+    path.write_text(SCENARIO)
     return path
 
 
-def main_output(argv: list[str]) -> str:
-    out = subprocess.run(
-        [*STC_MJ, *argv], capture_output=True, text=True, check=True, timeout=300
-    )
-    return out.stdout
-
-
+@pytest.mark.slow
 def test_readme_python_snippet_runs_as_written(tmp_path, monkeypatch):
     """The README's "Python API" block is executed verbatim (in a scratch folder)."""
     block = README.split("## Python API", 1)[1].split("```python", 1)[1].split("```", 1)[0]
@@ -92,7 +107,9 @@ def test_model_handle_is_resolved_once_from_any_source(tmp_path):
     with pytest.raises(FileNotFoundError, match="model file not found"):
         stc_mj.load_model(tmp_path / "missing.xml")
     with pytest.raises(ValueError, match="does not compile"):
-        stc_mj.load_model("<mujoco><worldbody><body><joint type='bogus'/></body></worldbody></mujoco>")
+        stc_mj.load_model(
+            "<mujoco><worldbody><body><joint type='bogus'/></body></worldbody></mujoco>"
+        )
 
 
 def test_problem_and_options_are_hashable_and_apart():
@@ -134,6 +151,7 @@ FLAG_VALUES = {
 }
 
 
+@pytest.mark.slow
 def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
     flags = _readme_solve_flags()
     assert {"--hessian", "--guess", "--no-reference", "--partitions"} <= set(flags)
@@ -150,7 +168,7 @@ def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
     assert set(FLAGS.values()) <= set(flags) | {"--ctrl-guess", "--ipopt"}
     out = tmp_path / "all-flags"
     argv = ["solve", "--example", "MPA1a", "--out", str(out), "--no-validate"]
-    for field, flag in FLAGS.items():
+    for flag in FLAGS.values():
         argv += [flag, FLAG_VALUES[flag]]
     assert main(argv) in (0, 1)
     options = json.loads((out / "summary.json").read_text())["options"]
@@ -167,11 +185,11 @@ def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
     }
 
 
+@pytest.mark.slow
 def test_damped_chain_solves_and_validates_on_mujoco(tmp_path):
     """Joint damping and armature are MuJoCo's passive forces: the symbolic backend refuses them,
-    so the unpowered reference (once on that backend) used to refuse a converged solve. At 32
-    partitions the damping's time constant (I/c ~ 0.15 s for link 2) is resolved and the replay
-    stays within 1 deg."""
+    so the unpowered reference (once on that backend) used to refuse a converged solve (exit 2).
+    The reference now runs on MuJoCo too: solve and validate both exit 0."""
     scenario = _damped_scenario(tmp_path)
     run = tmp_path / "run"
     code = main(["solve", "--scenario", str(scenario), "--out", str(run)])
@@ -188,6 +206,7 @@ def _run(argv: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
     return subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=600, env=env, **kw)
 
 
+@pytest.mark.slow
 def test_run_folder_moved_away_from_its_model_still_works(tmp_path):
     """solve in one folder, move the run elsewhere, delete the model file, then validate, plot,
     render (and view under Xvfb when available) from a third folder: every reader uses the run's
@@ -196,7 +215,7 @@ def test_run_folder_moved_away_from_its_model_still_works(tmp_path):
     for d in (first, second, third):
         d.mkdir()
     _damped_scenario(first)
-    done = _run([*STC_MJ, "solve", "--scenario", "damped.toml", "--out", "run"], first)
+    done = _run([*STC_MJ, "solve", "--scenario", "stick.toml", "--out", "run"], first)
     assert done.returncode == 0, done.stderr
     shutil.move(str(first / "run"), str(second / "moved"))
     shutil.rmtree(first)  # the model file is gone too
@@ -236,6 +255,7 @@ print(mem[4], mem[-1])
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["mujoco"])
 def test_memory_stays_flat_over_20_solves(backend):
     """Each solve's NLP releases its MuJoCo callbacks: after a warm-up of 5 solves, 15 more
@@ -246,3 +266,30 @@ def test_memory_stays_flat_over_20_solves(backend):
     assert out.returncode == 0, out.stderr
     after_warmup, last = map(int, out.stdout.split())
     assert last <= 1.05 * after_warmup, (after_warmup / 2**20, last / 2**20)
+
+
+def test_auto_guess_of_a_weighted_sum_does_not_depend_on_term_order():
+    """The term with the largest weight decides the thesis's guess, however the sum is
+    written (the last term used to decide: 'com_path + 0.1*power' got the linear guess)."""
+    from stc_mj.guesses import auto_guess
+
+    base = stc_mj.get_example("MTC1a").problem
+    import dataclasses
+
+    one = dataclasses.replace(base, objective="com_path + 0.1*power")
+    other = dataclasses.replace(base, objective="0.1*power + com_path")
+    assert auto_guess(one) == auto_guess(other) == "com_path"
+    assert auto_guess(dataclasses.replace(base, objective="0.1*com_path + power")) == "linear"
+    assert auto_guess(dataclasses.replace(base, objective="power + base_path")) == "linear"
+
+
+def test_status_and_verdict_are_enums_with_one_meaning_table():
+    from stc_mj.outcome import STATUS_EXIT, STATUS_MEANING, VERDICT_MEANING
+
+    assert set(STATUS_EXIT) == set(STATUS_MEANING) == set(stc_mj.Status)
+    assert set(VERDICT_MEANING) == set(stc_mj.Verdict)
+    assert stc_mj.Status("converged") is stc_mj.Status.CONVERGED
+    assert stc_mj.Status.CONVERGED == "converged" and f"{stc_mj.Status.FAILED}" == "failed"
+    assert json.dumps({"s": stc_mj.Verdict.REALISABLE}) == '{"s": "realisable"}'
+    with pytest.raises(ValueError):
+        stc_mj.Status("solved")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import threading
+from typing import Any
 
 import casadi as ca
 import mujoco
@@ -212,10 +213,10 @@ class _LastValue:
     def __init__(self, compute):
         self._compute = compute
         self._key: bytes | None = None
-        self._value = None
+        self._value: Any = None
         self.computed = 0
 
-    def __call__(self, z: np.ndarray):
+    def __call__(self, z: np.ndarray) -> np.ndarray:
         key = z.tobytes()
         if key != self._key:
             self._value = self._compute(z)
@@ -231,41 +232,52 @@ class _Jacobian(ca.Callback):
         self.construct(owner.name() + "_jac", opts)
 
     def get_n_in(self) -> int:
+        """CasADi: two inputs, Z (nz, npts) and the unused nominal output R (nv, npts)."""
         return 2
 
     def get_n_out(self) -> int:
+        """CasADi: one output, the block-diagonal Jacobian dR/dZ."""
         return 1
 
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        """CasADi: dense (nz, npts) for Z, dense (nv, npts) for the nominal output."""
         o = self._owner
         return ca.Sparsity.dense(o.nz, o.npts) if i == 0 else ca.Sparsity.dense(o.nv, o.npts)
 
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        """CasADi: the block-diagonal pattern, one dense nv x nz block per point."""
         return self._owner.jacobian_sparsity
 
     def has_jacobian(self) -> bool:
+        """CasADi: the Jacobian is differentiable only with second_order."""
         return self._owner.second_order
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
+        """CasADi: the derivative's pattern is declared only with second_order."""
         return self._owner.second_order
 
     def get_jac_sparsity(self, oind: int, iind: int, symmetric: bool) -> ca.Sparsity:
+        """CasADi: pattern of d vec(J) / d input; structurally empty for the nominal output."""
         # Undeclared, CasADi assumes every entry of J depends on every input and spends
         # seconds building a dense Hessian pattern.
         o = self._owner
         if iind == 0:
+            assert o.hessian_sparsity is not None  # has_jac_sparsity: second_order only
             return o.hessian_sparsity
         return ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts)
 
     def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
+        """CasADi: the finite-difference second derivatives (a _JacobianDerivative)."""
         h = _JacobianDerivative(self._owner, opts)
         self._owner._jacobians.append(h)
         return h
 
     def has_eval_buffer(self) -> bool:
+        """CasADi: evaluate by eval_buffer."""
         return True  # write into CasADi's buffers: no DM built per call
 
     def eval_buffer(self, arg, res) -> int:
+        """CasADi: write the Jacobian's nonzeros (CCS order) for Z = arg[0] into res[0]."""
         o = self._owner
         z = _points(arg[0], o.nz, o.npts)
         # Column-major storage of the block-diagonal matrix visits, for each point and each
@@ -284,17 +296,21 @@ class _JacobianDerivative(ca.Callback):
         ca.Callback.__init__(self)
         self._owner = owner
         o = owner
+        assert o.hessian_sparsity is not None  # built only with second_order
         self._sparsity = o.hessian_sparsity
         self.evaluations = 0
         self.construct(owner.name() + "_hess", opts)
 
     def get_n_in(self) -> int:
+        """CasADi: three inputs, Z (nz, npts), the nominal R and the nominal J."""
         return 3
 
     def get_n_out(self) -> int:
+        """CasADi: two outputs, d vec(J) / d vec(Z) and d vec(J) / d R (empty)."""
         return 2
 
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        """CasADi: dense Z (nz, npts), dense R (nv, npts), J's block-diagonal pattern."""
         o = self._owner
         return [
             ca.Sparsity.dense(o.nz, o.npts),
@@ -303,15 +319,18 @@ class _JacobianDerivative(ca.Callback):
         ][i]
 
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        """CasADi: the Hessian-block pattern for output 0; structurally empty for output 1."""
         o = self._owner
         if i == 0:
             return self._sparsity
         return ca.Sparsity(o.jacobian_sparsity.numel(), o.nv * o.npts)
 
     def has_eval_buffer(self) -> bool:
+        """CasADi: evaluate by eval_buffer."""
         return True  # ~94k nonzeros per call at 65 points: building a DM cost 5.5 ms each
 
     def eval_buffer(self, arg, res) -> int:
+        """CasADi: write the Hessian blocks' nonzeros (CCS order) for Z = arg[0] into res[0]."""
         o = self._owner
         self.evaluations += 1
         z = _points(arg[0], o.nz, o.npts)
@@ -358,11 +377,14 @@ class MujocoResidual(ca.Callback):
         # The C kernel (stc_mj/native.py) when it builds, else the Python loops of this module;
         # implementation says which: "native, 2 threads" or "python: <reason>".
         self.native, self.implementation = native.kernel(self.m)
+        self.values: _LastValue
+        self.jacobian_blocks: _LastValue
+        self.hessian_blocks: _LastValue
         if self.native is not None:
-            self.values = _LastValue(lambda z: self.native.residuals(z))
-            self.jacobian_blocks = _LastValue(lambda z: self.native.jacobian_blocks(z, FD_EPS))
+            self.values = _LastValue(lambda z: self._kernel().residuals(z))
+            self.jacobian_blocks = _LastValue(lambda z: self._kernel().jacobian_blocks(z, FD_EPS))
             self.hessian_blocks = _LastValue(
-                lambda z: self.native.hessian_blocks(z, self.vary, FD_EPS, HESSIAN_STEP)
+                lambda z: self._kernel().hessian_blocks(z, self.vary, FD_EPS, HESSIAN_STEP)
             )
         else:
             self.values = _LastValue(lambda z: residuals(self.m, self.d, z))
@@ -371,6 +393,10 @@ class MujocoResidual(ca.Callback):
                 lambda z: residual_hessian_blocks(self.m, self.d, z, self.vary)
             )
         self.construct(name, opts or {})
+
+    def _kernel(self) -> native.Kernel:
+        assert self.native is not None  # the memo closures that call this exist only with it
+        return self.native
 
     def release(self) -> None:
         """Drop what makes reference cycles (the memo closures, the derivative callbacks, the
@@ -386,37 +412,47 @@ class MujocoResidual(ca.Callback):
             self.native = None
 
     def get_n_in(self) -> int:
+        """CasADi: one input, Z (nz, npts)."""
         return 1
 
     def get_n_out(self) -> int:
+        """CasADi: one output, R (nv, npts)."""
         return 1
 
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        """CasADi: Z is dense (nz, npts)."""
         return ca.Sparsity.dense(self.nz, self.npts)
 
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        """CasADi: R is dense (nv, npts)."""
         return ca.Sparsity.dense(self.nv, self.npts)
 
     def has_eval_buffer(self) -> bool:
+        """CasADi: evaluate by eval_buffer."""
         return True
 
     def eval_buffer(self, arg, res) -> int:
+        """CasADi: write R (N or N.m, column-major) for Z = arg[0] into res[0]."""
         self.evaluations += 1
         z = _points(arg[0], self.nz, self.npts)
         return _fill(self.stop, res[0], lambda: self.values(z).T.ravel())  # (nv, npts) column-major
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
+        """CasADi: the Jacobian's pattern is declared."""
         return True
 
     def get_jac_sparsity(self, oind: int, iind: int, symmetric: bool) -> ca.Sparsity:
+        """CasADi: block-diagonal, one dense nv x nz block per point."""
         # Without this CasADi assumes every output depends on every input, and IPOPT factorises
         # a dense block of the KKT matrix (30x slower at 32 partitions).
         return self.jacobian_sparsity
 
     def has_jacobian(self) -> bool:
+        """CasADi: the Jacobian is provided."""
         return True
 
     def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
+        """CasADi: the Jacobian from MuJoCo's finite differences (a _Jacobian)."""
         jac = _Jacobian(self, opts)
         self._jacobians.append(jac)
         return jac

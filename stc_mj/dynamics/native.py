@@ -57,6 +57,7 @@ def enabled() -> bool:
 
 
 def cache_dir() -> Path:
+    """Where built kernels are kept: $STC_MJ_CACHE/native, default ~/.cache/stc_mj/native."""
     root = os.environ.get("STC_MJ_CACHE")
     base = Path(root) if root else Path.home() / ".cache" / "stc_mj"
     return base / "native"

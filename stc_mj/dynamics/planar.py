@@ -58,6 +58,7 @@ class PlanarChain:
 
     @property
     def nlinks(self) -> int:
+        """Number of links n."""
         return len(self.link_names)
 
 
@@ -166,10 +167,11 @@ def joint_actuator(m: mujoco.MjModel, a: int) -> Actuator:
             f"actuator '{name}': forcelimited makes the force non-smooth in ctrl; "
             "bound the control with ctrlrange instead"
         )
-    gain = tuple(float(x) for x in m.actuator_gainprm[a][:3])
+    g, b = m.actuator_gainprm[a], m.actuator_biasprm[a]
+    gain = (float(g[0]), float(g[1]), float(g[2]))
     if gaintype == int(mujoco.mjtGain.mjGAIN_FIXED):
         gain = (gain[0], 0.0, 0.0)
-    bias = tuple(float(x) for x in m.actuator_biasprm[a][:3])
+    bias = (float(b[0]), float(b[1]), float(b[2]))
     if biastype == int(mujoco.mjtBias.mjBIAS_NONE):
         bias = (0.0, 0.0, 0.0)
     return Actuator(

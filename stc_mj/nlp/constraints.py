@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..dynamics.inverse import MujocoResidual
 from ..dynamics.symbolic import SymbolicModel
@@ -55,8 +56,8 @@ class Block:
 
     name: str
     expr: ca.MX
-    lower: object
-    upper: object
+    lower: ArrayLike
+    upper: ArrayLike
     rows: Sequence[str]
     cols: Sequence[str]
     is_dynamics: bool = False

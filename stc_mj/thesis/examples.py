@@ -30,6 +30,12 @@ RESOLVED_ANGLE_STEP = 0.25  # default mode: change of any absolute angle per ste
 
 @dataclass(frozen=True)
 class Example:
+    """One thesis example (a row of data/thesis/examples.csv) and the results it reported.
+
+    initial_angles_deg: q1..q3 absolute (deg); thesis_objective (nan if unreported),
+    thesis_cpu_s (s, nan if unreported), thesis_iterations (-1 if unreported).
+    """
+
     name: str
     objective: str
     initial_angles_deg: tuple[float, float, float]
@@ -47,13 +53,18 @@ class Example:
 
 @cache
 def examples() -> dict[str, Example]:
+    """All thesis examples by name, in the order of data/thesis/examples.csv (cached)."""
     text = (resources.files("stc_mj") / "data" / "thesis" / "examples.csv").read_text()
     out = {}
     for row in csv.DictReader(text.splitlines()):
         out[row["name"]] = Example(
             name=row["name"],
             objective=row["objective"],
-            initial_angles_deg=tuple(float(row[f"q{i}_init_deg"]) for i in (1, 2, 3)),
+            initial_angles_deg=(
+                float(row["q1_init_deg"]),
+                float(row["q2_init_deg"]),
+                float(row["q3_init_deg"]),
+            ),
             partitions=int(row["partitions"]),
             thesis_status=row["thesis_status"],
             thesis_objective=float(row["thesis_objective"])

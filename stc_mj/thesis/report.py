@@ -63,6 +63,7 @@ def _fmt(x, spec=".4g") -> str:
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
+    """Write rows as results.csv at path: the FIELDS columns, floats to 4 significant digits."""
     buf = io.StringIO()
     w = csv.DictWriter(buf, FIELDS, extrasaction="ignore", lineterminator="\n")
     w.writeheader()
@@ -187,6 +188,7 @@ def figures(rows: list[dict], out: Path) -> list[str]:
 
 
 def growth_exponent(rows: list[dict]) -> float:
+    """Slope of log(solve_s) against log(partitions) over the solved MPA1 rows (nan if < 2)."""
     pts = [
         (r["partitions"], r["solve_s"])
         for r in rows
@@ -208,6 +210,7 @@ def markdown(
     command: str,
     figure_paths: list[str],
 ) -> str:
+    """report.md's text: a summary of the sweep's rows, its results table and its figures."""
     main = [r for r in rows if r["name"] == r["example"]]
     ok = [r for r in main if r.get("status") == "converged"]
     real = [r for r in main if r.get("verdict") == "realisable"]

@@ -30,6 +30,7 @@ class Task:
 
     @property
     def label(self) -> str:
+        """The run folder's name: the example, with -N<partitions> when the mesh is overridden."""
         return self.example if self.partitions is None else f"{self.example}-N{self.partitions}"
 
 
@@ -42,6 +43,7 @@ def tasks_for(
     transcription: str = "hermite_simpson",
     backend: str = "mujoco",
 ) -> list[Task]:
+    """One task per example name (unknown names raise at once); scaling adds MPA1c meshes."""
     names = list(names)
     for n in names:
         thesis_example(n)  # unknown names fail here, before anything runs

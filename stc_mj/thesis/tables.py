@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from ..dynamics.inverse import residuals
+from ..outcome import Status
 from ..solution import Solution, Trajectory
 from ..transcription import get_transcription
 from ..transcription.thesis_fd import points_from_positions
@@ -84,7 +85,7 @@ def table_solution(name: str) -> Solution:
     return Solution(
         problem=problem,
         options=options,
-        status=status,
+        status=Status(status),
         ipopt_status=f"thesis: {ex.thesis_status}",
         message="; ".join([message, *notes]),
         iterations=ex.thesis_iterations,

@@ -11,6 +11,7 @@ TRANSCRIPTIONS: dict[str, Transcription] = {
 
 
 def get_transcription(name: str) -> Transcription:
+    """The registered transcription called name; ValueError listing the accepted names."""
     try:
         return TRANSCRIPTIONS[name]
     except KeyError:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import casadi as ca
 import numpy as np
@@ -33,10 +33,12 @@ class Layout:
 
     @property
     def h(self) -> float:
+        """Interval length, s."""
         return self.duration / self.partitions
 
     @property
     def npts(self) -> int:
+        """Number of points (nodes and interior collocation points)."""
         return len(self.t)
 
 
@@ -64,6 +66,7 @@ class Decision:
 
 
 def uniform_nodes(duration: float, partitions: int) -> np.ndarray:
+    """The partitions + 1 equally spaced node times (s) on [0, duration]."""
     return np.linspace(0.0, duration, partitions + 1)
 
 
@@ -110,7 +113,7 @@ class Transcription(ABC):
         i, tau = interval_of(layout, t)
         out = self.segment(layout, p, i, tau)
         if isinstance(p.q, np.ndarray):
-            return tuple(np.asarray(x, float).ravel() for x in out)
+            return cast(tuple[Any, Any, Any], tuple(np.asarray(x, float).ravel() for x in out))
         return out
 
     def sample(self, layout: Layout, p: Points, times: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -15,11 +15,14 @@ from .base import Layout, Points, Transcription
 
 
 class HermiteSimpson(Transcription):
+    """Hermite-Simpson collocation (see the module docstring): 2N + 1 points."""
+
     name = "hermite_simpson"
     order = 4
     description = "Hermite-Simpson collocation, dynamics at nodes and midpoints"
 
     def layout(self, duration: float, partitions: int) -> Layout:
+        """Nodes and midpoints, dynamics at all of them, Simpson weights."""
         t = np.linspace(0.0, duration, 2 * partitions + 1)
         h = duration / partitions
         is_node = np.arange(t.size) % 2 == 0
@@ -28,6 +31,7 @@ class HermiteSimpson(Transcription):
         return Layout(t, is_node, np.ones(t.size, bool), w, duration, partitions)
 
     def defects(self, layout: Layout, p: Points) -> list:
+        """Hermite midpoint and Simpson defects for q and v, (nq, partitions) each."""
         h = layout.h
 
         def split(x):
@@ -48,6 +52,7 @@ class HermiteSimpson(Transcription):
         return [2 * uc - (u0 + u1) / 2]
 
     def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
+        """(q, v, ctrl): cubic Hermite-Simpson q and v, quadratic ctrl through 3 values."""
         s = tau / layout.h
         j = 2 * i
         c0, cc, c1 = slice(j, j + 1), slice(j + 1, j + 2), slice(j + 2, j + 3)

@@ -32,11 +32,14 @@ def _differences(q, h: float):
 
 
 class ThesisFD(Transcription):
+    """The thesis's central finite differences (see the module docstring): N + 1 nodes."""
+
     name = "thesis_fd"
     order = 2
     description = "the thesis's central finite differences of node positions"
 
     def layout(self, duration: float, partitions: int) -> Layout:
+        """The nodes, dynamics at the interior ones, trapezoid weights; partitions >= 3."""
         if partitions < 3:
             raise ValueError(f"thesis_fd needs partitions >= 3 (got {partitions})")
         t = uniform_nodes(duration, partitions)
@@ -48,6 +51,7 @@ class ThesisFD(Transcription):
         return Layout(t, np.ones(t.size, bool), dyn, w, duration, partitions)
 
     def decision(self, layout: Layout, nq: int, nu: int) -> Decision:
+        """Decision variables q and ctrl only; v and a are their differences."""
         q = ca.MX.sym("q", nq, layout.npts)
         u = ca.MX.sym("ctrl", nu, layout.npts)
         v, a = _differences(q, layout.h)
@@ -56,9 +60,11 @@ class ThesisFD(Transcription):
         )
 
     def defects(self, layout: Layout, p: Points) -> list:
+        """None: the finite differences are the scheme."""
         return []
 
     def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
+        """(q, v, ctrl), each linear between nodes i and i + 1."""
         s = tau / layout.h
 
         def lin(x):

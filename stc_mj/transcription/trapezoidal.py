@@ -14,11 +14,14 @@ from .base import Layout, Points, Transcription, uniform_nodes
 
 
 class Trapezoidal(Transcription):
+    """Trapezoidal collocation (see the module docstring): N + 1 nodes."""
+
     name = "trapezoidal"
     order = 2
     description = "trapezoidal collocation, dynamics at the nodes"
 
     def layout(self, duration: float, partitions: int) -> Layout:
+        """The nodes, dynamics at all of them, trapezoid weights."""
         t = uniform_nodes(duration, partitions)
         h = duration / partitions
         w = np.full(t.size, h)
@@ -27,6 +30,7 @@ class Trapezoidal(Transcription):
         return Layout(t, ones, ones, w, duration, partitions)
 
     def defects(self, layout: Layout, p: Points) -> list:
+        """Trapezoid-rule defects for q and v, (nq, partitions) each."""
         h = layout.h
         return [
             ("q-defect", p.q[:, 1:] - p.q[:, :-1] - h / 2 * (p.v[:, :-1] + p.v[:, 1:])),
@@ -34,6 +38,7 @@ class Trapezoidal(Transcription):
         ]
 
     def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
+        """(q, v, ctrl): quadratic q and v, linear ctrl."""
         s = tau / layout.h
         c = slice(i, i + 1)
         n = slice(i + 1, i + 2)

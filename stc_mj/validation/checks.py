@@ -27,6 +27,7 @@ class Invariants:
 
     @property
     def drift(self) -> dict[str, float]:
+        """Max - min of each invariant over the motion (N.s, N.s, kg.m^2/s); NaNs ignored."""
         return {
             "momentum_x_Ns": self._drift(self.momentum_x),
             "momentum_z_plus_Mgt_Ns": self._drift(self.momentum_z_plus_mgt),

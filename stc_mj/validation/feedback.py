@@ -50,6 +50,7 @@ class Tracking:
     ctrl: np.ndarray  # (nstep, nu) as applied
 
     def to_dict(self) -> dict:
+        """JSON-ready deviations (m, deg), corrections (fraction of span) and the outcome."""
         return {
             "max_position_deviation_m": self.max_position_m,
             "max_angle_deviation_deg": self.max_angle_deg,
@@ -59,6 +60,7 @@ class Tracking:
         }
 
     def summary(self) -> str:
+        """One sentence: how closely the feedback replay follows the plan, and at what cost."""
         worst = max(self.max_correction, default=0.0)
         text = (
             f"with time-varying LQR feedback the replay follows the plan to "

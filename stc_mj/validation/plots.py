@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .verdict import Validation
+if TYPE_CHECKING:
+    from ..viewer.plots import StoredValidation
+    from .verdict import Validation
 
 
 def _png(fig) -> bytes:
@@ -15,7 +18,8 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def plot_validation(v: Validation) -> dict[str, bytes]:
+def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
+    """replay.png, stiffness.png and deviation.png of a validation, as PNG bytes by name."""
     from matplotlib.figure import Figure  # not pyplot: the caller's backend and figures stay
 
     r = v.replay

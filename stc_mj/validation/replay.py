@@ -141,6 +141,7 @@ def replay_model(sol: Solution, sch: Schedule) -> mujoco.MjModel:
 
 
 def initial_state(m: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """MuJoCo's full physics state (nstate,) at qpos (nq,), qvel (nv,), for `simulate`."""
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = qpos, qvel
     state = np.empty(mujoco.mj_stateSize(m, _FULL))

@@ -51,7 +51,7 @@ def write_validation(
     and the plots."""
     run_dir = Path(run_dir)
     buf = io.BytesIO()
-    np.savez(buf, **replay_arrays(v))
+    np.savez(buf, **replay_arrays(v))  # pyright: ignore[reportArgumentType]  # stub reads **arrays as allow_pickle
     atomic_write(run_dir / "replay.npz", buf.getvalue())
     record = json.dumps(validation_record(v, reference), indent=2) + "\n"
     atomic_write(run_dir / "validation.json", record.encode())

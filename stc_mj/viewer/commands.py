@@ -48,6 +48,7 @@ def _no_graphics(exc: BaseException) -> int:
 
 
 def view_command(args: argparse.Namespace) -> int:
+    """`stc-mj view`: play the run folder in the interactive viewer; returns the exit code."""
     from .render import GLUnavailableError
     from .viewer import view
 
@@ -59,6 +60,7 @@ def view_command(args: argparse.Namespace) -> int:
 
 
 def render_command(args: argparse.Namespace) -> int:
+    """`stc-mj render`: write the run as --mp4 and/or a --png strip; returns the exit code."""
     from .playback import check_fps, frame_count, load_run
     from .render import GLUnavailableError, parse_size, write_mp4, write_strip_png
 
@@ -84,6 +86,7 @@ def render_command(args: argparse.Namespace) -> int:
 
 
 def plot_command(args: argparse.Namespace) -> int:
+    """`stc-mj plot`: write the run folder's figures (into --out if given); returns 0."""
     from .plots import plot_run
 
     for path in plot_run(args.run_dir, Path(args.out) if args.out else None):

@@ -18,6 +18,7 @@ import copy
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from ..model import actuator_names, controls_are_stiffness
 from ..runs import atomic_write
 from ..validation.verdict import Thresholds
 from .playback import Run, load_run, planned_pose, simulated_pose
+
+if TYPE_CHECKING:
+    from ..units import Coordinates
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,11 +42,14 @@ class StoredReplay:
 
     @property
     def deviation(self) -> np.ndarray:
+        """(n, nq) simulated - planned, in the same units."""
         return self.simulated - self.planned
 
 
 @dataclass(frozen=True)
 class StoredResolution:
+    """The part of a `Resolution` that the validation figures read: the actuators' names."""
+
     actuator_names: tuple[str, ...]
 
 
@@ -54,7 +61,7 @@ class StoredValidation:
     thresholds: Thresholds
     replay: StoredReplay
     resolution: StoredResolution
-    coordinates: object = None  # units.Coordinates of replay.npz's columns
+    coordinates: Coordinates | None = None  # of replay.npz's columns
     stiffness_controls: bool = True  # model.controls_are_stiffness
 
 
@@ -108,7 +115,7 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     nodes = traj.is_node
     names = coords.names
     fig = Figure(figsize=(8, 1.7 * (nq + 1)))
-    axes = fig.subplots(nq + 1, 1, sharex=True)
+    axes = fig.subplots(nq + 1, 1, sharex=True, squeeze=False)[:, 0]
     for k, ax in enumerate(axes[:nq]):
         ax.plot(t, plan[:, k], lw=2, label="optimised (interpolant)")
         ax.plot(traj.t[nodes], mesh[nodes, k], "o", ms=3.5, color="C0", label="nodes")

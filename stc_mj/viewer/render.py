@@ -21,7 +21,7 @@ import copy
 import io
 import os
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Sequence
 from pathlib import Path
 
 import mujoco
@@ -170,6 +170,7 @@ class Offscreen:
 
     @property
     def aspect(self) -> float:
+        """Width / height of the image."""
         return self.width / self.height
 
     def update(self, data: mujoco.MjData, camera: CameraView | None = None) -> None:
@@ -202,6 +203,7 @@ class Offscreen:
 
     def render(self, texts: Sequence[tuple[int, str, str]] = ()) -> np.ndarray:
         """The scene as an image; texts are (mjtGridPos, left column, right column) overlays."""
+        assert self._ctx is not None, "render on a closed Offscreen"
         self._ctx.make_current()
         mujoco.mjr_render(self._rect, self.scene, self._con)
         for grid, left, right in texts:
@@ -281,7 +283,7 @@ def render_frames(
     *,
     camera: CameraView | None = None,
     text: bool = True,
-) -> Iterator[np.ndarray]:
+) -> Generator[np.ndarray, None, None]:
     """Frames (height, width, 3) uint8 of the run at `playback.frame_times(duration, fps)`.
 
     The main lamp is the plan (or with simulated=True the MuJoCo replay); the ghost is the
@@ -294,7 +296,7 @@ def render_frames(
     return _frames(run, model, times, size, simulated, camera, text)
 
 
-def _frames(run, model, times, size, simulated, camera, text) -> Iterator[np.ndarray]:
+def _frames(run, model, times, size, simulated, camera, text) -> Generator[np.ndarray, None, None]:
     poses = poses_at(run, times, simulated=simulated)
     overlay = make_overlay(run, model, simulated=simulated)
     data, ghost = mujoco.MjData(model), Ghost(model)
@@ -359,7 +361,7 @@ def write_mp4(
         ) from None
     tmp = _temporary_beside(out)
     writer = imageio_ffmpeg.write_frames(
-        str(tmp), size, fps=float(fps), codec="libx264", macro_block_size=2,
+        str(tmp), size, fps=float(fps), codec="libx264", macro_block_size=2,  # pyright: ignore[reportArgumentType]  # stub says int; ffmpeg takes a float rate
         ffmpeg_log_level="error", output_params=["-movflags", "+faststart"],
     )  # fmt: skip
     try:

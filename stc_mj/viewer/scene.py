@@ -356,7 +356,8 @@ def fit_camera(
     depth = hy * math.cos(e) + hz * abs(math.sin(e))
     tan_y = math.tan(math.radians(fovy_deg) / 2)
     d = margin * max(hx / (aspect * tan_y), vertical / tan_y) + depth
-    return CameraView(tuple(float(c) for c in centre), float(d), 90.0, float(elevation))
+    cx, cy, cz = (float(c) for c in centre)
+    return CameraView((cx, cy, cz), float(d), 90.0, float(elevation))
 
 
 def run_camera(

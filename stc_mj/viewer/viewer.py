@@ -98,7 +98,9 @@ def view(
         data.ctrl[:] = p.ctrl[0]
         data.time = t
         mujoco.mj_forward(model, data)
+        assert state is not None  # set above; pyright loses the narrowing in a closure
         scn = handle.user_scn
+        assert scn is not None  # launch_passive always makes user_scn
         scn.ngeom = 0
         draw_overlay(scn, overlay, None)
         if p.ghost is not None:
@@ -137,6 +139,7 @@ def view(
             with handle.lock():
                 texts = show(state.t)
                 if loop_toggled:
+                    assert handle.user_scn is not None  # launch_passive always makes it
                     handle.user_scn.flags[mujoco.mjtRndFlag.mjRND_ADDITIVE] = 0
             handle.set_texts(texts)
             handle.sync()
