@@ -19,14 +19,17 @@ compare motions, not these numbers.
 
 from __future__ import annotations
 
-from typing import cast
+import math
+from typing import TYPE_CHECKING, cast
 
 import casadi as ca
 import numpy as np
 
 from .dynamics.kinematics import Kinematics
-from .problem import Problem, objective_terms
 from .transcription import Layout, Points
+
+if TYPE_CHECKING:
+    from .problem import Problem
 
 
 def bezier(control: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -133,6 +136,30 @@ INTEGRANDS = {
     "force": force_integrand,
     "site_path": site_path_integrand,
 }
+OBJECTIVES = tuple(INTEGRANDS)  # the objectives' one registry: name -> integrand
+
+
+def objective_terms(text: str) -> tuple[tuple[float, str], ...]:
+    """'power' or a weighted sum like 'com_path + 0.1*power' -> ((weight, name), ...)."""
+    terms = []
+    for part in str(text).split("+"):
+        weight, _, name = part.strip().rpartition("*")
+        name = name.strip()
+        if name not in OBJECTIVES:
+            raise ValueError(
+                f"unknown objective '{name}' in '{text}'; accepted: "
+                f"{', '.join(OBJECTIVES)}, or a sum like 'com_path + 0.1*power'"
+            )
+        try:
+            w = float(weight) if weight.strip() else 1.0
+        except ValueError:
+            raise ValueError(
+                f"objective weight '{weight.strip()}' in '{text}' is not a number"
+            ) from None
+        if not math.isfinite(w) or w <= 0:
+            raise ValueError(f"objective weight {w} in '{text}' must be > 0 and finite")
+        terms.append((w, name))
+    return tuple(terms)
 
 
 def objective_expression(problem: Problem, kin: Kinematics, lay: Layout, p: Points) -> ca.MX:

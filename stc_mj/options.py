@@ -13,13 +13,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+from .ipopt_options import check_ipopt_option
 from .problem import Problem
+from .transcription import TRANSCRIPTIONS as _TRANSCRIPTIONS
 
 MAX_PARTITIONS = 4096
 BACKENDS = ("mujoco", "symbolic")  # dynamics/: MuJoCo's inverse dynamics, or the Lagrangian
 HESSIANS = ("auto", "exact", "limited-memory")
 GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")  # guesses.py
-TRANSCRIPTIONS = ("trapezoidal", "hermite_simpson", "thesis_fd")  # transcription/
+TRANSCRIPTIONS = tuple(_TRANSCRIPTIONS)  # the registry in transcription/
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,8 +35,9 @@ class SolveOptions:
     MuJoCo's Jacobians), "limited-memory" (IPOPT's L-BFGS) or "auto" (= exact).
     guess: the initial guess (guesses.py); ctrl_guess: the controls' start (None: 0 clipped into
     the bounds), one per actuator. max_iter, tol: IPOPT's iteration limit and tolerance.
-    ipopt: further IPOPT options, name -> value (stored as sorted pairs; `ipopt_options` gives
-    a dict).
+    ipopt: further IPOPT options, name -> value, from the allow-list of ipopt_options.py
+    (numerical and algorithmic options only: nothing that loads a library or writes a file);
+    stored as sorted pairs, `ipopt_options` gives a dict.
     """
 
     partitions: int = 32
@@ -48,10 +51,9 @@ class SolveOptions:
     ipopt: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
-        if isinstance(self.ipopt, Mapping):
-            object.__setattr__(self, "ipopt", tuple(sorted(self.ipopt.items())))
-        else:
-            object.__setattr__(self, "ipopt", tuple(sorted(tuple(p) for p in self.ipopt)))
+        pairs = self.ipopt.items() if isinstance(self.ipopt, Mapping) else self.ipopt
+        checked = [(str(k), check_ipopt_option(str(k), v, field="ipopt")) for k, v in pairs]
+        object.__setattr__(self, "ipopt", tuple(sorted(checked)))
         if self.ctrl_guess is not None:
             object.__setattr__(self, "ctrl_guess", tuple(float(x) for x in self.ctrl_guess))
             for i, x in enumerate(self.ctrl_guess):

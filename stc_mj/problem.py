@@ -12,9 +12,9 @@ from dataclasses import dataclass, fields
 from typing import Any, cast
 
 from .model import Model, load_model
+from .objectives import OBJECTIVES as OBJECTIVES  # re-exported: the registry lives there
+from .objectives import objective_terms
 
-# The objectives' registry: name -> integrand (objectives.INTEGRANDS holds the same names).
-OBJECTIVES = ("power", "base_path", "com_path", "effort", "force", "site_path")
 PATH_TIMINGS = ("arc_length", "parameter")
 
 
@@ -188,29 +188,6 @@ class Problem:
         d["path_samples"] = tuple(tuple(r) for r in d.get("path_samples", ()))
         # None -> the packaged lamp, as the model field's default
         return Problem(model=cast(Model, model), **d)
-
-
-def objective_terms(text: str) -> tuple[tuple[float, str], ...]:
-    """'power' or a weighted sum like 'com_path + 0.1*power' -> ((weight, name), ...)."""
-    terms = []
-    for part in str(text).split("+"):
-        weight, _, name = part.strip().rpartition("*")
-        name = name.strip()
-        if name not in OBJECTIVES:
-            raise ValueError(
-                f"unknown objective '{name}' in '{text}'; accepted: "
-                f"{', '.join(OBJECTIVES)}, or a sum like 'com_path + 0.1*power'"
-            )
-        try:
-            w = float(weight) if weight.strip() else 1.0
-        except ValueError:
-            raise ValueError(
-                f"objective weight '{weight.strip()}' in '{text}' is not a number"
-            ) from None
-        if not math.isfinite(w) or w <= 0:
-            raise ValueError(f"objective weight {w} in '{text}' must be > 0 and finite")
-        terms.append((w, name))
-    return tuple(terms)
 
 
 def _finite(name: str, x: float, allow_inf: bool = False) -> None:

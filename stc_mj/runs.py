@@ -188,6 +188,19 @@ def _run_model(run_dir: Path, summary: dict[str, Any]) -> Model:
     raise FileNotFoundError(f"{run_dir} is not a complete run folder: model.mjb missing")
 
 
+_OUTCOME_KEYS = (
+    "status",
+    "ipopt_status",
+    "message",
+    "iterations",
+    "objective",
+    "max_constraint_violation",
+    "worst_constraint",
+    "max_dynamics_residual",
+    "solve_seconds",
+)
+
+
 def load_run(run_dir: str | Path) -> Solution:
     """Load a run folder written by save_run (no pickle); refuse a damaged or changed one."""
     run_dir = Path(run_dir)
@@ -197,63 +210,9 @@ def load_run(run_dir: str | Path) -> Solution:
     for f in (spath, npath):
         if not f.is_file():
             raise FileNotFoundError(f"{run_dir} is not a complete run folder: {f.name} missing")
-    try:
-        summary = json.loads(spath.read_text())
-        model = _run_model(run_dir, summary)
-        pd = dict(summary["problem"])
-        od = summary.get("options") or {k: pd[k] for k in _OPTION_KEYS if k in pd}
-        if "options" not in summary:  # format 1: options and ctrl_guess inside the problem
-            od = dict(od, ctrl_guess=pd.get("ctrl_guess"), ipopt=pd.get("ipopt_options", {}))
-        problem = Problem.from_dict(pd, model)
-        options = SolveOptions.from_dict(od)
-        fields = {
-            k: summary[k]
-            for k in (
-                "status",
-                "ipopt_status",
-                "message",
-                "iterations",
-                "objective",
-                "max_constraint_violation",
-                "worst_constraint",
-                "max_dynamics_residual",
-                "solve_seconds",
-            )
-        }
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise _damaged(spath, f"not JSON: {exc}") from None
-    except KeyError as exc:
-        raise _damaged(spath, f"no field {exc}") from None
-    except (TypeError, ValueError) as exc:
-        raise _damaged(spath, str(exc)) from None
-    data = npath.read_bytes()
-    digest = summary.get("solution_sha256")
-    if digest is not None and hashlib.sha256(data).hexdigest() != digest:
-        raise _damaged(npath, "its checksum differs from summary.json's: changed after writing")
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            missing = [k for k in ARRAYS if k not in z.files]
-            if missing:
-                raise _damaged(npath, f"arrays {missing} missing")
-            tr = Trajectory(**{k: z[k] for k in ARRAYS})
-            nlp = {k[4:]: z[k] for k in z.files if k.startswith("nlp_")} or None
-    except (zipfile.BadZipFile, EOFError, OSError) as exc:
-        raise _damaged(npath, f"unreadable: {exc}") from None
-    n, nq, nu = tr.t.size, len(problem.initial_qpos), len(problem.ctrl_lower)
-    shapes = {
-        "qpos": (n, nq),
-        "qvel": (n, nq),
-        "qacc": (n, nq),
-        "ctrl": (n, nu),
-        "is_node": (n,),
-        "dynamics_enforced": (n,),
-    }
-    for k, shape in shapes.items():
-        if getattr(tr, k).shape != shape:
-            raise _damaged(npath, f"{k} has shape {getattr(tr, k).shape}, expected {shape}")
-    for k in ("t", "qpos", "qvel", "qacc", "ctrl"):
-        if not np.isfinite(getattr(tr, k)).all():
-            raise _damaged(npath, f"{k} holds NaN or inf")
+    summary, problem, options, fields = _read_summary(run_dir, spath)
+    tr, nlp = _read_arrays(npath, summary.get("solution_sha256"))
+    _check_arrays(npath, tr, problem)
     return Solution(
         problem=problem,
         options=options,
@@ -270,3 +229,63 @@ def load_run(run_dir: str | Path) -> Solution:
         objective_node_sum=float(summary.get("objective_node_sum", float("nan"))),
         nlp=nlp,
     )
+
+
+def _read_summary(
+    run_dir: Path, spath: Path
+) -> tuple[dict[str, Any], Problem, SolveOptions, dict[str, Any]]:
+    """summary.json, the run's problem (on its own model), options and outcome fields; a
+    damaged summary (or model) raises ValueError naming summary.json."""
+    try:
+        summary = json.loads(spath.read_text())
+        model = _run_model(run_dir, summary)
+        pd = dict(summary["problem"])
+        od = summary.get("options") or {k: pd[k] for k in _OPTION_KEYS if k in pd}
+        if "options" not in summary:  # format 1: options and ctrl_guess inside the problem
+            od = dict(od, ctrl_guess=pd.get("ctrl_guess"), ipopt=pd.get("ipopt_options", {}))
+        problem = Problem.from_dict(pd, model)
+        options = SolveOptions.from_dict(od)
+        fields = {k: summary[k] for k in _OUTCOME_KEYS}
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise _damaged(spath, f"not JSON: {exc}") from None
+    except KeyError as exc:
+        raise _damaged(spath, f"no field {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise _damaged(spath, str(exc)) from None
+    return summary, problem, options, fields
+
+
+def _read_arrays(npath: Path, digest: str | None) -> tuple[Trajectory, dict | None]:
+    """solution.npz's trajectory and NLP arrays, checked against summary.json's digest."""
+    data = npath.read_bytes()
+    if digest is not None and hashlib.sha256(data).hexdigest() != digest:
+        raise _damaged(npath, "its checksum differs from summary.json's: changed after writing")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            missing = [k for k in ARRAYS if k not in z.files]
+            if missing:
+                raise _damaged(npath, f"arrays {missing} missing")
+            tr = Trajectory(**{k: z[k] for k in ARRAYS})
+            nlp = {k[4:]: z[k] for k in z.files if k.startswith("nlp_")} or None
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise _damaged(npath, f"unreadable: {exc}") from None
+    return tr, nlp
+
+
+def _check_arrays(npath: Path, tr: Trajectory, problem: Problem) -> None:
+    """Refuse arrays whose shapes do not fit the problem, or that hold NaN or inf."""
+    n, nq, nu = tr.t.size, len(problem.initial_qpos), len(problem.ctrl_lower)
+    shapes = {
+        "qpos": (n, nq),
+        "qvel": (n, nq),
+        "qacc": (n, nq),
+        "ctrl": (n, nu),
+        "is_node": (n,),
+        "dynamics_enforced": (n,),
+    }
+    for k, shape in shapes.items():
+        if getattr(tr, k).shape != shape:
+            raise _damaged(npath, f"{k} has shape {getattr(tr, k).shape}, expected {shape}")
+    for k in ("t", "qpos", "qvel", "qacc", "ctrl"):
+        if not np.isfinite(getattr(tr, k)).all():
+            raise _damaged(npath, f"{k} holds NaN or inf")

@@ -57,14 +57,24 @@ def tasks_for(
 
 def run_task(task: Task) -> dict:
     """Solve, validate and write one run folder; never raises (an error becomes the row)."""
-    from ..nlp.solve import solve
-    from ..runs import save_run
-    from ..validation import unpowered_reference, validate, write_validation
-    from .examples import get_example
-    from .tables import table_names, table_solution
+    row = _task_row(task)
+    start = time.perf_counter()
+    try:
+        row.update(_solve_and_write(task, row))
+        if task.partitions is None:
+            row.update(_thesis_table_row(task.example))
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # noqa: BLE001 - one example's failure is its row, not the sweep's
+        row.update(_error_row(exc))
+    row["wall_s"] = time.perf_counter() - start
+    return row
 
+
+def _task_row(task: Task) -> dict:
+    """The row's fields known before solving: the task and the thesis's reported results."""
     ex = thesis_example(task.example)
-    row: dict = {
+    return {
         "name": task.label,
         "example": task.example,
         "objective": ex.objective,
@@ -76,69 +86,86 @@ def run_task(task: Task) -> dict:
         "thesis_cpu_s": ex.thesis_cpu_s,
         "thesis_iterations": ex.thesis_iterations,
     }
-    start = time.perf_counter()
-    try:
-        scenario = get_example(
-            task.example,
-            mode=task.mode,
-            transcription=task.transcription,
-            backend=task.backend,
-            partitions=task.partitions,
-        )
-        row["partitions"] = scenario.options.partitions
-        sol = solve(scenario)
-        v = validate(sol)
-        ref = unpowered_reference(sol) if task.partitions is None else None
-        folder = Path(task.out_dir) / task.label
-        save_run(
-            sol,
-            folder,
-            overwrite=True,
-            extra=lambda d: write_validation(v, d, plots=False, reference=ref),
-            summary_extra={"verdict": v.verdict.value},
-        )
-        row.update(
-            status=sol.status.value,
-            ipopt_status=sol.ipopt_status,
-            iterations=sol.iterations,
-            objective_value=sol.objective,
-            objective_node_sum=sol.objective_node_sum,
-            max_violation=sol.max_constraint_violation,
-            solve_s=sol.solve_seconds,
-            verdict=v.verdict.value,
-            max_base_dev_m=v.max_base_deviation_m,
-            max_angle_dev_deg=v.max_angle_deviation_deg,
-            interval_base_m=v.max_interval_error["base_m"],
-            interval_angle_deg=v.max_interval_error["angle_deg"],
-            amplification=v.amplification,
-            feedback="" if v.feedback is None else ("tracked" if v.feedback.tracked else "lost"),
-            max_stiffness=float(sol.trajectory.ctrl.max()),
-            unpowered_exists=ref.exists if ref is not None else "",
-            run_dir=str(folder),
-            error="",
-        )
-        if task.partitions is None and task.example in table_names():
-            ts = table_solution(task.example)
-            tv = validate(ts)
-            row.update(
-                thesis_verdict=tv.verdict.value,
-                thesis_base_dev_m=tv.max_base_deviation_m,
-                thesis_angle_dev_deg=tv.max_angle_deviation_deg,
-                thesis_max_omega_h=float(tv.resolution.omega_h.max()),
-                thesis_residual=ts.max_dynamics_residual,
-                thesis_max_stiffness=float(ts.trajectory.ctrl.max()),
-            )
-    except KeyboardInterrupt:
-        raise
-    except Exception as exc:  # noqa: BLE001 - one example's failure is its row, not the sweep's
-        row.update(
-            status="error",
-            verdict="",
-            error=f"{type(exc).__name__}: {exc}",
-            traceback=traceback.format_exc(limit=3),
-        )
-    row["wall_s"] = time.perf_counter() - start
-    return row
+
+
+def _solve_and_write(task: Task, row: dict) -> dict:
+    """Solve and validate the task, write its run folder; the row's result fields.
+
+    row["partitions"] is set as soon as the scenario is built, so an error row still has it.
+    """
+    from ..nlp.solve import solve
+    from ..runs import save_run
+    from ..validation import unpowered_reference, validate, write_validation
+    from .examples import get_example
+
+    scenario = get_example(
+        task.example,
+        mode=task.mode,
+        transcription=task.transcription,
+        backend=task.backend,
+        partitions=task.partitions,
+    )
+    row["partitions"] = scenario.options.partitions
+    sol = solve(scenario)
+    v = validate(sol)
+    ref = unpowered_reference(sol) if task.partitions is None else None
+    folder = Path(task.out_dir) / task.label
+    save_run(
+        sol,
+        folder,
+        overwrite=True,
+        extra=lambda d: write_validation(v, d, plots=False, reference=ref),
+        summary_extra={"verdict": v.verdict.value},
+    )
+    return dict(
+        status=sol.status.value,
+        ipopt_status=sol.ipopt_status,
+        iterations=sol.iterations,
+        objective_value=sol.objective,
+        objective_node_sum=sol.objective_node_sum,
+        max_violation=sol.max_constraint_violation,
+        solve_s=sol.solve_seconds,
+        verdict=v.verdict.value,
+        max_base_dev_m=v.max_base_deviation_m,
+        max_angle_dev_deg=v.max_angle_deviation_deg,
+        interval_base_m=v.max_interval_error["base_m"],
+        interval_angle_deg=v.max_interval_error["angle_deg"],
+        amplification=v.amplification,
+        feedback="" if v.feedback is None else ("tracked" if v.feedback.tracked else "lost"),
+        max_stiffness=float(sol.trajectory.ctrl.max()),
+        unpowered_exists=ref.exists if ref is not None else "",
+        run_dir=str(folder),
+        error="",
+    )
+
+
+def _thesis_table_row(example: str) -> dict:
+    """The thesis's published table of the example, validated the same way ({} if none)."""
+    from ..validation import validate
+    from .tables import table_names, table_solution
+
+    if example not in table_names():
+        return {}
+    ts = table_solution(example)
+    tv = validate(ts)
+    return dict(
+        thesis_verdict=tv.verdict.value,
+        thesis_base_dev_m=tv.max_base_deviation_m,
+        thesis_angle_dev_deg=tv.max_angle_deviation_deg,
+        thesis_max_omega_h=float(tv.resolution.omega_h.max()),
+        thesis_residual=ts.max_dynamics_residual,
+        thesis_max_stiffness=float(ts.trajectory.ctrl.max()),
+    )
+
+
+def _error_row(exc: Exception) -> dict:
+    """The row's fields for a task that raised exc (call inside its except block)."""
+    return dict(
+        status="error",
+        verdict="",
+        error=f"{type(exc).__name__}: {exc}",
+        traceback=traceback.format_exc(limit=3),
+    )
 
 
 def run_sweep(

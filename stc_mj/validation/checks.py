@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+WORLD = 0  # MuJoCo's world body: subtree_com/linvel/angmom of body 0 are the whole model's
+
 
 @dataclass(frozen=True, eq=False)
 class Invariants:
@@ -38,7 +40,7 @@ class Invariants:
 def invariants(m: mujoco.MjModel, t: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> Invariants:
     """Linear momentum and angular momentum about the centre of mass of the whole model."""
     d = mujoco.MjData(m)
-    root = 1  # the body hanging from the world: its subtree is the whole figure
+    root = WORLD  # the world's subtree is the whole model, however many bodies hang from it
     mass = float(m.body_subtreemass[root])
     g = -float(m.opt.gravity[2])
     px, pz, lam = (np.empty(len(t)) for _ in range(3))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,12 +34,14 @@ from .feedback import Tracking, track
 from .replay import (
     IntervalErrors,
     Replay,
+    Schedule,
     interval_replay,
     position_angle,
     replay,
     schedule,
     spring_omega,
 )
+from .rules import Evidence, Limits, amplification, judge, locally_ok
 
 VERDICTS = tuple(v.value for v in Verdict)
 MAX_INVARIANT_SAMPLES = 4000  # replay states used for the replay's own invariant drifts
@@ -59,6 +62,15 @@ class Thresholds:
             x = getattr(self, f.name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
                 raise ValueError(f"threshold {f.name} must be a finite number > 0 (got {x!r})")
+
+    def limits(self) -> Limits:
+        """The limits the rule table compares with."""
+        return Limits(
+            self.max_base_deviation_m,
+            self.max_angle_deviation_deg,
+            self.max_interval_base_error_m,
+            self.max_interval_angle_error_deg,
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +149,82 @@ def _finite_max(x: np.ndarray) -> float:
     return float(np.max(x)) if np.isfinite(x).all() else math.inf
 
 
+@dataclass(frozen=True, eq=False)
+class _Context:
+    sol: Solution
+    schedule: Schedule
+    thresholds: Thresholds
+    omega: np.ndarray  # (n, nu) spring natural frequencies at the plan's points, rad/s
+
+
+def _replay_invariants(c: _Context, measured: dict[str, Any]) -> Invariants:
+    rep = measured["replay"]
+    stride = max(1, len(rep.t) // MAX_INVARIANT_SAMPLES)
+    with np.errstate(all="ignore"):
+        return invariants(
+            c.sol.model.mj,
+            rep.t[::stride],
+            rep.simulated_qpos[::stride],
+            rep.simulated_qvel[::stride],
+        )
+
+
+def _resolution(c: _Context, measured: dict[str, Any]) -> Resolution:
+    sol = c.sol
+    return resolution(
+        c.omega,
+        sol.trajectory.t,
+        sol.options.partitions,
+        sol.h,
+        c.thresholds.max_omega_h,
+        sol.model.actuator_names,
+    )
+
+
+# The named checks, run in this order; each sees what the earlier ones measured.
+CHECKS: tuple[tuple[str, Callable[[_Context, dict[str, Any]], Any]], ...] = (
+    ("replay", lambda c, _: replay(c.sol, sch=c.schedule)),
+    ("intervals", lambda c, _: interval_replay(c.sol, sch=c.schedule)),
+    ("resolution", _resolution),
+    ("invariants", lambda c, _: invariants(c.sol.model.mj, *_plan(c.sol))),
+    ("replay_invariants", _replay_invariants),
+)
+
+
+def _plan(sol: Solution) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    tr = sol.trajectory
+    return tr.t, tr.qpos, tr.qvel
+
+
+def _evidence(c: _Context, measured: dict[str, Any]) -> Evidence:
+    """The rule table's inputs from the checks' measurements."""
+    sol, th = c.sol, c.thresholds
+    rep, loc = measured["replay"], measured["intervals"]
+    cs = sol.model.coordinates
+    base, angle = position_angle(cs, rep.deviation)
+    g = (_finite_max(base), _finite_max(angle))
+    local = (_finite_max(loc.base_m), _finite_max(loc.angle_deg))
+    return Evidence(
+        replay=rep,
+        intervals=loc,
+        resolution=measured["resolution"],
+        global_base_m=g[0],
+        global_angle_deg=g[1],
+        local_base_m=local[0],
+        local_angle_deg=local[1],
+        local_base_interval=_argmax(loc.base_m),
+        local_angle_interval=_argmax(loc.angle_deg),
+        amplification=amplification(g, local, th.limits()),
+        position_word="base" if sol.model.is_planar_chain else "position",
+        ctrl_lower=np.array(sol.problem.ctrl_lower, float),
+        is_spring=sol.model.stiffness_per_ctrl > 0,
+    )
+
+
+def _argmax(x: np.ndarray) -> int:
+    return int(np.nanargmax(x)) if np.isfinite(x).any() else 0
+
+
 def validate(
     sol: Solution,
     *,
@@ -144,122 +232,73 @@ def validate(
     timestep: float | None = None,
     integrator: str = "rk4",
 ) -> Validation:
-    """Judge a solution by replaying it in MuJoCo; solves nothing (see reference.py for the
+    """Judge a solution by replaying it in MuJoCo: the named CHECKS measure, the rule table
+    (rules.RULES) decides the verdict and says why; solves nothing (see reference.py for the
     unpowered reference). timestep: the replay's physics step (s, must divide the mesh step;
-    None: chosen, see replay.py); integrator: the replay's, "rk4" (default) or "model"."""
+    None: chosen, see replay.py); integrator: the replay's, "rk4" (default) or "model".
+
+    When the open-loop verdict fails although every interval alone is consistent, the replay
+    with feedback (feedback.py) says whether the plan is sound but unstable."""
     th = thresholds or Thresholds()
-    model = sol.model
-    m = model.mj
-    tr = sol.trajectory
+    m, tr = sol.model.mj, sol.trajectory
     omega = spring_omega(m, tr.qpos, tr.ctrl)
-    sch = schedule(sol, m, timestep, omega, integrator)
-    rep = replay(sol, sch=sch)
-    loc = interval_replay(sol, sch=sch)
-    dev = rep.deviation
-    cs = model.coordinates
-    coords = cs.names
-    base, angle = position_angle(cs, dev)
-    g_base, g_angle = _finite_max(base), _finite_max(angle)
-    final_err = cs.from_qpos(rep.simulated_qpos[-1]) - cs.from_qpos(
-        np.array(sol.problem.final_qpos)
-    )
-
-    i_base = int(np.nanargmax(loc.base_m)) if np.isfinite(loc.base_m).any() else 0
-    i_angle = int(np.nanargmax(loc.angle_deg)) if np.isfinite(loc.angle_deg).any() else 0
-    l_base, l_angle = _finite_max(loc.base_m), _finite_max(loc.angle_deg)
-    h = sol.h
-    local = {
-        "base_m": l_base,
-        "base_interval": i_base,
-        "base_t_s": i_base * h,
-        "angle_deg": l_angle,
-        "angle_interval": i_angle,
-        "angle_t_s": i_angle * h,
-    }
-
-    res = resolution(omega, tr.t, sol.options.partitions, h, th.max_omega_h, model.actuator_names)
-    inv = invariants(m, tr.t, tr.qpos, tr.qvel)
-    stride = max(1, len(rep.t) // MAX_INVARIANT_SAMPLES)
-    with np.errstate(all="ignore"):
-        rinv = invariants(
-            m, rep.t[::stride], rep.simulated_qpos[::stride], rep.simulated_qvel[::stride]
-        )
-
-    g_norm = max(g_base / th.max_base_deviation_m, g_angle / th.max_angle_deviation_deg)
-    l_norm = max(l_base / th.max_interval_base_error_m, l_angle / th.max_interval_angle_error_deg)
-    finite = math.isfinite(g_norm) and math.isfinite(l_norm) and l_norm > 0
-    amplification = g_norm / l_norm if finite else math.nan
-
-    reasons: list[str] = []
-    unresolved = res.unresolved()
-    if rep.diverged:
-        verdict = Verdict.DIVERGED
-        reasons.append(f"the replay diverged: {rep.divergence}")
-    else:
-        globally_ok = g_base <= th.max_base_deviation_m and g_angle <= th.max_angle_deviation_deg
-        locally_ok = (
-            l_base <= th.max_interval_base_error_m
-            and l_angle <= th.max_interval_angle_error_deg
-            and not loc.diverged
-        )
-        verdict = Verdict.REALISABLE if globally_ok and locally_ok else Verdict.NOT_REALISABLE
-        where = "base" if cs.kind == "thesis" else "position"
-        reasons.append(
-            f"open-loop replay deviates by at most {g_base:.3g} m ({where}) and {g_angle:.3g} deg "
-            f"(limits {th.max_base_deviation_m:g} m, {th.max_angle_deviation_deg:g} deg)"
-        )
-        if not locally_ok:
-            reasons.append(
-                f"locally inconsistent: one interval alone drifts by {l_base:.3g} m (interval "
-                f"{i_base}) / {l_angle:.3g} deg (interval {i_angle}): the mesh does not "
-                "represent the dynamics there"
-            )
-        elif not globally_ok:
-            reasons.append(
-                f"locally consistent (at most {l_base:.3g} m / {l_angle:.3g} deg per interval), "
-                f"but the flight amplifies errors {amplification:.3g}x"
-            )
-    reasons.extend(unresolved)
-    lower = np.array(sol.problem.ctrl_lower)
-    spring = model.stiffness_per_ctrl > 0
-    below = rep.ctrl.min(axis=0) < lower - 1e-9 * np.maximum(1.0, np.abs(lower))
-    for j in np.flatnonzero(below):
-        reasons.append(
-            f"between points the transcription's interpolant takes {res.actuator_names[j]} to "
-            f"{rep.ctrl[:, j].min():.4g}, below its lower bound {lower[j]:g}"
-            + (": a negative spring is unstable" if spring[j] and rep.ctrl[:, j].min() < 0 else "")
-        )
+    c = _Context(sol, schedule(sol, m, timestep, omega, integrator), th, omega)
+    measured: dict[str, Any] = {}
+    for name, check in CHECKS:
+        measured[name] = check(c, measured)
+    evidence = _evidence(c, measured)
+    verdict, reasons = judge(evidence, th.limits())
     tracking = None
-    consistent = (
-        not loc.diverged
-        and l_base <= th.max_interval_base_error_m
-        and l_angle <= th.max_interval_angle_error_deg
-    )
     # Feedback answers "sound but unstable?"; a plan that one interval alone cannot reproduce
     # does not obey the dynamics, and correcting it would only make another motion.
-    if verdict is not Verdict.REALISABLE and consistent:
-        tracking = track(sol, sch, th)
+    if verdict is not Verdict.REALISABLE and locally_ok(evidence, th.limits()):
+        tracking = track(sol, c.schedule, th)
         reasons.append(tracking.summary())
-    dev_max = {c: _finite_max(np.abs(dev[:, k])) for k, c in enumerate(coords)}
+    return _validation(c, measured, evidence, verdict, reasons, tracking)
+
+
+def _validation(
+    c: _Context,
+    measured: dict[str, Any],
+    e: Evidence,
+    verdict: Verdict,
+    reasons: list[str],
+    tracking: Tracking | None,
+) -> Validation:
+    sol = c.sol
+    cs = sol.model.coordinates
+    dev = e.replay.deviation
+    final_err = cs.from_qpos(e.replay.simulated_qpos[-1]) - cs.from_qpos(
+        np.array(sol.problem.final_qpos)
+    )
     with np.errstate(all="ignore"):
-        rms = {c: float(np.sqrt(np.mean(dev[:, k] ** 2))) for k, c in enumerate(coords)}
+        rms = {n: float(np.sqrt(np.mean(dev[:, k] ** 2))) for k, n in enumerate(cs.names)}
+    h = sol.h
+    local = {
+        "base_m": e.local_base_m,
+        "base_interval": e.local_base_interval,
+        "base_t_s": e.local_base_interval * h,
+        "angle_deg": e.local_angle_deg,
+        "angle_interval": e.local_angle_interval,
+        "angle_t_s": e.local_angle_interval * h,
+    }
     return Validation(
         verdict=verdict,
         reasons=tuple(reasons),
-        thresholds=th,
-        replay=rep,
-        intervals=loc,
-        invariants=inv,
-        replay_invariants=rinv,
-        resolution=res,
-        max_base_deviation_m=g_base,
-        max_angle_deviation_deg=g_angle,
-        max_abs_deviation=dev_max,
+        thresholds=c.thresholds,
+        replay=e.replay,
+        intervals=e.intervals,
+        invariants=measured["invariants"],
+        replay_invariants=measured["replay_invariants"],
+        resolution=e.resolution,
+        max_base_deviation_m=e.global_base_m,
+        max_angle_deviation_deg=e.global_angle_deg,
+        max_abs_deviation={n: _finite_max(np.abs(dev[:, k])) for k, n in enumerate(cs.names)},
         rms_deviation=rms,
-        final_pose_error={c: float(final_err[k]) for k, c in enumerate(coords)},
+        final_pose_error={n: float(final_err[k]) for k, n in enumerate(cs.names)},
         max_interval_error=local,
-        amplification=float(amplification),
+        amplification=float(e.amplification),
         coordinates=cs,
-        stiffness_controls=model.controls_are_stiffness,
+        stiffness_controls=sol.model.controls_are_stiffness,
         feedback=tracking,
     )

@@ -27,6 +27,7 @@ import mujoco
 from .playback import (
     KEY_L,
     PlaybackState,
+    Run,
     advance,
     handle_key,
     keymap_text,
@@ -64,6 +65,35 @@ def view(
     if max_seconds is not None and not max_seconds > 0:
         raise ValueError(f"max_seconds must be > 0 s (got {max_seconds})")
     run = load_run(run_dir)
+    _check_viewable(run, run_dir, simulated)
+    import mujoco.viewer as mj_viewer  # needs glfw and a display: imported only here
+
+    model = copy.copy(run.solution.model.mj)
+    frame = _Frame(run, model, simulated)
+    state = state or PlaybackState()
+    keys: queue.SimpleQueue[int] = queue.SimpleQueue()  # filled on the viewer's thread
+    print(
+        f"{run.solution.problem.name}: {run.duration:g} s of motion; "
+        + frame.legend.replace("\n", "; ")
+    )
+    print("keys:\n" + keymap_text())
+    before = set(threading.enumerate())
+    with mj_viewer.launch_passive(
+        model, frame.data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
+    ) as handle:
+        with handle.lock():
+            aspect = _aspect(handle)
+            run_camera(run, model, aspect, simulated=simulated).apply(handle.cam)
+        state = _play(handle, keys, frame, state, max_seconds)
+    # Wait for the viewer's render thread to finish closing: leaving it to die at interpreter
+    # exit crashed mujoco 4.0.1 (segmentation fault) under Xvfb.
+    for thread in set(threading.enumerate()) - before:
+        thread.join(timeout=5.0)
+    return state
+
+
+def _check_viewable(run: Run, run_dir: str | Path, simulated: bool) -> None:
+    """Refuse --simulated without a replay, and a Linux session without a display."""
     if simulated and run.replay is None:
         raise FileNotFoundError(
             f"{run.run_dir} has no replay.npz for --simulated; run `stc-mj validate {run_dir}`"
@@ -75,79 +105,79 @@ def view(
             "the interactive viewer needs a display and DISPLAY is not set; run it under "
             "xvfb-run -a -s '-screen 0 1024x768x24', or use `stc-mj render` for video"
         )
-    import mujoco.viewer as mj_viewer  # needs glfw and a display: imported only here
 
-    model = copy.copy(run.solution.model.mj)
-    data, ghost = mujoco.MjData(model), Ghost(model)
-    names, unit = control_labels(model)
-    overlay = make_overlay(run, model, simulated=simulated)
-    legend = legend_text(
-        simulated=simulated,
-        has_replay=run.replay is not None,
-        body=body_word(model),
-    )
-    duration = run.duration
-    state = state or PlaybackState()
-    keys: queue.SimpleQueue[int] = queue.SimpleQueue()  # filled on the viewer's thread
 
-    def show(t: float) -> list:
-        """Pose the lamp, refill user_scn (under the viewer's lock); the overlay texts."""
-        p = poses_at(run, t, simulated=simulated)
+class _Frame:
+    """What one frame of the viewer shows: the lamp posed at t, the ghost and traces in
+    user_scn, and the overlay texts."""
+
+    def __init__(self, run: Run, model: mujoco.MjModel, simulated: bool) -> None:
+        self.run, self.model, self.simulated = run, model, simulated
+        self.data, self.ghost = mujoco.MjData(model), Ghost(model)
+        self.names, self.unit = control_labels(model)
+        self.overlay = make_overlay(run, model, simulated=simulated)
+        self.legend = legend_text(
+            simulated=simulated,
+            has_replay=run.replay is not None,
+            body=body_word(model),
+        )
+
+    def show(self, scn, state: PlaybackState) -> list:
+        """Pose the lamp at state.t, refill scn (under the viewer's lock); the overlay texts."""
+        t = state.t
+        p = poses_at(self.run, t, simulated=self.simulated)
+        data = self.data
         data.qpos[:] = p.main[0]
         data.qvel[:] = 0.0
         data.ctrl[:] = p.ctrl[0]
         data.time = t
-        mujoco.mj_forward(model, data)
-        assert state is not None  # set above; pyright loses the narrowing in a closure
-        scn = handle.user_scn
-        assert scn is not None  # launch_passive always makes user_scn
+        mujoco.mj_forward(self.model, data)
         scn.ngeom = 0
-        draw_overlay(scn, overlay, None)
+        draw_overlay(scn, self.overlay, None)
         if p.ghost is not None:
-            ghost.draw(scn, p.ghost[0], overlay.ghost_rgba)
-        left, right = status_text(t, p.ctrl[0], names, held=bool(p.held[0]), unit=unit)
+            self.ghost.draw(scn, p.ghost[0], self.overlay.ghost_rgba)
+        left, right = status_text(t, p.ctrl[0], self.names, held=bool(p.held[0]), unit=self.unit)
         labels = [left, "speed", "loop"]
         values = [right, f"{state.speed:g}x", "on" if state.loop else "off"]
         if not state.playing:
             values[-1] += "  (paused)"
         return [
             (None, mujoco.mjtGridPos.mjGRID_TOPLEFT, "\n".join(labels), "\n".join(values)),
-            (None, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, legend, ""),
+            (None, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, self.legend, ""),
         ]
 
-    print(f"{run.solution.problem.name}: {duration:g} s of motion; " + legend.replace("\n", "; "))
-    print("keys:\n" + keymap_text())
-    before = set(threading.enumerate())
-    with mj_viewer.launch_passive(
-        model, data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
-    ) as handle:
+
+def _play(
+    handle,
+    keys: queue.SimpleQueue[int],
+    frame: _Frame,
+    state: PlaybackState,
+    max_seconds: float | None,
+) -> PlaybackState:
+    """The real-time loop: keys, then time, then the frame, until the window closes or
+    max_seconds of wall-clock time have passed; returns the last playback state."""
+    duration = frame.run.duration
+    start = last = time.perf_counter()
+    while handle.is_running():
+        now = time.perf_counter()
+        if max_seconds is not None and now - start >= max_seconds:
+            break
+        loop_toggled = False
+        while not keys.empty():
+            key = keys.get()
+            loop_toggled |= key == KEY_L
+            state = handle_key(state, key, duration)
+        state = advance(state, now - last, duration)
+        last = now
         with handle.lock():
-            aspect = _aspect(handle)
-            run_camera(run, model, aspect, simulated=simulated).apply(handle.cam)
-        start = last = time.perf_counter()
-        while handle.is_running():
-            now = time.perf_counter()
-            if max_seconds is not None and now - start >= max_seconds:
-                break
-            loop_toggled = False
-            while not keys.empty():
-                key = keys.get()
-                loop_toggled |= key == KEY_L
-                state = handle_key(state, key, duration)
-            state = advance(state, now - last, duration)
-            last = now
-            with handle.lock():
-                texts = show(state.t)
-                if loop_toggled:
-                    assert handle.user_scn is not None  # launch_passive always makes it
-                    handle.user_scn.flags[mujoco.mjtRndFlag.mjRND_ADDITIVE] = 0
-            handle.set_texts(texts)
-            handle.sync()
-            time.sleep(max(0.0, FRAME_SECONDS - (time.perf_counter() - now)))
-    # Wait for the viewer's render thread to finish closing: leaving it to die at interpreter
-    # exit crashed mujoco 4.0.1 (segmentation fault) under Xvfb.
-    for thread in set(threading.enumerate()) - before:
-        thread.join(timeout=5.0)
+            scn = handle.user_scn
+            assert scn is not None  # launch_passive always makes user_scn
+            texts = frame.show(scn, state)
+            if loop_toggled:
+                scn.flags[mujoco.mjtRndFlag.mjRND_ADDITIVE] = 0
+        handle.set_texts(texts)
+        handle.sync()
+        time.sleep(max(0.0, FRAME_SECONDS - (time.perf_counter() - now)))
     return state
 
 

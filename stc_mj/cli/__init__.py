@@ -1,0 +1,64 @@
+"""Command line: `stc-mj solve | validate | sweep | examples | view | render | plot`.
+
+Exit codes: solve: 0 converged; 1 suboptimal; 3 infeasible; 4 failed (the verdict is printed and
+saved, not folded into the code). validate: 0 realisable; 6 not realisable or diverged. Both:
+2 bad command line or input; 5 output folder refused; 7 no graphics (view/render: no OpenGL
+context or display, or the media extra missing); 130 interrupted.
+Errors are one line on stderr (traceback with --debug).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import __version__
+from ..outcome import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, STATUS_EXIT
+from ..viewer.commands import HANDLERS as VIEWER_HANDLERS
+from ..viewer.commands import add_commands as add_viewer_commands
+from .model import add_model_parsers, examples_command, inspect_command, model_command
+from .solve import add_solve_parser, add_validate_parser, solve_command, validate_command
+from .sweep import add_sweep_parser, sweep_command
+
+EXIT = {s.value: code for s, code in STATUS_EXIT.items()}  # by status name, as printed
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="stc-mj", description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--version", action="version", version=f"stc-mj {__version__}")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = ap.add_subparsers(dest="command", required=True)
+    add_solve_parser(sub)
+    add_validate_parser(sub)
+    add_sweep_parser(sub)
+    add_viewer_commands(sub)
+    add_model_parsers(sub)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the `stc-mj` command line on argv (default sys.argv[1:]); returns the exit code."""
+    args = _parser().parse_args(argv)
+    handlers = {
+        "solve": solve_command,
+        "validate": validate_command,
+        "sweep": sweep_command,
+        "examples": examples_command,
+        "model": model_command,
+        "inspect": inspect_command,
+    } | VIEWER_HANDLERS
+    try:
+        return handlers[args.command](args)
+    except KeyboardInterrupt:
+        print("stc-mj: interrupted; no result was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (FileExistsError, PermissionError) as exc:
+        if args.debug:
+            raise
+        print(f"stc-mj: {exc}", file=sys.stderr)
+        return EXIT_OUTPUT
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"stc-mj: {exc}", file=sys.stderr)
+        return EXIT_INPUT

@@ -1,0 +1,234 @@
+"""The `solve` and `validate` commands: their arguments, their runs and what they print."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..options import BACKENDS, GUESSES, HESSIANS, TRANSCRIPTIONS
+from ..outcome import EXIT_NOT_REALISABLE, Status, Verdict
+from ..runs import check_writable, save_run
+from ..thesis.examples import MODES, get_example
+from .args import add_threshold_args, ipopt_option, number_list, thresholds
+
+
+def add_solve_parser(sub: argparse._SubParsersAction) -> None:
+    """Add `solve` (a thesis example or a scenario, into a run folder) to the subparsers."""
+    s = sub.add_parser("solve", help="solve a thesis example or a scenario; write a run folder")
+    src = s.add_mutually_exclusive_group()
+    src.add_argument("--example", help="thesis example name (default MPA1c)")
+    src.add_argument("--scenario", metavar="FILE.toml", help="scenario file (see README)")
+    s.add_argument("--out", help="run folder (default runs/NAME)")
+    s.add_argument(
+        "--transcription",
+        choices=list(TRANSCRIPTIONS),
+        help="default hermite_simpson (or the scenario's)",
+    )
+    s.add_argument("--partitions", type=int, help="mesh intervals (default: the example's)")
+    s.add_argument("--backend", choices=list(BACKENDS), help="default mujoco")
+    s.add_argument("--mode", choices=list(MODES), help="examples only; default 'default'")
+    s.add_argument("--max-iter", type=int, help="IPOPT iterations at most (default 1000)")
+    s.add_argument("--tol", type=float, help="IPOPT tolerance (default 1e-6)")
+    s.add_argument(
+        "--hessian",
+        choices=list(HESSIANS),
+        help="IPOPT's Hessian: auto (= exact; default), exact, limited-memory (L-BFGS)",
+    )
+    s.add_argument(
+        "--guess",
+        choices=list(GUESSES),
+        help="initial guess (default auto: the thesis's for the objective)",
+    )
+    s.add_argument(
+        "--ctrl-guess",
+        type=number_list,
+        metavar="U[,U...]",
+        help="the controls' starting values, one per actuator or one for all (default 0)",
+    )
+    s.add_argument(
+        "--ipopt",
+        type=ipopt_option,
+        action="append",
+        metavar="NAME=VALUE",
+        help="an IPOPT option (repeatable), e.g. --ipopt mu_init=1e-9",
+    )
+    s.add_argument(
+        "--warm-start",
+        metavar="RUN_DIR",
+        help="start from an earlier run (any mesh: coarse-to-fine works)",
+    )
+    s.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    s.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
+    s.add_argument("--no-validate", action="store_true", help="skip the MuJoCo replay verdict")
+    s.add_argument(
+        "--no-reference", action="store_true", help="skip the unpowered-flight reference solve"
+    )
+    add_threshold_args(s)
+
+
+def add_validate_parser(sub: argparse._SubParsersAction) -> None:
+    """Add `validate` (replay a run folder or a thesis table) to the subparsers."""
+    v = sub.add_parser("validate", help="replay a run folder (or a thesis table) in MuJoCo")
+    v.add_argument("run_dir", nargs="?", help="run folder written by solve")
+    v.add_argument(
+        "--thesis-table",
+        metavar="NAME",
+        help="validate the thesis's published solution NAME instead",
+    )
+    v.add_argument("--out", help="run folder for --thesis-table (default runs/thesis-NAME)")
+    v.add_argument("--overwrite", action="store_true")
+    v.add_argument(
+        "--no-reference", action="store_true", help="skip the unpowered-flight reference solve"
+    )
+    add_threshold_args(v)
+
+
+def _validate_into(sol, args, *, reference: bool):
+    """(validation, unpowered reference or None, a function writing both into a folder)."""
+    from ..validation import unpowered_reference, validate, write_validation
+
+    th = thresholds(args)
+    v = validate(
+        sol, thresholds=th, timestep=args.replay_timestep, integrator=args.replay_integrator
+    )
+    ref = unpowered_reference(sol, th) if reference else None
+    return v, ref, lambda folder: write_validation(v, folder, reference=ref)
+
+
+def _print_validation(v, ref=None) -> None:
+    print(
+        f"  verdict: {v.verdict} (replay {v.replay.integrator}, dt {v.replay.timestep:.4g} s; "
+        f"max {'base' if 'x0' in v.max_abs_deviation else 'position'} "
+        f"{v.max_base_deviation_m:.3g} m, max angle {v.max_angle_deviation_deg:.3g} "
+        f"deg, amplification {v.amplification:.3g}x)".replace("nanx", "n/a")
+    )
+    for r in v.reasons:
+        print(f"    - {r}")
+    if ref is not None:
+        print(f"    - {ref.summary}")
+
+
+def _verdict_keys(v, ref=None) -> dict:
+    d = v.to_dict()
+    keys = ("verdict", "max_base_deviation_m", "max_angle_deviation_deg", "amplification")
+    reasons = d["reasons"] + ([ref.summary] if ref is not None else [])
+    return {k: d[k] for k in keys} | {"verdict_reasons": reasons, "feedback": d["feedback"]}
+
+
+def _print_solution(sol, out) -> None:
+    p, o = sol.problem, sol.options
+    print(f"{p.name}: {sol.status} ({sol.ipopt_status}) - {sol.message}")
+    print(
+        f"  transcription {o.transcription}, {o.partitions} partitions, backend {o.backend}, "
+        f"mode {p.mode}"
+    )
+    print(
+        f"  iterations {sol.iterations}, objective {sol.objective:.6g}, {sol.solve_seconds:.2f} s"
+    )
+    print(
+        f"  max constraint violation {sol.max_constraint_violation:.3g} ({sol.worst_constraint}),"
+        f" max dynamics residual {sol.max_dynamics_residual:.3g} N.m"
+    )
+    if sol.trajectory.ctrl.size:
+        stiffness = sol.model.controls_are_stiffness
+        unit = "stiffness, N.m/rad" if stiffness else "ctrl"
+        print(
+            f"  control range {sol.trajectory.ctrl.min():.4g} .. "
+            f"{sol.trajectory.ctrl.max():.4g} ({unit})"
+        )
+    print(f"  written to {out}")
+
+
+def _options_overrides(args) -> dict:
+    """The SolveOptions fields the command line sets (flag --x-y is field x_y, see
+    options.FLAGS)."""
+    from ..options import FLAGS
+
+    out = {}
+    for field in FLAGS:
+        value = getattr(args, field, None)
+        if value is not None:
+            out[field] = value
+    if "ipopt" in out:
+        out["ipopt"] = dict(out["ipopt"])
+    return out
+
+
+def _scenario(args):
+    """The Scenario from --example or --scenario, with the command line's overrides."""
+    overrides = _options_overrides(args)
+    if args.scenario:
+        from ..scenario import load_scenario
+
+        if args.mode:
+            raise ValueError("--mode is for examples; a scenario sets mode in its file")
+        scenario = load_scenario(args.scenario)
+    else:
+        scenario = get_example(args.example or "MPA1c", mode=args.mode or "default")
+    guess = overrides.get("ctrl_guess")
+    if guess is not None and len(guess) == 1:  # one value for every actuator
+        overrides["ctrl_guess"] = guess * len(scenario.problem.ctrl_lower)
+    return scenario.replace(**overrides)
+
+
+def solve_command(args) -> int:
+    """`stc-mj solve`: solve, validate, write the run folder, print; returns the exit code."""
+    from ..nlp.solve import solve
+
+    scenario = _scenario(args)
+    problem = scenario.problem
+    out = args.out or f"runs/{problem.name}"
+    check_writable(Path(out), overwrite=args.overwrite)
+    thresholds(args)  # bad thresholds are refused before the solve
+    warm = None
+    if args.warm_start:
+        from ..runs import load_run
+
+        warm = load_run(args.warm_start)
+        if not warm.success:
+            print(f"stc-mj: note: warm start from a run that is {warm.status}", file=sys.stderr)
+    notes = list(problem.model.notes)
+    for note in notes:
+        print(f"stc-mj: note: {note}", file=sys.stderr)
+    sol = solve(scenario, verbose=args.verbose, warm=warm)
+    v = ref = extra = None
+    if not args.no_validate:
+        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+    save_run(
+        sol,
+        out,
+        overwrite=args.overwrite,
+        extra=extra,
+        summary_extra=(_verdict_keys(v, ref) if v else {}) | {"model_notes": notes},
+    )
+    _print_solution(sol, out)
+    if v is not None:
+        _print_validation(v, ref)
+    return Status(sol.status).exit_code
+
+
+def validate_command(args) -> int:
+    """`stc-mj validate`: replay a run folder or a thesis table; returns the exit code."""
+    from ..runs import load_run
+    from ..thesis.tables import table_solution
+
+    if args.thesis_table:
+        sol = table_solution(args.thesis_table)
+        out = Path(args.out or f"runs/thesis-{args.thesis_table}")
+        check_writable(out, overwrite=args.overwrite)
+        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+        save_run(
+            sol, out, overwrite=args.overwrite, extra=extra, summary_extra=_verdict_keys(v, ref)
+        )
+    elif args.run_dir:
+        out = Path(args.run_dir)
+        sol = load_run(out)
+        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+        extra(out)
+    else:
+        raise ValueError("give a run folder or --thesis-table NAME")
+    print(f"{sol.problem.name}: solution {sol.status}; {sol.message}")
+    _print_validation(v, ref)
+    print(f"  written to {out}")
+    return 0 if v.verdict is Verdict.REALISABLE else EXIT_NOT_REALISABLE
