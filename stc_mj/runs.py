@@ -16,7 +16,9 @@ model.mjb cannot be read (another MuJoCo version).
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import errno
 import hashlib
 import io
 import json
@@ -30,6 +32,18 @@ from typing import Any
 
 import numpy as np
 
+from .folders import (
+    MANIFEST,
+    RUN,
+    OutputError,
+    check_output,
+    install,
+    is_incomplete,
+    output_lock,
+    temporary_sibling,
+    verify_manifest,
+    write_manifest,
+)
 from .model import Model, load_model
 from .options import SolveOptions
 from .problem import Problem
@@ -87,77 +101,94 @@ def save_run(
     overwrite: bool = False,
     extra: Callable[[Path], object] | None = None,
     summary_extra: dict | None = None,
+    lock: bool = True,
 ) -> Path:
-    """Write a run folder atomically: into a temporary sibling, then renamed into place.
+    """Write a run folder atomically: into a hidden sibling, then swapped into place.
 
-    extra(folder) may add files (e.g. the validation) before the rename; summary_extra adds keys
-    to summary.json. An existing result is refused unless overwrite; with overwrite it is
-    replaced only once the new folder is complete.
+    extra(folder) may add files (e.g. the validation) before the swap; summary_extra adds keys
+    to summary.json. An existing run is replaced only with overwrite, and only once the new
+    folder is complete; a folder that is not a run of stc_mj is never replaced (folders.py).
+    lock: take the folder's lock here (False: the caller holds it, as the CLI does for the
+    whole solve). Raises folders.OutputError (a PermissionError) for a refused or unwritable
+    output.
     """
     run_dir = Path(run_dir)
-    check_writable(run_dir, overwrite=overwrite)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.incomplete-", dir=run_dir.parent))
-    try:
-        os.chmod(tmp, default_mode(directory=True))  # mkdtemp's 0700 would hide the result
-        tr = sol.trajectory
-        arrays = {k: getattr(tr, k) for k in ARRAYS}
-        arrays.update({f"nlp_{k}": v for k, v in (sol.nlp or {}).items()})
-        np.savez(tmp / "solution.npz", **arrays)
-        digest = hashlib.sha256((tmp / "solution.npz").read_bytes()).hexdigest()
-        (tmp / "model.mjb").write_bytes(sol.model.mjb)
-        if sol.model.xml:
-            (tmp / "model.xml").write_text(sol.model.xml)
-        summary = (
-            sol.summary()
-            | (summary_extra or {})
-            | {"solution_sha256": digest, "model_sha256": sol.model.digest}
-        )
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        (tmp / "table.csv").write_text(table_csv(sol))
-        if extra is not None:
-            extra(tmp)
-        replace_dir(tmp, run_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    check_output(run_dir, overwrite=overwrite, kind=RUN)
+    with output_lock(run_dir) if lock else contextlib.nullcontext():
+        check_output(run_dir, overwrite=overwrite, kind=RUN)  # as it is now, under the lock
+        with _writing(run_dir):
+            tmp = temporary_sibling(run_dir)
+            try:
+                _write_files(sol, tmp, summary_extra)
+                if extra is not None:
+                    extra(tmp)
+                write_manifest(tmp, RUN)
+                install(tmp, run_dir)
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
     return run_dir
 
 
-def replace_dir(new: Path, target: Path) -> None:
-    """Move the complete folder `new` to `target`, replacing any old one last."""
-    if target.exists():
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
-        target.rename(old)
-        new.rename(target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        new.rename(target)
-
-
-def check_writable(run_dir: Path, *, overwrite: bool) -> None:
-    """Refuse a folder that holds a result (unless overwrite) or that cannot be written."""
+def update_run(run_dir: str | Path, extra: Callable[[Path], object], *, lock: bool = True) -> Path:
+    """Add or replace files of an existing run folder as one set: the folder is copied to a
+    hidden sibling, extra(copy) writes into it, the manifest is renewed and the copy swapped in
+    (a reader sees the old set or the new one, never a mix)."""
     run_dir = Path(run_dir)
-    if run_dir.exists() and not run_dir.is_dir():
-        raise FileExistsError(f"output path {run_dir} exists and is not a folder")
-    if run_dir.is_dir() and any(run_dir.iterdir()) and not overwrite:
-        raise FileExistsError(
-            f"output folder {run_dir} already holds a result; pass --overwrite to replace it"
-        )
-    for ancestor in run_dir.parents:
-        if ancestor.exists():
-            if not ancestor.is_dir():
-                raise PermissionError(
-                    f"output folder {run_dir} cannot be written: {ancestor} is a file, not a folder"
-                )
-            break
+    with output_lock(run_dir) if lock else contextlib.nullcontext():
+        load_run(run_dir)  # refuse a damaged or changed folder before adding to it
+        with _writing(run_dir):
+            tmp = temporary_sibling(run_dir)
+            try:
+                for p in run_dir.iterdir():
+                    if p.is_file() and not p.name.startswith("."):
+                        shutil.copy2(p, tmp / p.name)
+                extra(tmp)
+                write_manifest(tmp, RUN)
+                install(tmp, run_dir)
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+    return run_dir
+
+
+@contextlib.contextmanager
+def _writing(run_dir: Path):
+    """Turn a full disk, a read-only file system or a permission error into OutputError."""
     try:
-        run_dir.parent.mkdir(parents=True, exist_ok=True)
-        probe = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}.probe-", dir=run_dir.parent))
-        probe.rmdir()
+        yield
     except OSError as exc:
-        raise PermissionError(
-            f"output folder {run_dir} cannot be written: {exc.strerror or exc}"
-        ) from None
+        if isinstance(exc, PermissionError) or exc.errno in _OUTPUT_ERRNOS:
+            raise OutputError(
+                f"output folder {run_dir} cannot be written: {exc.strerror or exc}"
+            ) from None
+        raise
+
+
+_OUTPUT_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EDQUOT, errno.EPERM}
+
+
+def _write_files(sol: Solution, tmp: Path, summary_extra: dict | None) -> None:
+    tr = sol.trajectory
+    arrays = {k: getattr(tr, k) for k in ARRAYS}
+    arrays.update({f"nlp_{k}": v for k, v in (sol.nlp or {}).items()})
+    np.savez(tmp / "solution.npz", **arrays)  # pyright: ignore[reportArgumentType]
+    digest = hashlib.sha256((tmp / "solution.npz").read_bytes()).hexdigest()
+    (tmp / "model.mjb").write_bytes(sol.model.mjb)
+    if sol.model.xml:
+        (tmp / "model.xml").write_text(sol.model.xml)
+    summary = (
+        sol.summary()
+        | (summary_extra or {})
+        | {"solution_sha256": digest, "model_sha256": sol.model.digest}
+    )
+    (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (tmp / "table.csv").write_text(table_csv(sol))
+
+
+def check_writable(run_dir: Path, *, overwrite: bool, kind: str = RUN) -> None:
+    """Refuse, before any work, an output folder that must not be written (folders.py)."""
+    check_output(Path(run_dir), overwrite=overwrite, kind=kind)
 
 
 def _damaged(path: Path, why: str) -> ValueError:
@@ -206,12 +237,22 @@ def load_run(run_dir: str | Path) -> Solution:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise FileNotFoundError(f"run folder not found: {run_dir}")
+    if is_incomplete(run_dir):
+        raise ValueError(
+            f"{run_dir} is a writer's temporary folder (incomplete or replaced), not a result"
+        )
     spath, npath = run_dir / "summary.json", run_dir / "solution.npz"
     for f in (spath, npath):
         if not f.is_file():
             raise FileNotFoundError(f"{run_dir} is not a complete run folder: {f.name} missing")
+    legacy = not (run_dir / MANIFEST).exists()
+    if not legacy:
+        verify_manifest(run_dir)
     summary, problem, options, fields = _read_summary(run_dir, spath)
-    tr, nlp = _read_arrays(npath, summary.get("solution_sha256"))
+    digest = summary.get("solution_sha256")
+    if legacy and (summary.get("format_version") != 1 or not digest):
+        raise ValueError(f"{run_dir} is not a complete run folder: {MANIFEST} missing")
+    tr, nlp = _read_arrays(npath, digest)
     _check_arrays(npath, tr, problem)
     return Solution(
         problem=problem,
@@ -237,7 +278,11 @@ def _read_summary(
     """summary.json, the run's problem (on its own model), options and outcome fields; a
     damaged summary (or model) raises ValueError naming summary.json."""
     try:
+        if spath.stat().st_size > MAX_SUMMARY_BYTES:
+            raise ValueError(f"larger than {MAX_SUMMARY_BYTES} bytes")
         summary = json.loads(spath.read_text())
+        if not isinstance(summary, dict) or not isinstance(summary.get("problem"), dict):
+            raise ValueError("not a summary: expected a table with a problem")
         model = _run_model(run_dir, summary)
         pd = dict(summary["problem"])
         od = summary.get("options") or {k: pd[k] for k in _OPTION_KEYS if k in pd}
@@ -248,6 +293,8 @@ def _read_summary(
         fields = {k: summary[k] for k in _OUTCOME_KEYS}
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise _damaged(spath, f"not JSON: {exc}") from None
+    except RecursionError:
+        raise _damaged(spath, "nested too deeply") from None
     except KeyError as exc:
         raise _damaged(spath, f"no field {exc}") from None
     except (TypeError, ValueError) as exc:
@@ -256,10 +303,15 @@ def _read_summary(
 
 
 def _read_arrays(npath: Path, digest: str | None) -> tuple[Trajectory, dict | None]:
-    """solution.npz's trajectory and NLP arrays, checked against summary.json's digest."""
+    """solution.npz's trajectory and NLP arrays, checked against summary.json's digest and,
+    before anything is loaded, for their dtypes and sizes (a crafted header or a compressed
+    bomb is refused, not allocated)."""
+    if npath.stat().st_size > MAX_NPZ_BYTES:
+        raise _damaged(npath, f"larger than {MAX_NPZ_BYTES} bytes")
     data = npath.read_bytes()
     if digest is not None and hashlib.sha256(data).hexdigest() != digest:
         raise _damaged(npath, "its checksum differs from summary.json's: changed after writing")
+    _check_npz_headers(npath, data)
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
             missing = [k for k in ARRAYS if k not in z.files]
@@ -270,6 +322,38 @@ def _read_arrays(npath: Path, digest: str | None) -> tuple[Trajectory, dict | No
     except (zipfile.BadZipFile, EOFError, OSError) as exc:
         raise _damaged(npath, f"unreadable: {exc}") from None
     return tr, nlp
+
+
+MAX_SUMMARY_BYTES = 10_000_000
+MAX_NPZ_BYTES = 2_000_000_000
+MAX_ARRAY_ELEMENTS = 100_000_000  # far above the largest mesh (4096 partitions, 2 points each)
+
+
+def _check_npz_headers(npath: Path, data: bytes) -> None:
+    """Every member a plain .npy of floats or booleans (no objects, strings or structures),
+    stored uncompressed, with a header whose size agrees with the member's."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            for info in z.infolist():
+                if info.compress_type != zipfile.ZIP_STORED:
+                    raise _damaged(npath, f"{info.filename} is compressed (np.savez never is)")
+                with z.open(info) as f:
+                    version = np.lib.format.read_magic(f)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                    elif version == (2, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                    else:
+                        raise _damaged(npath, f"{info.filename}: .npy format {version}")
+                count = int(np.prod(shape, dtype=np.int64)) if shape else 1
+                if dtype.kind not in "fb" or dtype.fields is not None:
+                    raise _damaged(npath, f"{info.filename} holds {dtype}, not floats or booleans")
+                if count > MAX_ARRAY_ELEMENTS or count * dtype.itemsize > info.file_size:
+                    raise _damaged(npath, f"{info.filename}'s header claims {count} elements")
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
+        if isinstance(exc, ValueError) and "damaged" in str(exc):
+            raise
+        raise _damaged(npath, f"unreadable: {exc}") from None
 
 
 def _check_arrays(npath: Path, tr: Trajectory, problem: Problem) -> None:

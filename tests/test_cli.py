@@ -17,6 +17,7 @@ def test_solve_writes_a_run_folder(tmp_path, capsys):
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == [
         "deviation.png",
+        "manifest.json",
         "model.mjb",
         "model.xml",
         "replay.npz",
@@ -49,9 +50,14 @@ def test_existing_folder_is_refused(tmp_path, capsys):
     out = tmp_path / "r"
     out.mkdir()
     (out / "summary.json").write_text("{}")
-    assert main(["solve", "--example", "MPA1a", "--out", str(out)]) == 5
-    assert "--overwrite" in capsys.readouterr().err
-    assert (out / "summary.json").read_text() == "{}"
+    for extra in ([], ["--overwrite"]):  # not a run of stc_mj: never replaced
+        assert main(["solve", "--example", "MPA1a", "--out", str(out), *extra]) == 5
+        assert "holds files that are not a run of stc_mj (summary.json)" in capsys.readouterr().err
+        assert (out / "summary.json").read_text() == "{}"
+    run = tmp_path / "run"
+    assert main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate"]) == 0
+    assert main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate"]) == 5
+    assert "already holds a run; pass --overwrite" in capsys.readouterr().err
 
 
 def test_unknown_example_is_one_line_error(tmp_path):

@@ -13,7 +13,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
-import shutil  # noqa: E402
 import sys  # noqa: E402
 
 import mujoco  # noqa: E402
@@ -61,9 +60,7 @@ def run_dir(tmp_path_factory):
 def plan_only_dir(run_dir, tmp_path_factory):
     """The same run without its validation (no replay.npz)."""
     d = tmp_path_factory.mktemp("viewer") / "plan-only"
-    d.mkdir()
-    for name in ("solution.npz", "summary.json", "table.csv", "model.mjb", "model.xml"):
-        shutil.copy(run_dir / name, d / name)
+    save_run(load_run(run_dir), d)
     return d
 
 

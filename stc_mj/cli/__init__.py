@@ -17,7 +17,13 @@ from ..outcome import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, STATUS_EXIT
 from ..viewer.commands import HANDLERS as VIEWER_HANDLERS
 from ..viewer.commands import add_commands as add_viewer_commands
 from .model import add_model_parsers, examples_command, inspect_command, model_command
-from .solve import add_solve_parser, add_validate_parser, solve_command, validate_command
+from .solve import (
+    Interrupted,
+    add_solve_parser,
+    add_validate_parser,
+    solve_command,
+    validate_command,
+)
 from .sweep import add_sweep_parser, sweep_command
 
 EXIT = {s.value: code for s, code in STATUS_EXIT.items()}  # by status name, as printed
@@ -36,6 +42,19 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _terminate_as_interrupt():
+    """SIGTERM ends the command like Ctrl-C: temporaries are removed, nothing half-written."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the `stc-mj` command line on argv (default sys.argv[1:]); returns the exit code."""
     args = _parser().parse_args(argv)
@@ -47,10 +66,12 @@ def main(argv: list[str] | None = None) -> int:
         "model": model_command,
         "inspect": inspect_command,
     } | VIEWER_HANDLERS
+    previous = _terminate_as_interrupt()
     try:
         return handlers[args.command](args)
-    except KeyboardInterrupt:
-        print("stc-mj: interrupted; no result was written", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        said = str(exc) if isinstance(exc, Interrupted) else ""
+        print(f"stc-mj: {said or 'interrupted; no result was written'}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (FileExistsError, PermissionError) as exc:
         if args.debug:
@@ -62,3 +83,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"stc-mj: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)

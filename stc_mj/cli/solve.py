@@ -6,9 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..folders import output_lock
 from ..options import BACKENDS, GUESSES, HESSIANS, TRANSCRIPTIONS
 from ..outcome import EXIT_NOT_REALISABLE, Status, Verdict
-from ..runs import check_writable, save_run
+from ..runs import check_writable, save_run, update_run
 from ..thesis.examples import MODES, get_example
 from .args import add_threshold_args, ipopt_option, number_list, thresholds
 
@@ -172,15 +173,36 @@ def _scenario(args):
     return scenario.replace(**overrides)
 
 
+def default_out(name: str) -> Path:
+    """runs/NAME for a problem without --out; a name that would leave runs/ is refused."""
+    bad = not name or name in (".", "..") or any(c in name for c in "/\\\0")
+    if bad or Path(name).is_absolute():
+        raise ValueError(
+            f"name {name!r} cannot name a run folder inside runs/ (no '/', '\\', '..' or empty "
+            "name); rename it or pass --out"
+        )
+    return Path("runs") / name
+
+
 def solve_command(args) -> int:
-    """`stc-mj solve`: solve, validate, write the run folder, print; returns the exit code."""
+    """`stc-mj solve`: solve, validate, write the run folder, print; returns the exit code.
+    The output folder is locked for the whole command: a second writer is refused (exit 5)."""
+    scenario = _scenario(args)
+    out = Path(args.out) if args.out else default_out(scenario.problem.name)
+    check_writable(out, overwrite=args.overwrite)
+    thresholds(args)  # bad thresholds are refused before the solve
+    if args.replay_timestep is not None and args.replay_timestep > 0:
+        from ..validation.replay import check_replay_size
+
+        check_replay_size(scenario.problem.duration, args.replay_timestep)
+    with output_lock(out):
+        return _solve_locked(args, scenario, out)
+
+
+def _solve_locked(args, scenario, out: Path) -> int:
     from ..nlp.solve import solve
 
-    scenario = _scenario(args)
     problem = scenario.problem
-    out = args.out or f"runs/{problem.name}"
-    check_writable(Path(out), overwrite=args.overwrite)
-    thresholds(args)  # bad thresholds are refused before the solve
     warm = None
     if args.warm_start:
         from ..runs import load_run
@@ -201,11 +223,19 @@ def solve_command(args) -> int:
         overwrite=args.overwrite,
         extra=extra,
         summary_extra=(_verdict_keys(v, ref) if v else {}) | {"model_notes": notes},
+        lock=False,
     )
-    _print_solution(sol, out)
-    if v is not None:
-        _print_validation(v, ref)
+    try:
+        _print_solution(sol, out)
+        if v is not None:
+            _print_validation(v, ref)
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted after the result was written to {out}") from None
     return Status(sol.status).exit_code
+
+
+class Interrupted(KeyboardInterrupt):
+    """An interrupt whose message says what is on disk (the default: nothing was written)."""
 
 
 def validate_command(args) -> int:
@@ -217,15 +247,23 @@ def validate_command(args) -> int:
         sol = table_solution(args.thesis_table)
         out = Path(args.out or f"runs/thesis-{args.thesis_table}")
         check_writable(out, overwrite=args.overwrite)
-        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
-        save_run(
-            sol, out, overwrite=args.overwrite, extra=extra, summary_extra=_verdict_keys(v, ref)
-        )
+        with output_lock(out):
+            v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+            save_run(
+                sol,
+                out,
+                overwrite=args.overwrite,
+                extra=extra,
+                summary_extra=_verdict_keys(v, ref),
+                lock=False,
+            )
     elif args.run_dir:
         out = Path(args.run_dir)
-        sol = load_run(out)
-        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
-        extra(out)
+        load_run(out)  # a damaged, changed or incomplete folder is refused before the lock
+        with output_lock(out):
+            sol = load_run(out)
+            v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
+            update_run(out, extra, lock=False)  # validation files as one set, swapped in
     else:
         raise ValueError("give a run folder or --thesis-table NAME")
     print(f"{sol.problem.name}: solution {sol.status}; {sol.message}")

@@ -72,15 +72,22 @@ TABLES = {
 }
 
 
+MAX_SCENARIO_BYTES = 10_000_000  # a scenario is text: even 100k path samples fit
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check a scenario file."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"scenario file not found: {path}")
+    if path.stat().st_size > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{path}: larger than {MAX_SCENARIO_BYTES} bytes; not a scenario")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not a scenario: tables or arrays nested too deeply") from None
     return scenario_problem(data, source=str(path), base_dir=path.parent)
 
 

@@ -35,6 +35,18 @@ from ..transcription import get_transcription
 
 SIMULATION_OMEGA_DT = 0.2  # default replay step: stiffest spring's omega * dt at most this (rad)
 MAX_REPLAY_TIMESTEP = 2.0**-10  # s, the default replay step's upper bound (the lamp's own step)
+MAX_REPLAY_STEPS = 5_000_000  # physics steps of one replay (about 1 GB of states for the lamp)
+
+
+def check_replay_size(duration: float, timestep: float) -> None:
+    """Refuse a replay of more than MAX_REPLAY_STEPS physics steps (before allocating it)."""
+    steps = duration / timestep
+    if steps > MAX_REPLAY_STEPS:
+        raise ValueError(
+            f"replay timestep {timestep:.3g} s gives {steps:.3g} physics steps over "
+            f"{duration:g} s; accepted: at most {MAX_REPLAY_STEPS:.0e} (a timestep >= "
+            f"{duration / MAX_REPLAY_STEPS:.3g} s)"
+        )
 REPLAY_INTEGRATORS = tuple(i.value for i in ReplayIntegrator)
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -106,6 +118,7 @@ def schedule(
     n = physics_timestep(lay.h, model.opt.timestep, timestep, float(np.nanmax(omega, initial=0)))
     dt = lay.h / n
     nstep = n * o.partitions
+    check_replay_size(p.duration, dt)
     t = np.arange(nstep + 1) * dt
     pts = sol.trajectory.points()
     ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
