@@ -293,3 +293,15 @@ def test_status_and_verdict_are_enums_with_one_meaning_table():
     assert json.dumps({"s": stc_mj.Verdict.REALISABLE}) == '{"s": "realisable"}'
     with pytest.raises(ValueError):
         stc_mj.Status("solved")
+
+
+def test_thresholds_have_one_registry_for_their_flags():
+    import dataclasses
+
+    from stc_mj.validation.verdict import THRESHOLD_FLAGS
+
+    assert set(THRESHOLD_FLAGS) == {f.name for f in dataclasses.fields(stc_mj.Thresholds)}
+    args = _parser().parse_args(["validate", "x", "--max-angle-deviation", "2.5"])
+    from stc_mj.cli.args import thresholds
+
+    assert thresholds(args) == stc_mj.Thresholds(max_angle_deviation_deg=2.5)

@@ -31,30 +31,23 @@ def ipopt_option(text: str) -> tuple[str, object]:
 
 
 def add_threshold_args(p: argparse.ArgumentParser) -> None:
-    """Add the "verdict thresholds" group (deviation limits and replay settings) to p."""
+    """Add the "verdict thresholds" group (from validation.THRESHOLD_FLAGS, defaults from
+    Thresholds) and the replay settings to p."""
+    import dataclasses
+
+    from ..validation.verdict import THRESHOLD_FLAGS, Thresholds
+
     g = p.add_argument_group("verdict thresholds")
-    g.add_argument(
-        "--max-base-deviation",
-        type=float,
-        default=0.01,
-        metavar="M",
-        help="largest base-point deviation over the flight, m (default 0.01)",
-    )
-    g.add_argument(
-        "--max-angle-deviation",
-        type=float,
-        default=1.0,
-        metavar="DEG",
-        help="largest absolute-angle deviation over the flight, deg (default 1)",
-    )
-    g.add_argument("--max-interval-base-error", type=float, default=0.01, metavar="M")
-    g.add_argument("--max-interval-angle-error", type=float, default=1.0, metavar="DEG")
-    g.add_argument(
-        "--max-omega-h",
-        type=float,
-        default=1.0,
-        help="spring natural frequency x step above which it is unresolved",
-    )
+    defaults = {f.name: f.default for f in dataclasses.fields(Thresholds)}
+    for field, (flag, metavar, text) in THRESHOLD_FLAGS.items():
+        g.add_argument(
+            flag,
+            dest=field,
+            type=float,
+            default=defaults[field],
+            metavar=metavar,
+            help=f"{text} (default {defaults[field]:g})",
+        )
     g.add_argument(
         "--replay-timestep",
         type=float,
@@ -71,12 +64,6 @@ def add_threshold_args(p: argparse.ArgumentParser) -> None:
 
 def thresholds(args):
     """The validation Thresholds of the parsed threshold flags (refuses bad values)."""
-    from ..validation import Thresholds
+    from ..validation.verdict import THRESHOLD_FLAGS, Thresholds
 
-    return Thresholds(
-        args.max_base_deviation,
-        args.max_angle_deviation,
-        args.max_interval_base_error,
-        args.max_interval_angle_error,
-        args.max_omega_h,
-    )
+    return Thresholds(**{field: getattr(args, field) for field in THRESHOLD_FLAGS})

@@ -47,6 +47,8 @@ def check_replay_size(duration: float, timestep: float) -> None:
             f"{duration:g} s; accepted: at most {MAX_REPLAY_STEPS:.0e} (a timestep >= "
             f"{duration / MAX_REPLAY_STEPS:.3g} s)"
         )
+
+
 REPLAY_INTEGRATORS = tuple(i.value for i in ReplayIntegrator)
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)

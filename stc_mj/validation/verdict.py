@@ -73,6 +73,37 @@ class Thresholds:
         )
 
 
+# The thresholds' one registry: field -> (command-line flag, metavar, help). The CLI's verdict
+# flags are made from it, and their defaults are the dataclass's.
+THRESHOLD_FLAGS = {
+    "max_base_deviation_m": (
+        "--max-base-deviation",
+        "M",
+        "largest base-point (position) deviation over the motion, m",
+    ),
+    "max_angle_deviation_deg": (
+        "--max-angle-deviation",
+        "DEG",
+        "largest absolute-angle deviation over the motion, deg",
+    ),
+    "max_interval_base_error_m": (
+        "--max-interval-base-error",
+        "M",
+        "largest position error of one interval replayed alone, m",
+    ),
+    "max_interval_angle_error_deg": (
+        "--max-interval-angle-error",
+        "DEG",
+        "largest angle error of one interval replayed alone, deg",
+    ),
+    "max_omega_h": (
+        "--max-omega-h",
+        "W",
+        "spring natural frequency x step above which it is unresolved (rad)",
+    ),
+}
+
+
 @dataclass(frozen=True, eq=False)
 class Validation:
     """MuJoCo's judgement of a Solution: the verdict, its reasons, and every measurement behind
