@@ -36,6 +36,7 @@ class Reference:
     max_base_deviation_m: float = math.nan
     max_angle_deviation_deg: float = math.nan
     takeoff_qvel: tuple[float, ...] = ()
+    plan_objective: str = "power"  # the plan's objective (the bound is the power objective's)
 
     @property
     def exists(self) -> bool:
@@ -50,10 +51,15 @@ class Reference:
                 f"no unpowered flight found between these poses ({self.status.value}): the "
                 "power objective's lower bound 0 may not be reachable"
             )
+        bound = (
+            "power 0, the power objective's lower bound"
+            if "power" in self.plan_objective
+            else "springs at 0; with this objective it is a reference motion, not a bound"
+        )
         return (
-            "an unpowered flight (power 0, the power objective's lower bound) exists between "
-            f"these poses; MuJoCo replays it to {self.max_base_deviation_m:.2g} m / "
-            f"{self.max_angle_deviation_deg:.2g} deg ({self.verdict})"
+            f"an unpowered flight ({bound}) exists between these poses; MuJoCo replays it to "
+            f"{self.max_base_deviation_m:.2g} m / {self.max_angle_deviation_deg:.2g} deg "
+            f"({self.verdict})"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -99,7 +105,13 @@ def unpowered_reference(sol: Solution, thresholds: Thresholds | None = None) -> 
     if not sol.model.is_planar_chain:
         return None
     ref = solve(unpowered_problem(sol.problem, sol.options))
-    out = Reference(ref.status, ref.iterations, ref.objective, ref.solve_seconds)
+    out = Reference(
+        ref.status,
+        ref.iterations,
+        ref.objective,
+        ref.solve_seconds,
+        plan_objective=sol.problem.objective,
+    )
     if not out.exists:
         return out
     v = validate(ref, thresholds=thresholds)

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..outcome import Verdict
+from ..nlp.ipopt import FEASIBILITY_TOL
+from ..outcome import Status, Verdict
 from .checks import Resolution
 from .replay import IntervalErrors, Replay
 
@@ -36,6 +37,9 @@ class Evidence:
     position_word: str  # "base" (a planar chain's base point) or "position"
     ctrl_lower: np.ndarray  # (nu,) the problem's lower control bounds
     is_spring: np.ndarray  # (nu,) bool: the control is a spring's stiffness
+    status: Status = Status.CONVERGED  # the plan's solver outcome
+    violation: float = 0.0  # the plan's largest constraint violation, the constraint's units
+    worst_constraint: str = ""
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,26 @@ def locally_ok(e: Evidence, t: Limits) -> bool:
         and e.local_angle_deg <= t.interval_angle_deg
         and not e.intervals.diverged
     )
+
+
+def infeasible_plan(e: Evidence, t: Limits) -> bool:
+    """The plan violates its own constraints beyond the solver's tolerance (infeasible or
+    failed): whatever MuJoCo does with it, it is not a solution of the problem."""
+    return e.status in (Status.INFEASIBLE, Status.FAILED)
+
+
+def _plan_status(e: Evidence, t: Limits) -> list[str]:
+    if infeasible_plan(e, t):
+        return [
+            f"the plan is not a solution: the solve ended {e.status.value} with a constraint "
+            f"violated by {e.violation:.3g} ({e.worst_constraint}); the replay below judges "
+            "that point, not a motion that meets the problem"
+        ]
+    feasible = "feasible, " if e.violation <= FEASIBILITY_TOL else ""
+    return [
+        f"the plan is {e.status.value} ({feasible}max violation {e.violation:.3g} in "
+        f"{e.worst_constraint}; not converged to the requested tolerance)"
+    ]
 
 
 def _diverged(e: Evidence, t: Limits) -> list[str]:
@@ -97,8 +121,11 @@ def _below_bound(e: Evidence, t: Limits) -> list[str]:
     out = []
     low = e.replay.ctrl.min(axis=0) if e.replay.ctrl.size else np.zeros(0)
     lower = e.ctrl_lower
-    for j in np.flatnonzero(low < lower - 1e-9 * np.maximum(1.0, np.abs(lower))):
-        negative = bool(e.is_spring[j]) and low[j] < 0
+    # Within the solver's feasibility tolerance a bound is met (a spring at -3.5e-9 N.m/rad is
+    # IPOPT's rounding, not a negative spring).
+    slack = np.maximum(FEASIBILITY_TOL, 1e-9 * np.abs(lower))
+    for j in np.flatnonzero(low < lower - slack):
+        negative = bool(e.is_spring[j]) and low[j] < -FEASIBILITY_TOL
         out.append(
             f"between points the transcription's interpolant takes "
             f"{e.resolution.actuator_names[j]} to {low[j]:.4g}, below its lower bound "
@@ -118,6 +145,12 @@ class Rule:
 
 
 RULES: tuple[Rule, ...] = (
+    Rule(
+        "plan not converged",
+        lambda e, t: e.status is not Status.CONVERGED,
+        None,
+        _plan_status,
+    ),
     Rule("diverged", lambda e, t: e.replay.diverged, Verdict.DIVERGED, _diverged),
     Rule("deviation", lambda e, t: not e.replay.diverged, None, _deviation),
     Rule(
@@ -132,6 +165,7 @@ RULES: tuple[Rule, ...] = (
         Verdict.NOT_REALISABLE,
         _amplified,
     ),
+    Rule("infeasible plan", infeasible_plan, Verdict.NOT_REALISABLE, lambda e, t: []),
     Rule("unresolved springs", lambda e, t: True, None, _unresolved),
     Rule("controls below their bounds", lambda e, t: True, None, _below_bound),
 )

@@ -249,6 +249,9 @@ def _evidence(c: _Context, measured: dict[str, Any]) -> Evidence:
         position_word="base" if sol.model.is_planar_chain else "position",
         ctrl_lower=np.array(sol.problem.ctrl_lower, float),
         is_spring=sol.model.stiffness_per_ctrl > 0,
+        status=sol.status,
+        violation=sol.max_constraint_violation,
+        worst_constraint=sol.worst_constraint,
     )
 
 
