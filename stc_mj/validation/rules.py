@@ -40,6 +40,8 @@ class Evidence:
     status: Status = Status.CONVERGED  # the plan's solver outcome
     violation: float = 0.0  # the plan's largest constraint violation, the constraint's units
     worst_constraint: str = ""
+    judge_base_m: float = 0.0  # the replay's own integration error (judge.py), m
+    judge_angle_deg: float = 0.0  # and deg
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,8 @@ def _diverged(e: Evidence, t: Limits) -> list[str]:
 def _deviation(e: Evidence, t: Limits) -> list[str]:
     return [
         f"open-loop replay deviates by at most {e.global_base_m:.3g} m ({e.position_word}) and "
-        f"{e.global_angle_deg:.3g} deg (limits {t.base_m:g} m, {t.angle_deg:g} deg)"
+        f"{e.global_angle_deg:.3g} deg (limits {t.base_m:g} m, {t.angle_deg:g} deg; the "
+        f"judge's own integration error {e.judge_base_m:.2g} m / {e.judge_angle_deg:.2g} deg)"
     ]
 
 

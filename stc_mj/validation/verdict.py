@@ -31,14 +31,13 @@ from ..solution import Solution
 from ..units import Coordinates
 from .checks import Invariants, Resolution, invariants, resolution
 from .feedback import Tracking, track
+from .judge import JudgeError, judged_replay
 from .replay import (
     IntervalErrors,
     Replay,
     Schedule,
     interval_replay,
     position_angle,
-    replay,
-    schedule,
     spring_omega,
 )
 from .rules import Evidence, Limits, amplification, judge, locally_ok
@@ -127,6 +126,7 @@ class Validation:
     coordinates: Coordinates  # of the deviations (the model's: thesis coordinates for the lamp)
     stiffness_controls: bool = True  # Model.controls_are_stiffness: labels the figures
     feedback: Tracking | None = None  # the replay with LQR feedback (when not realisable)
+    judge_error: JudgeError | None = None  # the replay's own integration error (judge.py)
 
     def __repr__(self) -> str:
         return (
@@ -160,6 +160,7 @@ class Validation:
                 },
                 "simulator_warnings": list(self.replay.warnings),
                 "feedback": None if self.feedback is None else self.feedback.to_dict(),
+                "judge_error": None if self.judge_error is None else self.judge_error.to_dict(),
             }
         )
 
@@ -214,7 +215,7 @@ def _resolution(c: _Context, measured: dict[str, Any]) -> Resolution:
 
 # The named checks, run in this order; each sees what the earlier ones measured.
 CHECKS: tuple[tuple[str, Callable[[_Context, dict[str, Any]], Any]], ...] = (
-    ("replay", lambda c, _: replay(c.sol, sch=c.schedule)),
+    ("replay", lambda c, measured: measured["judge"].replay),  # judge.py made it, error bar too
     ("intervals", lambda c, _: interval_replay(c.sol, sch=c.schedule)),
     ("resolution", _resolution),
     ("invariants", lambda c, _: invariants(c.sol.model.mj, *_plan(c.sol))),
@@ -235,6 +236,10 @@ def _evidence(c: _Context, measured: dict[str, Any]) -> Evidence:
     base, angle = position_angle(cs, rep.deviation)
     g = (_finite_max(base), _finite_max(angle))
     local = (_finite_max(loc.base_m), _finite_max(loc.angle_deg))
+    err = measured["judge"].error
+    judge_err = (_or_zero(err.base_m), _or_zero(err.angle_deg))
+    # The amplification is the motion's: the judge's own error is taken off the global error.
+    motion = (max(g[0] - judge_err[0], 0.0), max(g[1] - judge_err[1], 0.0))
     return Evidence(
         replay=rep,
         intervals=loc,
@@ -245,14 +250,20 @@ def _evidence(c: _Context, measured: dict[str, Any]) -> Evidence:
         local_angle_deg=local[1],
         local_base_interval=_argmax(loc.base_m),
         local_angle_interval=_argmax(loc.angle_deg),
-        amplification=amplification(g, local, th.limits()),
+        amplification=amplification(motion, local, th.limits()),
         position_word="base" if sol.model.is_planar_chain else "position",
         ctrl_lower=np.array(sol.problem.ctrl_lower, float),
         is_spring=sol.model.stiffness_per_ctrl > 0,
         status=sol.status,
         violation=sol.max_constraint_violation,
         worst_constraint=sol.worst_constraint,
+        judge_base_m=judge_err[0],
+        judge_angle_deg=judge_err[1],
     )
+
+
+def _or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
 
 
 def _argmax(x: np.ndarray) -> int:
@@ -276,8 +287,17 @@ def validate(
     th = thresholds or Thresholds()
     m, tr = sol.model.mj, sol.trajectory
     omega = spring_omega(m, tr.qpos, tr.ctrl)
-    c = _Context(sol, schedule(sol, m, timestep, omega, integrator), th, omega)
-    measured: dict[str, Any] = {}
+    judged = judged_replay(
+        sol,
+        m,
+        timestep=timestep,
+        omega=omega,
+        integrator=integrator,
+        max_base_m=th.max_base_deviation_m,
+        max_angle_deg=th.max_angle_deviation_deg,
+    )
+    c = _Context(sol, judged.schedule, th, omega)
+    measured: dict[str, Any] = {"judge": judged}
     for name, check in CHECKS:
         measured[name] = check(c, measured)
     evidence = _evidence(c, measured)
@@ -335,4 +355,5 @@ def _validation(
         coordinates=cs,
         stiffness_controls=sol.model.controls_are_stiffness,
         feedback=tracking,
+        judge_error=measured["judge"].error,
     )

@@ -1,0 +1,107 @@
+"""The judge's own error: every replay comes with an estimate of its integration error.
+
+The replay holds each control constant over a physics step (sampled at the step's midpoint, a
+second-order rule) and integrates with RK4 (fourth order), so its error falls at least as
+dt^2. A second replay at half the step estimates it by Richardson's rule: with p = 2 the error
+of the coarser replay is about 4/3 of the difference between the two. The default step is
+refined (halved, at most MAX_REFINEMENTS times) until that error is at most JUDGE_SHARE of the
+thresholds, so a verdict is never decided by the judge's own error; a step given by the user
+is kept and its error reported.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from ..solution import Solution
+from .replay import Replay, Schedule, position_angle, replay, schedule
+
+JUDGE_SHARE = 0.1  # the judge's error at most this share of the deviation thresholds
+MAX_REFINEMENTS = 3  # halvings of the default step (8x the steps at most)
+RICHARDSON_P2 = 4.0 / 3.0  # error of the coarse replay / difference to the half-step one
+
+
+@dataclass(frozen=True)
+class JudgeError:
+    """Estimated integration error of the replay the verdict uses (m, deg)."""
+
+    base_m: float
+    angle_deg: float
+    timestep: float  # s, of the replay used
+    refinements: int  # halvings of the default step made to meet JUDGE_SHARE
+    share: float  # the error as a share of the thresholds (the larger of the two)
+    note: str = ""  # why the error could not be brought within JUDGE_SHARE, if so
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (a non-finite number becomes None)."""
+        out: dict[str, Any] = {
+            "base_m": self.base_m,
+            "angle_deg": self.angle_deg,
+            "timestep_s": self.timestep,
+            "refinements": self.refinements,
+            "share_of_thresholds": self.share,
+            "method": "replay at half the step, Richardson p = 2",
+        }
+        if self.note:
+            out["note"] = self.note
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in out.items()}  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class JudgedReplay:
+    """The schedule and replay the verdict uses, with their error bar."""
+
+    schedule: Schedule
+    replay: Replay
+    error: JudgeError
+
+
+def _difference(sol: Solution, coarse: Replay, fine: Replay) -> tuple[float, float]:
+    """Richardson error estimate of the coarse replay (m, deg) from the half-step one."""
+    cs = sol.model.coordinates
+    diff = coarse.simulated - fine.simulated[::2]
+    with np.errstate(all="ignore"):
+        base, angle = position_angle(cs, diff)
+    if not (np.isfinite(base).all() and np.isfinite(angle).all()):
+        return math.inf, math.inf
+    return RICHARDSON_P2 * float(base.max()), RICHARDSON_P2 * float(angle.max())
+
+
+def judged_replay(
+    sol: Solution,
+    model: mujoco.MjModel,
+    *,
+    timestep: float | None,
+    omega: np.ndarray,
+    integrator: str,
+    max_base_m: float,
+    max_angle_deg: float,
+) -> JudgedReplay:
+    """The open-loop replay with its error bar; the default step refined until the error is at
+    most JUDGE_SHARE of the thresholds (max_base_m, max_angle_deg)."""
+    sch = schedule(sol, model, timestep, omega, integrator)
+    rep = replay(sol, sch=sch)
+    for k in range(MAX_REFINEMENTS + 1):
+        try:
+            half = schedule(sol, model, sch.timestep / 2, omega, integrator)
+        except ValueError as exc:  # too many physics steps for a finer replay
+            err = JudgeError(math.nan, math.nan, sch.timestep, k, math.nan, str(exc))
+            return JudgedReplay(sch, rep, err)
+        fine = replay(sol, sch=half)
+        base, angle = _difference(sol, rep, fine)
+        share = max(base / max_base_m, angle / max_angle_deg)
+        done = share <= JUDGE_SHARE or timestep is not None or rep.diverged or fine.diverged
+        if done or k == MAX_REFINEMENTS:
+            note = ""
+            if share > JUDGE_SHARE and not (rep.diverged or fine.diverged):
+                why = "the step was given" if timestep is not None else "after 3 halvings"
+                note = f"the judge's error exceeds {JUDGE_SHARE:g} of the thresholds ({why})"
+            return JudgedReplay(sch, rep, JudgeError(base, angle, sch.timestep, k, share, note))
+        sch, rep = half, fine
+    raise AssertionError("unreachable")  # pragma: no cover
