@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from ..options import BACKENDS, TRANSCRIPTIONS
-from ..outcome import Status
+from ..outcome import EXIT_INTERRUPTED, Status
 from ..runs import check_writable
 from ..thesis.examples import MODES, examples
 
@@ -19,11 +22,17 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     pick.add_argument("--examples", help="comma-separated names, e.g. MPA1a,MTB2c")
     pick.add_argument("--all", action="store_true", help="all 27 examples (+ MPA1 at N=64, 128)")
     w.add_argument("--mode", choices=list(MODES), default="default")
-    w.add_argument("--out", required=True, help="sweep folder: one run folder per example")
+    w.add_argument(
+        "--out",
+        required=True,
+        help="sweep folder: one run folder per example (with Dask, shared with the workers)",
+    )
     w.add_argument("--transcription", choices=list(TRANSCRIPTIONS), default="hermite_simpson")
     w.add_argument("--backend", choices=list(BACKENDS), default="mujoco")
     w.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
-    w.add_argument("--dask-scheduler", metavar="ADDRESS", help="run on this Dask cluster")
+    w.add_argument(
+        "--dask-scheduler", metavar="ADDRESS", help="run on this Dask cluster (tcp://HOST:PORT)"
+    )
     w.add_argument("--no-scaling", action="store_true", help="skip the MPA1 N=64,128 runs")
     w.add_argument("--overwrite", action="store_true")
 
@@ -54,17 +63,60 @@ def _write_report(rows, out: Path, args, wall: float) -> None:
     )
 
 
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM raises KeyboardInterrupt meanwhile, so a killed sweep stops its workers too."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _names(args) -> list[str]:
+    """The examples to run; ValueError for a name given twice."""
+    if args.all:
+        return list(examples())
+    names = [n.strip() for n in args.examples.split(",")]
+    for k, n in enumerate(names):
+        if n in names[:k]:
+            raise ValueError(f"--examples lists {n} twice")
+    return names
+
+
 def sweep_command(args) -> int:
     """`stc-mj sweep`: run the examples, write the report, print a line; the exit code."""
+    from ..thesis.dask_sweep import check_scheduler_address
+    from ..thesis.sweep import SweepInterrupted
+
+    if not 1 <= args.workers <= 64:
+        raise ValueError(f"--workers must be in [1, 64] (got {args.workers})")
+    if args.dask_scheduler is not None:
+        check_scheduler_address(args.dask_scheduler)  # refuses "", ucx://, ... at once
+    out = Path(args.out).expanduser().absolute()  # Dask workers have other working folders
+    with _sigterm_interrupts():
+        try:
+            return _sweep(args, out)
+        except SweepInterrupted as exc:
+            print(f"stc-mj: {exc}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+
+
+def _sweep(args, out: Path) -> int:
+    """Run the sweep into out and write its report; the exit code."""
     import time
 
     from ..thesis.sweep import run_sweep, tasks_for
 
-    out = Path(args.out)
-    if not 1 <= args.workers <= 64:
-        raise ValueError(f"--workers must be in [1, 64] (got {args.workers})")
+    names = _names(args)
     check_writable(out, overwrite=args.overwrite)
-    names = list(examples()) if args.all else [n.strip() for n in args.examples.split(",")]
     tasks = tasks_for(
         names,
         args.mode,
@@ -79,7 +131,15 @@ def sweep_command(args) -> int:
         tasks, workers=args.workers, dask_scheduler=args.dask_scheduler, progress=_progress
     )
     wall = time.perf_counter() - start
-    _write_report(rows, out, args, wall)
+    try:
+        _write_report(rows, out, args, wall)
+    except KeyboardInterrupt:
+        print(
+            f"stc-mj: interrupted while writing the report; the {len(rows)} runs are done and "
+            f"their folders are in {out}, results.csv or report.md may be missing",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     conv = sum(r.get("status") == "converged" for r in rows)
     real = sum(r.get("verdict") == "realisable" for r in rows)
     print(

@@ -4,8 +4,6 @@ pool or a Dask cluster. One failing example never stops the others: its row says
 
 from __future__ import annotations
 
-import concurrent.futures as cf
-import multiprocessing
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -43,10 +41,14 @@ def tasks_for(
     transcription: str = "hermite_simpson",
     backend: str = "mujoco",
 ) -> list[Task]:
-    """One task per example name (unknown names raise at once); scaling adds MPA1c meshes."""
+    """One task per example name (unknown or repeated names raise at once); scaling adds MPA1c
+    meshes.
+    """
     names = list(names)
-    for n in names:
+    for k, n in enumerate(names):
         thesis_example(n)  # unknown names fail here, before anything runs
+        if n in names[:k]:
+            raise ValueError(f"example {n} is listed twice (each has one run folder)")
     out = [Task(n, mode, str(out_dir), transcription, backend) for n in names]
     if scaling:
         out += [
@@ -168,35 +170,107 @@ def _error_row(exc: Exception) -> dict:
     )
 
 
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM via the CLI) during a sweep, after the queued examples were cancelled
+    and the local workers stopped; rows maps each finished task's index to its row.
+    """
+
+    def __init__(self, tasks: list[Task], rows: dict[int, dict], since: float, note: str) -> None:
+        self.tasks, self.rows = tasks, rows
+        super().__init__(_stopped_message("sweep interrupted", tasks, rows, since, note))
+
+
+class NoWorkersError(ConnectionError):
+    """The Dask cluster had no workers for too long; the queued examples were cancelled."""
+
+    def __init__(
+        self, message: str, tasks: list[Task], rows: dict[int, dict], since: float
+    ) -> None:
+        self.tasks, self.rows = tasks, rows
+        super().__init__(_stopped_message(message, tasks, rows, since, ""))
+
+
+def _stopped_message(
+    what: str, tasks: list[Task], rows: dict[int, dict], since: float, note: str
+) -> str:
+    """One line: which run folders this sweep wrote before it stopped (those of its rows, and
+    any written since `since` whose row was lost in the stop), and what did not run.
+    """
+
+    def written_now(t: Task) -> bool:
+        summary = Path(t.out_dir, t.label, "summary.json")
+        return summary.exists() and summary.stat().st_mtime >= since
+
+    def wrote(i: int) -> bool:
+        return bool(rows[i].get("run_dir")) if i in rows else written_now(tasks[i])
+
+    written = [t.label for i, t in enumerate(tasks) if wrote(i)]
+    failed = [t.label for i, t in enumerate(tasks) if i in rows and not wrote(i)]
+    unrun = [t.label for i, t in enumerate(tasks) if i not in rows and not wrote(i)]
+    where = f" in {Path(tasks[0].out_dir)}" if tasks else ""
+    parts = [f"{what}; {len(written)} of {len(tasks)} run folders written{where}"]
+    parts[0] += f" ({', '.join(written)})" if written else ""
+    parts += [f"failed: {', '.join(failed)}"] if failed else []
+    parts += [f"not run: {', '.join(unrun)}"] if unrun else []
+    parts += [note] if note else []
+    return "; ".join(parts + ["no results.csv or report.md written"])
+
+
 def run_sweep(
     tasks: list[Task],
     *,
     workers: int = 2,
     dask_scheduler: str | None = None,
     progress: Callable[[int, int, dict], None] | None = None,
+    connect_timeout: float | None = None,
+    no_workers_timeout: float | None = None,
 ) -> list[dict]:
-    """Run tasks in parallel; rows come back in the order of tasks."""
+    """Run tasks in parallel; rows come back in the order of tasks.
+
+    Locally, a worker process that dies (e.g. killed by the OOM killer) makes its task an error
+    row and is replaced; workers stop when this process dies. On Dask, the scheduler must answer
+    within connect_timeout seconds (default CONNECT_TIMEOUT_S; else ConnectionError), and a
+    cluster with no workers for no_workers_timeout seconds (default NO_WORKERS_TIMEOUT_S) ends
+    the sweep (NoWorkersError). Ctrl-C cancels the queued tasks,
+    stops the local workers and raises SweepInterrupted, which says which folders were written.
+    """
+    from .dask_sweep import (
+        CONNECT_TIMEOUT_S,
+        NO_WORKERS_TIMEOUT_S,
+        _NoWorkers,
+        _run_dask,
+        check_scheduler_address,
+    )
+    from .pool import _run_local
+
     rows: dict[int, dict] = {}
+    since = time.time() - 1.0  # file times may be rounded down
 
     def done(i: int, row: dict) -> None:
         rows[i] = row
         if progress:
             progress(len(rows), len(tasks), row)
 
-    if dask_scheduler:
-        from dask.distributed import Client, as_completed
-
-        with Client(dask_scheduler) as client:
-            futures = {client.submit(run_task, t, pure=False): i for i, t in enumerate(tasks)}
-            for f in as_completed(futures):
-                done(futures[f], f.result())
-    elif workers <= 1:
-        for i, t in enumerate(tasks):
-            done(i, run_task(t))
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
-            for f in cf.as_completed(futures):
-                done(futures[f], f.result())
+    note = ""
+    try:
+        if dask_scheduler is not None:
+            note = "examples already running on Dask workers may still write their folders"
+            _run_dask(
+                tasks,
+                check_scheduler_address(dask_scheduler, inproc=True),
+                done,
+                CONNECT_TIMEOUT_S if connect_timeout is None else connect_timeout,
+                NO_WORKERS_TIMEOUT_S if no_workers_timeout is None else no_workers_timeout,
+            )
+        elif workers <= 1:
+            for i, t in enumerate(tasks):
+                done(i, run_task(t))
+        else:
+            _run_local(tasks, workers, done)
+    except SweepInterrupted:
+        raise
+    except KeyboardInterrupt:
+        raise SweepInterrupted(tasks, rows, since, note) from None
+    except _NoWorkers as exc:
+        raise NoWorkersError(str(exc), tasks, rows, since) from None
     return [rows[i] for i in range(len(tasks))]
