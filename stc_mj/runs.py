@@ -116,17 +116,13 @@ def save_run(
     check_output(run_dir, overwrite=overwrite, kind=RUN)
     with output_lock(run_dir) if lock else contextlib.nullcontext():
         check_output(run_dir, overwrite=overwrite, kind=RUN)  # as it is now, under the lock
-        with _writing(run_dir):
-            tmp = temporary_sibling(run_dir)
-            try:
-                _write_files(sol, tmp, summary_extra)
-                if extra is not None:
-                    extra(tmp)
-                write_manifest(tmp, RUN)
-                install(tmp, run_dir)
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
+
+        def fill(tmp: Path) -> None:
+            _write_files(sol, tmp, summary_extra)
+            if extra is not None:
+                extra(tmp)
+
+        _install_new(run_dir, fill)
     return run_dir
 
 
@@ -137,19 +133,29 @@ def update_run(run_dir: str | Path, extra: Callable[[Path], object], *, lock: bo
     run_dir = Path(run_dir)
     with output_lock(run_dir) if lock else contextlib.nullcontext():
         load_run(run_dir)  # refuse a damaged or changed folder before adding to it
-        with _writing(run_dir):
-            tmp = temporary_sibling(run_dir)
-            try:
-                for p in run_dir.iterdir():
-                    if p.is_file() and not p.name.startswith("."):
-                        shutil.copy2(p, tmp / p.name)
-                extra(tmp)
-                write_manifest(tmp, RUN)
-                install(tmp, run_dir)
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
+
+        def fill(tmp: Path) -> None:
+            for p in run_dir.iterdir():
+                if p.is_file() and not p.name.startswith("."):
+                    shutil.copy2(p, tmp / p.name)
+            extra(tmp)
+
+        _install_new(run_dir, fill)
     return run_dir
+
+
+def _install_new(run_dir: Path, fill: Callable[[Path], object]) -> None:
+    """fill() a hidden sibling, add its manifest and swap it in; on any failure or interrupt
+    the sibling is removed and run_dir is as it was."""
+    with _writing(run_dir):
+        tmp = temporary_sibling(run_dir)
+        try:
+            fill(tmp)
+            write_manifest(tmp, RUN)
+            install(tmp, run_dir)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
 
 
 @contextlib.contextmanager
