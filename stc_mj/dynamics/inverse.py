@@ -8,7 +8,8 @@ The Jacobian is block-diagonal (one nv x nz block per point). Its q, v, a column
 `mjd_inverseFD` with actuation subtracted (forward differences); its ctrl columns from MuJoCo's
 actuator model at unit controls, exact for actuators whose force is affine in ctrl (checked at
 construction). One Python-level call per evaluation covers every point. The derivative
-callbacks CasADi asks MujocoResidual for (Jacobian, second derivatives) are in callbacks.py.
+callbacks CasADi asks MujocoResidual for (Jacobian; with second derivatives, its reverse mode and
+that map's Jacobian, which holds the Hessian blocks of lambda^T r) are in callbacks.py.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import mujoco
 import numpy as np
 
 from . import native
-from .callbacks import _fill, _hessian_sparsity, _Jacobian, _LastValue, _points
+from .callbacks import _Adjoint, _fill, _Jacobian, _LastValue, _points
 
 FD_EPS = 1e-6  # forward-difference step of mjd_inverseFD; ~1e-7..2e-6 relative error (notes)
 HESSIAN_STEP = 1e-4  # central-difference step on the Jacobian blocks: error ~1e-5 relative
@@ -200,7 +201,6 @@ class MujocoResidual(ca.Callback):
         self.evaluations = 0
         self.second_order = second_order
         self.vary = second_order_variables(self.m, self.d) if second_order else np.zeros(0, int)
-        self.hessian_sparsity = _hessian_sparsity(npts, self.nz, self.nv) if second_order else None
         # The C kernel (stc_mj/native.py) when it builds, else the Python loops of this module;
         # implementation says which: "native, 2 threads" or "python: <reason>".
         self.native, self.implementation = native.kernel(self.m)
@@ -283,3 +283,16 @@ class MujocoResidual(ca.Callback):
         jac = _Jacobian(self, opts)
         self._jacobians.append(jac)
         return jac
+
+    def has_reverse(self, nadj: int) -> bool:
+        """CasADi: reverse mode is provided with second_order (for the Hessian's sake)."""
+        return self.second_order
+
+    def get_reverse(
+        self, nadj: int, name: str, inames: list, onames: list, opts: dict
+    ) -> ca.Function:
+        """CasADi: J^T times nadj adjoint seeds (an _Adjoint), whose own Jacobian holds the
+        block-diagonal Hessian of lambda^T r: memory linear in the number of points."""
+        adj = _Adjoint(self, nadj, name, opts)
+        self._jacobians.append(adj)
+        return adj

@@ -4,7 +4,8 @@ points at once, on several threads.
 The C file is compiled on first use with the system C compiler and linked to the mujoco wheel's
 own libmujoco, into $STC_MJ_CACHE/native (default ~/.cache/stc_mj/native) under a name keyed
 by the source, the mujoco version and the compiler command; compiling to a temporary name and
-renaming makes concurrent processes safe. ctypes releases the GIL during each call, so the
+renaming makes concurrent processes safe; a cached file that does not load (empty, truncated) is
+deleted and compiled again, once. ctypes releases the GIL during each call, so the
 threads run in parallel. When there is no compiler, compilation fails or STC_MJ_NATIVE=0,
 load() returns None and reason() says why; callers then use the Python loops.
 
@@ -76,8 +77,64 @@ def _compile_command(compiler: str, lib: Path, output: str) -> list[str]:
     ]
 
 
+def _target(compiler: str, lib: Path, source: bytes) -> Path:
+    """The cache file for this source, mujoco version and compiler command."""
+    key = hashlib.sha256(source)
+    key.update(mujoco.__version__.encode())
+    key.update("\0".join(_compile_command(compiler, lib, "OUT")).encode())
+    return cache_dir() / f"inverse-{key.hexdigest()[:16]}.so"
+
+
+def cached_kernel() -> Path | None:
+    """The file the kernel is (or would be) cached in; None without a compiler, libmujoco or
+    the source."""
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    lib = _mujoco_library()
+    if compiler is None or lib is None or not SOURCE.is_file():
+        return None
+    return _target(compiler, lib, SOURCE.read_bytes())
+
+
+def _compile(compiler: str, lib: Path, target: Path) -> str:
+    """Compile into target (through a temporary name and a rename); "" or why not."""
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"cache folder {target.parent} not writable: {exc.strerror}"
+    # Unique per process and attempt; the linker creates it with the umask's permissions.
+    tmp = str(target.with_name(f"{target.stem}.{os.getpid()}.{secrets.token_hex(4)}.tmp"))
+    try:
+        run = subprocess.run(
+            _compile_command(compiler, lib, tmp), capture_output=True, text=True, timeout=120
+        )
+        if run.returncode != 0:
+            first = (run.stderr.strip().splitlines() or ["no message"])[0]
+            return f"compilation failed: {first[:200]}"
+        os.replace(tmp, target)
+    except (OSError, subprocess.SubprocessError) as exc:
+        return f"compilation failed: {exc}"
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return ""
+
+
+def _open(target: Path) -> tuple[ctypes.CDLL | None, str]:
+    try:
+        cdll = ctypes.CDLL(str(target))
+        _declare(cdll)
+    except (OSError, AttributeError) as exc:  # not a library, or not this kernel's
+        return None, f"cannot load {target.name}: {exc}"
+    return cdll, ""
+
+
 def _build() -> tuple[ctypes.CDLL | None, str]:
-    """(library, "") or (None, reason)."""
+    """(library, "") or (None, reason).
+
+    A cached file that does not load (empty or truncated by a full disk or a killed
+    compiler, say) is deleted and compiled again, once: otherwise every process after it
+    would fall back to the Python loops, at half the speed, for good.
+    """
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
         return None, "no C compiler (cc or gcc) on PATH"
@@ -88,36 +145,21 @@ def _build() -> tuple[ctypes.CDLL | None, str]:
         source = SOURCE.read_bytes()
     except OSError as exc:
         return None, f"cannot read {SOURCE.name}: {exc.strerror}"
-    key = hashlib.sha256(source)
-    key.update(mujoco.__version__.encode())
-    key.update("\0".join(_compile_command(compiler, lib, "OUT")).encode())
-    target = cache_dir() / f"inverse-{key.hexdigest()[:16]}.so"
-    if not target.exists():
+    target = _target(compiler, lib, source)
+    if target.exists():
+        cdll, why = _open(target)
+        if cdll is not None:
+            return cdll, ""
         try:
-            target.parent.mkdir(parents=True, exist_ok=True)
+            target.unlink()
+        except FileNotFoundError:
+            pass  # another process is rebuilding it too
         except OSError as exc:
-            return None, f"cache folder {target.parent} not writable: {exc.strerror}"
-        # Unique per process and attempt; the linker creates it with the umask's permissions.
-        tmp = str(target.with_name(f"{target.stem}.{os.getpid()}.{secrets.token_hex(4)}.tmp"))
-        try:
-            run = subprocess.run(
-                _compile_command(compiler, lib, tmp), capture_output=True, text=True, timeout=120
-            )
-            if run.returncode != 0:
-                first = (run.stderr.strip().splitlines() or ["no message"])[0]
-                return None, f"compilation failed: {first[:200]}"
-            os.replace(tmp, target)
-        except (OSError, subprocess.SubprocessError) as exc:
-            return None, f"compilation failed: {exc}"
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-    try:
-        cdll = ctypes.CDLL(str(target))
-    except OSError as exc:
-        return None, f"cannot load {target.name}: {exc}"
-    _declare(cdll)
-    return cdll, ""
+            return None, f"{why}; cannot delete it: {exc.strerror}"
+    why = _compile(compiler, lib, target)
+    if why:
+        return None, why
+    return _open(target)
 
 
 def _declare(lib: ctypes.CDLL) -> None:

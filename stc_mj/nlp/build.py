@@ -17,7 +17,7 @@ from ..problem import Problem
 from ..solution import Solution
 from ..transcription import Layout, Points, Transcription, get_transcription
 from . import constraints
-from .checks import check_model, check_problem
+from .checks import check_memory, check_model, check_problem
 from .resolution import resolution_ctrl_bounds
 
 
@@ -86,6 +86,7 @@ def build_nlp(
     m = model.mj
     sym = check_model(model, options.backend)
     check_problem(problem, options)
+    check_memory(problem, options)
     stop = stop if stop is not None else threading.Event()
     tr = get_transcription(options.transcription)
     lay = tr.layout(problem.duration, options.partitions)

@@ -3,6 +3,8 @@ carry out. Every refusal is one line naming the field, what is accepted and what
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 
@@ -12,6 +14,7 @@ from ..dynamics.symbolic import SymbolicModel, symbolic_model
 from ..model import Model, actuator_names, joint_names
 from ..options import SolveOptions
 from ..problem import Problem
+from ..transcription import get_transcription
 
 
 def check_model(model: Model, backend: str) -> SymbolicModel | None:
@@ -127,3 +130,50 @@ def _check_poses(problem: Problem, m: mujoco.MjModel, kin: Kinematics) -> None:
                     f"the {label} at t = {t:g} s puts site '{site}' at "
                     f"z = {z.min():.4g} m, below the floor (z >= 0)"
                 )
+
+
+# Peak memory of a solve (build, IPOPT's set-up, its first iterations), measured with
+# ru_maxrss on 2 cores (CasADi 3.8, IPOPT with MUMPS): a fixed part, then per transcription
+# point, with nz = nq + 2 nv + nu variables per point, about nz^2 (300 + 10 nz) bytes with the
+# exact Hessian (its dense nz x nz blocks, their coloured derivatives and IPOPT's factor) and
+# 100 nz^2 + 4000 nz bytes with L-BFGS. Measured per point: lamp (nz 17) 137 kB, a 10-link chain
+# (nz 40) 1.2 MB, a 20-link chain (nz 80) 7.2 MB; lamp with L-BFGS 77 kB, 20-link 0.66 MB.
+# The estimate adds a quarter for what the fit leaves out (thesis_fd: +20%).
+MEMORY_BASE = 150e6  # bytes: Python, MuJoCo, CasADi, IPOPT before the NLP
+MEMORY_MARGIN = 1.25
+
+
+def memory_estimate(problem: Problem, options: SolveOptions) -> float:
+    """Estimated peak memory of solving the problem with these options, bytes."""
+    m = problem.model.mj
+    nz = m.nq + 2 * m.nv + m.nu
+    layout = get_transcription(options.transcription).layout(problem.duration, options.partitions)
+    if options.hessian_approximation() == "exact":
+        per_point = nz**2 * (300 + 10 * nz)
+    else:
+        per_point = 100 * nz**2 + 4000 * nz
+    return MEMORY_BASE + MEMORY_MARGIN * layout.npts * per_point
+
+
+def physical_memory() -> float | None:
+    """This machine's memory in bytes (os.sysconf), None where it cannot be read."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(problem: Problem, options: SolveOptions) -> None:
+    """Refuse, before building anything, a solve whose estimated memory exceeds the machine's:
+    it would end in MemoryError, std::bad_alloc or the kernel's OOM killer instead."""
+    total = physical_memory()
+    need = memory_estimate(problem, options)
+    if total is None or need <= total:
+        return
+    m = problem.model.mj
+    raise ValueError(
+        f"partitions = {options.partitions} would need about {need / 1e9:.3g} GB of memory "
+        f"(estimated, {m.nq + 2 * m.nv + m.nu} variables per point, "
+        f"{options.hessian_approximation()} Hessian); this machine has {total / 1e9:.3g} GB: "
+        "use fewer partitions or hessian 'limited-memory'"
+    )

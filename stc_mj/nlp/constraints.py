@@ -141,7 +141,8 @@ def floor(c: Context) -> list[Block]:
     sites = kin.site_positions.map(len(inner))(c.points.q[:, inner])  # (3, nsite * len(inner))
     z_sites = ca.reshape(sites[2, :], m.nsite, len(inner))[moving, :]
     names = [kin.site_names[s] for s in moving]
-    return [Block("floor z", z_sites, 0.0, np.inf, names, [c.point_labels[i] for i in inner])]
+    labels = c.point_labels  # once: a property that builds the whole list
+    return [Block("floor z", z_sites, 0.0, np.inf, names, [labels[i] for i in inner])]
 
 
 def joint_ranges(c: Context) -> list[Block]:

@@ -1,13 +1,9 @@
-"""The IPOPT call: its options, Ctrl-C and cancellation, and the mapping of IPOPT's return
-status onto `Status` with the measured constraint violation."""
+"""The IPOPT call: its options, Ctrl-C and cancellation (see interrupt.py), and the mapping of
+IPOPT's return status onto `Status` with the measured constraint violation."""
 
 from __future__ import annotations
 
-import contextlib
-import signal
-import threading
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import casadi as ca
@@ -16,6 +12,7 @@ import numpy as np
 from ..outcome import Status
 from ..solution import Solution
 from .build import Nlp
+from .interrupt import interruptible
 
 # IPOPT return statuses that mean "stopped before convergence, the point may still be usable".
 STOPPED_EARLY = frozenset(
@@ -93,39 +90,19 @@ def ipopt_options(nlp: Nlp, *, verbose: bool, warm_started: bool) -> dict[str, A
     return opts
 
 
-@contextlib.contextmanager
-def interruptible(stop: threading.Event) -> Iterator[list[bool]]:
-    """Record SIGINT during the solve and set the solve's token: CasADi catches the
-    KeyboardInterrupt and IPOPT returns an ordinary failure, which must not be mistaken for a
-    result. Off the main thread only the token (set by the caller) stops the solve."""
-    hits: list[bool] = []
-    if threading.current_thread() is not threading.main_thread():
-        yield hits
-        return
-
-    def handler(signum, frame):
-        hits.append(True)
-        stop.set()  # MuJoCo callbacks return NaN from now on (no traceback from CasADi)
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield hits
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def run_ipopt(
     nlp: Nlp, x0: np.ndarray, duals: dict[str, np.ndarray], opts: dict[str, Any]
 ) -> tuple[dict[str, Any], dict[str, Any], float]:
     """(result, stats, seconds of the IPOPT call itself). Raises KeyboardInterrupt when
     interrupted (SIGINT or the cancellation token), so that no partial result is mistaken for
-    an answer."""
-    solver = ca.nlpsol("stc", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, opts)
-    start = time.perf_counter()
-    with interruptible(nlp.stop) as interrupted:
-        res = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **duals)
-    seconds = time.perf_counter() - start
-    if interrupted or nlp.stop.is_set():
-        raise KeyboardInterrupt("solve interrupted")
+    an answer. solve() holds SIGINT for its whole length (see interrupt.py); called alone, this
+    holds it from IPOPT's set-up on."""
+    with interruptible(nlp.stop) as interrupts:
+        solver = ca.nlpsol("stc", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, opts)
+        interrupts.check()
+        start = time.perf_counter()
+        with interrupts.ipopt():
+            res = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **duals)
+        seconds = time.perf_counter() - start
+        interrupts.check()
     return res, solver.stats(), seconds

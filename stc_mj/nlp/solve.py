@@ -22,6 +22,7 @@ from ..outcome import Status
 from ..problem import Problem
 from ..solution import Solution, Trajectory
 from .build import Nlp, build_nlp
+from .interrupt import interruptible
 from .ipopt import classify, ipopt_options, run_ipopt, warm_duals
 
 
@@ -104,11 +105,17 @@ def solve(
         options = options if options is not None else problem.options
         problem = problem.problem
     options = options if options is not None else SolveOptions()
-    nlp = build_nlp(problem, options, warm=warm, stop=cancel)
-    try:
-        x0, duals = warm_duals(nlp, warm)
-        opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
-        res, stats, seconds = run_ipopt(nlp, x0, duals, opts)
-        return _unpack(nlp, res, stats, seconds)
-    finally:
-        nlp.release()  # memory stays flat over many solves in one process (tested)
+    stop = cancel if cancel is not None else threading.Event()
+    # SIGINT is held for the whole solve, the NLP's build included: an interrupt at any moment
+    # ends in KeyboardInterrupt, never in a CasADi error nor in a result (see interrupt.py).
+    with interruptible(stop) as interrupts:
+        nlp = build_nlp(problem, options, warm=warm, stop=stop)
+        try:
+            interrupts.check()
+            x0, duals = warm_duals(nlp, warm)
+            opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
+            res, stats, seconds = run_ipopt(nlp, x0, duals, opts)
+            solution = _unpack(nlp, res, stats, seconds)
+        finally:
+            nlp.release()  # memory stays flat over many solves in one process (tested)
+    return solution
