@@ -14,7 +14,8 @@ swap of old for new, recovery after a kill, and a manifest of checksums.
   writer are removed, or the old folder restored if only it survived, when the next writer
   takes the lock.
 - **Manifest**: `manifest.json` lists the SHA-256 of every file of a run folder; a reader
-  refuses a folder whose files do not match it, or that has none.
+  refuses a folder whose files do not match it, or that has none. A sweep writes its own
+  (`write_sweep_manifest`) when it starts ("complete": false) and when it ends.
 """
 
 from __future__ import annotations
@@ -290,6 +291,32 @@ def write_manifest(folder: Path, kind: str = RUN) -> None:
     }  # fmt: skip
     data = {"tool": "stc_mj", "kind": kind, "files": files}
     (folder / MANIFEST).write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+
+def write_sweep_manifest(folder: Path, *, complete: bool, **info: Any) -> None:
+    """A sweep folder's manifest.json, written atomically (a kill leaves the old one or the
+    new): kind SWEEP, `complete`, info (e.g. the settings and task list) and, when complete,
+    the SHA-256 of its own files (results.csv, report.md, figures/*; not the run folders, which
+    have their own manifests). Written when a sweep starts, so that even a killed sweep's folder
+    is recognisable, and again when it ends."""
+    files = {}
+    if complete:
+        for p in sorted([*folder.glob("*"), *folder.glob("figures/**/*")]):
+            rel = p.relative_to(folder)
+            if p.is_file() and p.name != MANIFEST and not any(s.startswith(".") for s in rel.parts):
+                files[str(rel)] = _digest(p)
+    data = {"tool": "stc_mj", "kind": SWEEP, "complete": complete, **info, "files": files}
+    fd, tmp = tempfile.mkstemp(prefix=f".{MANIFEST}.tmp-", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps(data, indent=1, sort_keys=True) + "\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, folder / MANIFEST)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def verify_manifest(folder: Path) -> None:

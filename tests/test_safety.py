@@ -419,3 +419,22 @@ def test_fault_injection_50_solves_killed_at_random_moments(tmp_path):
             pass
         assert sorted(q.name for q in tmp_path.iterdir()) == ["r"], (trial, sig)
     assert outcomes["old"] > 0 and outcomes["new"] > 0, outcomes  # both moments were hit
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_start_up_is_an_ordinary_interrupt(tmp_path):
+    """The command line imports MuJoCo and CasADi inside main(): a Ctrl-C while they load
+    (the first ~0.4 s) exits 130 with one line, never a traceback, and writes nothing."""
+    import signal
+    import time
+
+    for delay in (0.05, 0.1, 0.15, 0.2, 0.3, 0.4):
+        out = tmp_path / f"r{delay}"
+        p = _spawn(["solve", "--example", "MPA1c", "--out", out.name], tmp_path)
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        code = p.wait(timeout=120)
+        err = p.stderr.read()  # type: ignore[union-attr]
+        assert code == 130, (delay, code, err)
+        assert "Traceback" not in err and len(err.strip().splitlines()) == 1, (delay, err)
+        assert not out.exists()

@@ -14,22 +14,19 @@ import sys
 
 from .. import __version__
 from ..outcome import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, STATUS_EXIT
-from ..viewer.commands import HANDLERS as VIEWER_HANDLERS
-from ..viewer.commands import add_commands as add_viewer_commands
-from .model import add_model_parsers, examples_command, inspect_command, model_command
-from .solve import (
-    Interrupted,
-    add_solve_parser,
-    add_validate_parser,
-    solve_command,
-    validate_command,
-)
-from .sweep import add_sweep_parser, sweep_command
 
+# The commands (and MuJoCo, CasADi, numpy behind them) are imported inside main(), so that a
+# Ctrl-C during those first few hundred milliseconds is an ordinary interrupt (exit 130, one
+# line), not a traceback from the import machinery.
 EXIT = {s.value: code for s, code in STATUS_EXIT.items()}  # by status name, as printed
 
 
 def _parser() -> argparse.ArgumentParser:
+    from ..viewer.commands import add_commands as add_viewer_commands
+    from .model import add_model_parsers
+    from .solve import add_solve_parser, add_validate_parser
+    from .sweep import add_sweep_parser
+
     ap = argparse.ArgumentParser(prog="stc-mj", description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--version", action="version", version=f"stc-mj {__version__}")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -55,10 +52,13 @@ def _terminate_as_interrupt():
         return None
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the `stc-mj` command line on argv (default sys.argv[1:]); returns the exit code."""
-    args = _parser().parse_args(argv)
-    handlers = {
+def _handlers() -> dict:
+    from ..viewer.commands import HANDLERS as VIEWER_HANDLERS
+    from .model import examples_command, inspect_command, model_command
+    from .solve import solve_command, validate_command
+    from .sweep import sweep_command
+
+    return {
         "solve": solve_command,
         "validate": validate_command,
         "sweep": sweep_command,
@@ -66,20 +66,48 @@ def main(argv: list[str] | None = None) -> int:
         "model": model_command,
         "inspect": inspect_command,
     } | VIEWER_HANDLERS
-    previous = _terminate_as_interrupt()
+
+
+def _load_commands() -> tuple[argparse.ArgumentParser, dict]:
+    """The parser and the command handlers: the heavy imports (MuJoCo, CasADi). A SIGINT while
+    they load is held until they are done (an interrupt inside a C extension's initialisation
+    would surface as an ImportError), then raised as KeyboardInterrupt."""
+    import signal
+
+    hits: list[int] = []
     try:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: hits.append(signum))
+    except ValueError:  # not the main thread: nothing to hold
+        return _parser(), _handlers()
+    try:
+        loaded = _parser(), _handlers()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hits:
+        raise KeyboardInterrupt
+    return loaded
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the `stc-mj` command line on argv (default sys.argv[1:]); returns the exit code."""
+    previous = _terminate_as_interrupt()
+    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
+    try:
+        parser, handlers = _load_commands()
+        args = parser.parse_args(argv)
         return handlers[args.command](args)
     except KeyboardInterrupt as exc:
-        said = str(exc) if isinstance(exc, Interrupted) else ""
+        kind = getattr(sys.modules.get(f"{__name__}.solve"), "Interrupted", None)
+        said = str(exc) if kind is not None and isinstance(exc, kind) else ""
         print(f"stc-mj: {said or 'interrupted; no result was written'}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (FileExistsError, PermissionError) as exc:
-        if args.debug:
+        if debug:
             raise
         print(f"stc-mj: {exc}", file=sys.stderr)
         return EXIT_OUTPUT
     except (ValueError, FileNotFoundError, OSError) as exc:
-        if args.debug:
+        if debug:
             raise
         print(f"stc-mj: {exc}", file=sys.stderr)
         return EXIT_INPUT

@@ -11,7 +11,6 @@ from pathlib import Path
 
 from ..options import BACKENDS, TRANSCRIPTIONS
 from ..outcome import EXIT_INTERRUPTED, Status
-from ..runs import check_writable
 from ..thesis.examples import MODES, examples
 
 
@@ -34,7 +33,17 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
         "--dask-scheduler", metavar="ADDRESS", help="run on this Dask cluster (tcp://HOST:PORT)"
     )
     w.add_argument("--no-scaling", action="store_true", help="skip the MPA1 N=64,128 runs")
-    w.add_argument("--overwrite", action="store_true")
+    again = w.add_mutually_exclusive_group()
+    again.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the sweep in --out (its run folders not in this sweep are removed)",
+    )
+    again.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep in --out: keep its verified finished examples, run the rest",
+    )
 
 
 def _progress(done, total, row) -> None:
@@ -109,14 +118,36 @@ def sweep_command(args) -> int:
             return EXIT_INTERRUPTED
 
 
+def _say(text: str) -> None:
+    print(f"stc-mj: {text}", file=sys.stderr, flush=True)
+
+
 def _sweep(args, out: Path) -> int:
-    """Run the sweep into out and write its report; the exit code."""
+    """Run the sweep into out (holding its lock throughout) and write its report; the exit code.
+
+    The sweep's manifest is written first ("complete": false: a killed sweep is still a sweep
+    folder) and again at the end, with the checksums of the report's files."""
     import time
 
-    from ..thesis.sweep import run_sweep, tasks_for
+    from ..folders import output_lock, read_manifest, write_sweep_manifest
+    from ..thesis.sweep import (
+        check_sweep_folder,
+        clear_report,
+        remove_stale_runs,
+        resume_rows,
+        run_sweep,
+        stale_runs,
+        sweep_settings,
+        tasks_for,
+    )
 
     names = _names(args)
-    check_writable(out, overwrite=args.overwrite)
+    settings = sweep_settings(args.mode, args.transcription, args.backend)
+
+    def check() -> None:
+        check_sweep_folder(out, overwrite=args.overwrite, resume=args.resume, settings=settings)
+
+    check()
     tasks = tasks_for(
         names,
         args.mode,
@@ -125,25 +156,58 @@ def _sweep(args, out: Path) -> int:
         transcription=args.transcription,
         backend=args.backend,
     )
-    out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    rows = run_sweep(
-        tasks, workers=args.workers, dask_scheduler=args.dask_scheduler, progress=_progress
-    )
-    wall = time.perf_counter() - start
-    try:
-        _write_report(rows, out, args, wall)
-    except KeyboardInterrupt:
-        print(
-            f"stc-mj: interrupted while writing the report; the {len(rows)} runs are done and "
-            f"their folders are in {out}, results.csv or report.md may be missing",
-            file=sys.stderr,
+    info = dict(settings=settings, tasks=[t.label for t in tasks])
+    with output_lock(out):
+        check()  # as it is now, under the lock
+        previous = read_manifest(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_sweep_manifest(out, complete=False, **info)
+        clear_report(out, previous)
+        start = time.perf_counter()
+        kept = resume_rows(tasks, _say) if args.resume else {}
+        for row in kept.values():
+            print(
+                f"[kept] {row['name']}: {row.get('status')} {row.get('verdict')} "
+                "(finished earlier, checksums verified; not run again)",
+                file=sys.stderr,
+                flush=True,
+            )
+        todo = [i for i in range(len(tasks)) if i not in kept]
+        ran = (
+            run_sweep(
+                [tasks[i] for i in todo],
+                workers=args.workers,
+                dask_scheduler=args.dask_scheduler,
+                progress=_progress,
+            )
+            if todo
+            else []
         )
-        return EXIT_INTERRUPTED
+        rows = [kept[i] if i in kept else ran[todo.index(i)] for i in range(len(tasks))]
+        wall = time.perf_counter() - start
+        try:
+            _write_report(rows, out, args, wall)
+        except KeyboardInterrupt:
+            print(
+                f"stc-mj: interrupted while writing the report; the {len(rows)} runs are done "
+                f"and their folders are in {out}, results.csv or report.md may be missing",
+                file=sys.stderr,
+            )
+            return EXIT_INTERRUPTED
+        if args.overwrite:
+            if removed := remove_stale_runs(out, tasks, _say):
+                _say(f"removed the run folders not in this sweep: {', '.join(removed)}")
+        elif stale := [p.name for p in stale_runs(out, tasks)]:
+            _say(
+                f"{out} also holds run folders not in this sweep ({', '.join(stale)}); they "
+                "are not in results.csv (--overwrite removes them)"
+            )
+        write_sweep_manifest(out, complete=True, **info)
     conv = sum(r.get("status") == "converged" for r in rows)
     real = sum(r.get("verdict") == "realisable" for r in rows)
+    again = f" ({len(kept)} kept from before)" if kept else ""
     print(
-        f"sweep: {len(rows)} runs in {wall:.1f} s; {conv} converged, {real} realisable; "
+        f"sweep: {len(rows)} runs{again} in {wall:.1f} s; {conv} converged, {real} realisable; "
         f"report {out / 'report.md'}"
     )
     return 0 if all(r.get("status") != "error" for r in rows) else Status.FAILED.exit_code

@@ -8,7 +8,6 @@ import contextlib
 import ctypes
 import multiprocessing
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -132,9 +131,12 @@ def _died_row(task: Task, exitcode: int | None, wall: float) -> dict:
 
 
 def _remove_incomplete(task: Task) -> None:
-    """Remove the temporary folders save_run left for task when its process was killed."""
-    for tmp in Path(task.out_dir).glob(f".{task.label}.incomplete-*"):
-        shutil.rmtree(tmp, ignore_errors=True)
+    """Remove what save_run left for task when its process was killed (its hidden temporary
+    folder and lock file): taking the run folder's lock recovers it (folders.recover)."""
+    from ..folders import OutputError, output_lock
+
+    with contextlib.suppress(OutputError, OSError), output_lock(Path(task.out_dir) / task.label):
+        pass
 
 
 def _run_local(tasks: list[Task], workers: int, done: Callable[[int, dict], None]) -> None:
