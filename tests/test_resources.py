@@ -43,6 +43,14 @@ print(json.dumps({"iterations": sol.iterations,
 """
 
 
+def _clean_environment() -> dict[str, str]:
+    """The measuring process's environment: only what the machine needs, nothing that earlier
+    tests of this session set (a full-suite run once measured 512 MB where a clean process
+    takes 315 MB at 768 partitions)."""
+    keep = ("PATH", "HOME", "LANG", "STC_MJ_CACHE", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
+    return {k: os.environ[k] for k in keep if k in os.environ}
+
+
 @functools.cache
 def peak_mb(partitions: int, backend: str = "mujoco", **env: str) -> float:
     """Peak resident memory of a fresh process solving MPA1c (3 iterations), MB; measured once
@@ -52,7 +60,7 @@ def peak_mb(partitions: int, backend: str = "mujoco", **env: str) -> float:
         capture_output=True,
         text=True,
         timeout=600,
-        env=os.environ | env,
+        env=_clean_environment() | env,
     )
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout.strip().splitlines()[-1])

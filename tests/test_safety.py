@@ -438,3 +438,32 @@ def test_ctrl_c_during_start_up_is_an_ordinary_interrupt(tmp_path):
         assert code == 130, (delay, code, err)
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1, (delay, err)
         assert not out.exists()
+
+
+def _mount_tmpfs(where: Path, options: str) -> bool:
+    where.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)], capture_output=True
+    )
+    return done.returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("options", "words"),
+    [("size=96k", "No space left on device"), ("ro,size=1m", "is read-only")],
+)
+def test_disk_full_and_read_only_are_output_errors(tmp_path, capsys, options, words):
+    """A full disk and a read-only file system gave exit 2 (input error) instead of the
+    documented 5 (a read-only one is now refused before solving); nothing is left behind. Real file systems: a 96 kB tmpfs, a read-only one
+    (root only; skipped where mounting is not allowed)."""
+    where = tmp_path / "fs"
+    if not _mount_tmpfs(where, options):
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        code = main(["solve", "--example", "MPA1a", "--out", str(where / "run")])
+        err = capsys.readouterr().err
+        assert code == 5, err
+        assert words in err and len(err.strip().splitlines()) == 1, err
+        assert list(where.iterdir()) == []  # no temporary, no lock, no half-written run
+    finally:
+        subprocess.run(["umount", str(where)], check=False)

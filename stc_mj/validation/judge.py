@@ -6,7 +6,10 @@ dt^2. A second replay at half the step estimates it by Richardson's rule: with p
 of the coarser replay is about 4/3 of the difference between the two. The default step is
 refined (halved, at most MAX_REFINEMENTS times) until that error is at most JUDGE_SHARE of the
 thresholds, so a verdict is never decided by the judge's own error; a step given by the user
-is kept and its error reported.
+is kept and its error reported. Refining also stops, with a note, when the verdict is already
+decided with a margin (the error is at most JUDGE_SHARE of the distance between the deviation
+and its threshold, e.g. a replay metres off a 1 cm limit), or when halving the step does not
+halve the error (a chaotic replay, whose own error is then reported as what it is).
 """
 
 from __future__ import annotations
@@ -73,6 +76,47 @@ def _difference(sol: Solution, coarse: Replay, fine: Replay) -> tuple[float, flo
     return RICHARDSON_P2 * float(base.max()), RICHARDSON_P2 * float(angle.max())
 
 
+FAR_OFF = 10.0  # a replay this many thresholds off the plan is not realisable, whatever the judge
+
+
+def _far_off(sol: Solution, rep: Replay, limits: tuple[float, float]) -> str:
+    """A note when the replay diverged or is FAR_OFF thresholds off the plan, else ""."""
+    if rep.diverged:
+        return "not estimated: the replay diverged"
+    with np.errstate(all="ignore"):
+        base, angle = position_angle(sol.model.coordinates, rep.deviation)
+    worst = max(float(np.nanmax(base)) / limits[0], float(np.nanmax(angle)) / limits[1])
+    if not math.isfinite(worst) or worst > FAR_OFF:
+        return (
+            f"not estimated: the replay is {worst:.3g} times a threshold off the plan, so the "
+            "verdict does not hang on the judge's own error"
+        )
+    return ""
+
+
+def _why_stop(
+    sol: Solution,
+    coarse: Replay,
+    fine: Replay,
+    error: tuple[float, float],
+    limits: tuple[float, float],
+    previous: tuple[float, float] | None,
+) -> str | None:
+    """Why refining further would not change the verdict (None: refine)."""
+    if coarse.diverged or fine.diverged:
+        return "the replay diverged"
+    if not all(math.isfinite(e) for e in error):
+        return "the replay is not finite"
+    base, angle = position_angle(sol.model.coordinates, coarse.deviation)
+    margins = (abs(float(base.max()) - limits[0]), abs(float(angle.max()) - limits[1]))
+    if all(e <= JUDGE_SHARE * mg for e, mg in zip(error, margins, strict=True)):
+        return "the verdict is decided: the deviation is far from its threshold"
+    falls = [e / max(p, 1e-300) for e, p in zip(error, previous or error, strict=True)]
+    if previous is not None and max(falls) > 0.5:
+        return "halving the step did not halve the error: a chaotic replay"
+    return None
+
+
 def judged_replay(
     sol: Solution,
     model: mujoco.MjModel,
@@ -87,6 +131,12 @@ def judged_replay(
     most JUDGE_SHARE of the thresholds (max_base_m, max_angle_deg)."""
     sch = schedule(sol, model, timestep, omega, integrator)
     rep = replay(sol, sch=sch)
+    far = _far_off(sol, rep, (max_base_m, max_angle_deg))
+    if far:  # the verdict cannot hang on the judge: say so, spend no finer replay on it
+        return JudgedReplay(
+            sch, rep, JudgeError(math.nan, math.nan, sch.timestep, 0, math.nan, far)
+        )
+    previous: tuple[float, float] | None = None
     for k in range(MAX_REFINEMENTS + 1):
         try:
             half = schedule(sol, model, sch.timestep / 2, omega, integrator)
@@ -96,12 +146,17 @@ def judged_replay(
         fine = replay(sol, sch=half)
         base, angle = _difference(sol, rep, fine)
         share = max(base / max_base_m, angle / max_angle_deg)
-        done = share <= JUDGE_SHARE or timestep is not None or rep.diverged or fine.diverged
-        if done or k == MAX_REFINEMENTS:
-            note = ""
-            if share > JUDGE_SHARE and not (rep.diverged or fine.diverged):
-                why = "the step was given" if timestep is not None else "after 3 halvings"
-                note = f"the judge's error exceeds {JUDGE_SHARE:g} of the thresholds ({why})"
+        if share <= JUDGE_SHARE:
+            return JudgedReplay(sch, rep, JudgeError(base, angle, sch.timestep, k, share))
+        if timestep is not None:
+            why: str | None = "the step was given"
+        else:
+            why = _why_stop(sol, rep, fine, (base, angle), (max_base_m, max_angle_deg), previous)
+        if why is None and k == MAX_REFINEMENTS:
+            why = f"after {MAX_REFINEMENTS} halvings"
+        if why is not None:
+            note = f"the judge's error exceeds {JUDGE_SHARE:g} of the thresholds ({why})"
             return JudgedReplay(sch, rep, JudgeError(base, angle, sch.timestep, k, share, note))
+        previous = (base, angle)
         sch, rep = half, fine
     raise AssertionError("unreachable")  # pragma: no cover

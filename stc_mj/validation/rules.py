@@ -42,6 +42,7 @@ class Evidence:
     worst_constraint: str = ""
     judge_base_m: float = 0.0  # the replay's own integration error (judge.py), m
     judge_angle_deg: float = 0.0  # and deg
+    judge_estimated: bool = True  # False: not estimated (a replay far off the plan, diverged)
 
 
 @dataclass(frozen=True)
@@ -96,8 +97,13 @@ def _diverged(e: Evidence, t: Limits) -> list[str]:
 def _deviation(e: Evidence, t: Limits) -> list[str]:
     return [
         f"open-loop replay deviates by at most {e.global_base_m:.3g} m ({e.position_word}) and "
-        f"{e.global_angle_deg:.3g} deg (limits {t.base_m:g} m, {t.angle_deg:g} deg; the "
-        f"judge's own integration error {e.judge_base_m:.2g} m / {e.judge_angle_deg:.2g} deg)"
+        f"{e.global_angle_deg:.3g} deg (limits {t.base_m:g} m, {t.angle_deg:g} deg; "
+        + (
+            f"the judge's own integration error {e.judge_base_m:.2g} m / "
+            f"{e.judge_angle_deg:.2g} deg)"
+            if e.judge_estimated
+            else "far off the plan: the judge's own error not estimated)"
+        )
     ]
 
 

@@ -259,6 +259,7 @@ def _evidence(c: _Context, measured: dict[str, Any]) -> Evidence:
         worst_constraint=sol.worst_constraint,
         judge_base_m=judge_err[0],
         judge_angle_deg=judge_err[1],
+        judge_estimated=math.isfinite(err.base_m) and math.isfinite(err.angle_deg),
     )
 
 
