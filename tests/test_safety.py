@@ -454,7 +454,8 @@ def _mount_tmpfs(where: Path, options: str) -> bool:
 )
 def test_disk_full_and_read_only_are_output_errors(tmp_path, capsys, options, words):
     """A full disk and a read-only file system gave exit 2 (input error) instead of the
-    documented 5 (a read-only one is now refused before solving); nothing is left behind. Real file systems: a 96 kB tmpfs, a read-only one
+    documented 5 (a read-only one is now refused before solving); nothing is left behind.
+    Real file systems: a 96 kB tmpfs, a read-only one
     (root only; skipped where mounting is not allowed)."""
     where = tmp_path / "fs"
     if not _mount_tmpfs(where, options):
