@@ -127,19 +127,8 @@ def _sweep(args, out: Path) -> int:
 
     The sweep's manifest is written first ("complete": false: a killed sweep is still a sweep
     folder) and again at the end, with the checksums of the report's files."""
-    import time
-
     from ..folders import output_lock, read_manifest, write_sweep_manifest
-    from ..thesis.sweep import (
-        check_sweep_folder,
-        clear_report,
-        remove_stale_runs,
-        resume_rows,
-        run_sweep,
-        stale_runs,
-        sweep_settings,
-        tasks_for,
-    )
+    from ..thesis.sweep import check_sweep_folder, clear_report, sweep_settings, tasks_for
 
     names = _names(args)
     settings = sweep_settings(args.mode, args.transcription, args.backend)
@@ -163,28 +152,7 @@ def _sweep(args, out: Path) -> int:
         out.mkdir(parents=True, exist_ok=True)
         write_sweep_manifest(out, complete=False, **info)
         clear_report(out, previous)
-        start = time.perf_counter()
-        kept = resume_rows(tasks, _say) if args.resume else {}
-        for row in kept.values():
-            print(
-                f"[kept] {row['name']}: {row.get('status')} {row.get('verdict')} "
-                "(finished earlier, checksums verified; not run again)",
-                file=sys.stderr,
-                flush=True,
-            )
-        todo = [i for i in range(len(tasks)) if i not in kept]
-        ran = (
-            run_sweep(
-                [tasks[i] for i in todo],
-                workers=args.workers,
-                dask_scheduler=args.dask_scheduler,
-                progress=_progress,
-            )
-            if todo
-            else []
-        )
-        rows = [kept[i] if i in kept else ran[todo.index(i)] for i in range(len(tasks))]
-        wall = time.perf_counter() - start
+        rows, kept, wall = _run_rows(args, tasks)
         try:
             _write_report(rows, out, args, wall)
         except KeyboardInterrupt:
@@ -194,20 +162,63 @@ def _sweep(args, out: Path) -> int:
                 file=sys.stderr,
             )
             return EXIT_INTERRUPTED
-        if args.overwrite:
-            if removed := remove_stale_runs(out, tasks, _say):
-                _say(f"removed the run folders not in this sweep: {', '.join(removed)}")
-        elif stale := [p.name for p in stale_runs(out, tasks)]:
-            _say(
-                f"{out} also holds run folders not in this sweep ({', '.join(stale)}); they "
-                "are not in results.csv (--overwrite removes them)"
-            )
+        _handle_stale_runs(args, out, tasks)
         write_sweep_manifest(out, complete=True, **info)
+    _print_summary(rows, len(kept), wall, out)
+    return 0 if all(r.get("status") != "error" for r in rows) else Status.FAILED.exit_code
+
+
+def _run_rows(args, tasks: list) -> tuple[list[dict], dict[int, dict], float]:
+    """The rows of tasks (those kept by --resume, the rest run), the kept ones (index -> row)
+    and the seconds taken."""
+    import time
+
+    from ..thesis.sweep import resume_rows, run_sweep
+
+    start = time.perf_counter()
+    kept = resume_rows(tasks, _say) if args.resume else {}
+    for row in kept.values():
+        print(
+            f"[kept] {row['name']}: {row.get('status')} {row.get('verdict')} "
+            "(finished earlier, checksums verified; not run again)",
+            file=sys.stderr,
+            flush=True,
+        )
+    todo = [i for i in range(len(tasks)) if i not in kept]
+    ran = (
+        run_sweep(
+            [tasks[i] for i in todo],
+            workers=args.workers,
+            dask_scheduler=args.dask_scheduler,
+            progress=_progress,
+        )
+        if todo
+        else []
+    )
+    rows = [kept[i] if i in kept else ran[todo.index(i)] for i in range(len(tasks))]
+    return rows, kept, time.perf_counter() - start
+
+
+def _handle_stale_runs(args, out: Path, tasks: list) -> None:
+    """With --overwrite remove the run folders in out not in this sweep; else name them."""
+    from ..thesis.sweep import remove_stale_runs, stale_runs
+
+    if args.overwrite:
+        if removed := remove_stale_runs(out, tasks, _say):
+            _say(f"removed the run folders not in this sweep: {', '.join(removed)}")
+    elif stale := [p.name for p in stale_runs(out, tasks)]:
+        _say(
+            f"{out} also holds run folders not in this sweep ({', '.join(stale)}); they "
+            "are not in results.csv (--overwrite removes them)"
+        )
+
+
+def _print_summary(rows: list[dict], kept: int, wall: float, out: Path) -> None:
+    """Print the sweep's one-line summary on stdout."""
     conv = sum(r.get("status") == "converged" for r in rows)
     real = sum(r.get("verdict") == "realisable" for r in rows)
-    again = f" ({len(kept)} kept from before)" if kept else ""
+    again = f" ({kept} kept from before)" if kept else ""
     print(
         f"sweep: {len(rows)} runs{again} in {wall:.1f} s; {conv} converged, {real} realisable; "
         f"report {out / 'report.md'}"
     )
-    return 0 if all(r.get("status") != "error" for r in rows) else Status.FAILED.exit_code
