@@ -280,6 +280,11 @@ def model_notes(model: Model) -> list[str]:
             f"contacts are not modelled: {len(pairs)} geom pair(s) of the model could touch "
             f"({shown}); optimisation and replay are contact-free (contacts disabled)"
         )
+    if m.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_INVDISCRETE):
+        notes.append(
+            "the model enables invdiscrete: stc_mj's residuals clear it (the collocation "
+            "enforces the continuous-time equations of motion)"
+        )
     if model.source == LAMP_SOURCE:
         return notes
     if m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:

@@ -55,7 +55,14 @@ def _print_joints(m) -> None:
     for a in range(m.nu):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
         lo, hi = m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else (-np.inf, np.inf)
-        print(f"  actuator {name}: gear {m.actuator_gear[a][0]:g}, ctrl in [{lo:g}, {hi:g}]")
+        force = ""
+        if m.actuator_forcelimited[a]:
+            force = f", force in [{m.actuator_forcerange[a][0]:g}, {m.actuator_forcerange[a][1]:g}]"
+        print(f"  actuator {name}: gear {m.actuator_gear[a][0]:g}, ctrl in [{lo:g}, {hi:g}]{force}")
+    for t in range(m.ntendon):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TENDON, t) or f"#{t}"
+        rng = f", length range {m.tendon_range[t][0]:g}..{m.tendon_range[t][1]:g} m"
+        print(f"  tendon {name}" + (rng if m.tendon_limited[t] else ""))
 
 
 def inspect_command(args) -> int:

@@ -39,7 +39,15 @@ def derivative_model(m: mujoco.MjModel) -> mujoco.MjModel:
     # Joint limits are bounds of the NLP; as MuJoCo constraints they would add a force that
     # switches on at the range's edge, a kink in the residual. Contacts are off already.
     md.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    # invdiscrete makes mj_inverse the inverse of the discrete-time step: the residual would
+    # then not be the continuous-time equations of motion the collocation enforces.
+    md.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_INVDISCRETE)
     return md
+
+
+def check_affine_in_ctrl(m: mujoco.MjModel) -> None:
+    """Refuse actuators with activation dynamics (filters, muscles): ctrl must act directly."""
+    _check_affine_in_ctrl(m)
 
 
 def _check_affine_in_ctrl(m: mujoco.MjModel) -> None:

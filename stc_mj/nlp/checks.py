@@ -27,7 +27,14 @@ def check_model(model: Model, backend: str) -> SymbolicModel | None:
             "constraint-free trajectory optimisation): remove them or express them as joints"
         )
     if np.any(m.dof_frictionloss > 0):
-        raise ValueError("joint frictionloss (dry friction) is not modelled; set it to 0")
+        dof = int(np.flatnonzero(m.dof_frictionloss > 0)[0])
+        name = model.joint_names[int(m.dof_jntid[dof])]
+        raise ValueError(
+            f"joint '{name}' has frictionloss {m.dof_frictionloss[dof]:g} (dry friction), which "
+            "is not modelled; accepted: frictionloss 0"
+        )
+    _check_tendons(model)
+    _check_actuators(model)
     if backend != "symbolic":
         return None
     try:
@@ -36,6 +43,36 @@ def check_model(model: Model, backend: str) -> SymbolicModel | None:
         raise ValueError(
             f"the symbolic backend derives planar chains only ({exc}); use backend 'mujoco'"
         ) from None
+
+
+def _check_tendons(model: Model) -> None:
+    """A limited tendon is a constraint MuJoCo enforces in the replay that the plan would not
+    bound: refuse it by name."""
+    m = model.written
+    for t in np.flatnonzero(m.tendon_limited):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TENDON, int(t)) or f"#{t}"
+        lo, hi = m.tendon_range[t]
+        raise ValueError(
+            f"tendon '{name}' has a length range [{lo:g}, {hi:g}] m that MuJoCo enforces in the "
+            "replay but the plan does not bound; accepted: tendons without a range "
+            "(limited=\"false\")"
+        )
+
+
+def _check_actuators(model: Model) -> None:
+    """Actuators the residual cannot model: activation dynamics (filters, muscles), and
+    force limits MuJoCo applies in the replay but the plan does not bound."""
+    from ..dynamics.inverse import check_affine_in_ctrl
+
+    m = model.written
+    check_affine_in_ctrl(m)
+    for a in np.flatnonzero(m.actuator_forcelimited):
+        lo, hi = m.actuator_forcerange[a]
+        raise ValueError(
+            f"actuator '{model.actuator_names[a]}' is forcelimited (forcerange [{lo:g}, "
+            f"{hi:g}]): MuJoCo clamps its force in the replay, the plan does not; accepted: "
+            "actuators without forcelimited (bound the control with ctrlrange instead)"
+        )
 
 
 def check_problem(problem: Problem, options: SolveOptions) -> None:
