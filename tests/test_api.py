@@ -305,3 +305,16 @@ def test_thresholds_have_one_registry_for_their_flags():
     from stc_mj.cli.args import thresholds
 
     assert thresholds(args) == stc_mj.Thresholds(max_angle_deviation_deg=2.5)
+
+
+@pytest.mark.slow
+def test_readme_scenario_example_solves_as_written(tmp_path):
+    """The README's scenario block, copied literally, converges and is realisable (it named a
+    lamp.xml that does not exist and was infeasible)."""
+    block = README.split("### Scenario files", 1)[1].split("```toml", 1)[1].split("```", 1)[0]
+    path = tmp_path / "readme.toml"
+    path.write_text(block)
+    out = tmp_path / "run"
+    assert main(["solve", "--scenario", str(path), "--out", str(out), "--no-reference"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "converged" and summary["verdict"] == "realisable"

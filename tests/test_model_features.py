@@ -93,3 +93,23 @@ def test_unmodelled_features_are_refused_by_name_and_inspect_agrees(
     assert main(["solve", "--scenario", str(scenario), "--out", str(tmp_path / "r")]) == 2
     errors = [ln for ln in capsys.readouterr().err.splitlines() if "note:" not in ln]
     assert len(errors) == 1 and message in errors[0], errors  # one line, before solving
+
+
+def test_a_pose_outside_a_joint_range_is_refused_before_solving(tmp_path, capsys):
+    """It ran 73 iterations and then said infeasible; now one line before anything is built."""
+    xml = ARM.format(flags="", friction="", tendon="", force="", second="motor").replace(
+        'name="elbow" type="hinge" axis="0 -1 0"',
+        'name="elbow" type="hinge" axis="0 -1 0" limited="true" range="-90 90"',
+    )
+    (tmp_path / "arm.xml").write_text(xml.replace("<mujoco>", '<mujoco><compiler angle="degree"/>'))
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        'model = "arm.xml"\nduration = 1.0\npartitions = 8\nobjective = "effort"\n'
+        "[initial]\nshoulder = 0.0\nelbow = 0.0\n[final]\nshoulder = 30.0\nelbow = 120.0\n"
+    )
+    assert main(["solve", "--scenario", str(scenario), "--out", str(tmp_path / "r")]) == 2
+    errors = [ln for ln in capsys.readouterr().err.splitlines() if "note:" not in ln]
+    assert errors == [
+        "stc-mj: the final pose at t = 1 s puts joint 'elbow' at 120 deg, outside its range "
+        "[-90, 90] deg"
+    ], errors

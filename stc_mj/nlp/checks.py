@@ -55,7 +55,7 @@ def _check_tendons(model: Model) -> None:
         raise ValueError(
             f"tendon '{name}' has a length range [{lo:g}, {hi:g}] m that MuJoCo enforces in the "
             "replay but the plan does not bound; accepted: tendons without a range "
-            "(limited=\"false\")"
+            '(limited="false")'
         )
 
 
@@ -167,6 +167,22 @@ def _check_poses(problem: Problem, m: mujoco.MjModel, kin: Kinematics) -> None:
                     f"the {label} at t = {t:g} s puts site '{site}' at "
                     f"z = {z.min():.4g} m, below the floor (z >= 0)"
                 )
+        if np.linalg.matrix_rank(a) == m.nq:
+            _check_range(problem, m, x, label, t)
+
+
+def _check_range(problem: Problem, m: mujoco.MjModel, qpos: np.ndarray, label: str, t: float):
+    """A fully fixed pose outside a limited joint's range can never be met: refuse it."""
+    for j in np.flatnonzero(m.jnt_limited):
+        k = int(m.jnt_qposadr[j])
+        lo, hi = m.jnt_range[j]
+        if not lo - 1e-9 <= qpos[k] <= hi + 1e-9:
+            hinge = int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)
+            unit, f = ("deg", np.degrees) if hinge else ("m", float)
+            raise ValueError(
+                f"the {label} at t = {t:g} s puts joint '{problem.model.joint_names[j]}' at "
+                f"{f(qpos[k]):.4g} {unit}, outside its range [{f(lo):.4g}, {f(hi):.4g}] {unit}"
+            )
 
 
 # Peak memory of a solve (build, IPOPT's set-up, its first iterations), measured with
