@@ -204,6 +204,7 @@ def test_no_traceback_without_debug(tmp_path):
     assert "Traceback" in r.stderr
 
 
+@pytest.mark.slow
 def test_interrupt_mid_solve_writes_nothing(tmp_path, earlier):
     before = fingerprint(earlier)
     out = tmp_path / "interrupted"

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # a child process draws every figure: about 5 s
+
 BACKEND = "svg"  # not the default, and one a library call would have to switch away from
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # (width, height) in pixels = figsize (in) * dpi, for the lamp's five coordinates (savefig is

@@ -201,6 +201,7 @@ def test_exact_hessian_patterns_stay_linear_in_the_points():
     r.release()
 
 
+@pytest.mark.slow
 def test_peak_memory_at_768_partitions_is_linear_not_quadratic():
     """Measured: 0.3 / 0.9 / 3.0 GB at 128 / 256 / 512 partitions before (quadratic), now
     146 / 183 / 247 MB. At 768 partitions (1537 points) the old pattern alone took over 6 GB."""
@@ -248,6 +249,7 @@ def chain_problem(links: int) -> Problem:
     )
 
 
+@pytest.mark.slow
 def test_memory_estimate_is_near_the_measured_peak():
     """The estimate against ru_maxrss of a real solve (lamp, 768 partitions: ~310 MB against
     411 MB estimated; at 4096, 1.22 GB against 1.54 GB)."""
