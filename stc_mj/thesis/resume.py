@@ -176,20 +176,14 @@ def _checked_validation(folder: Path) -> dict:
 
 def _kept_row_values(task: Task, folder: Path, sol: Solution, v: dict) -> dict:
     """The results row of task from its loaded run sol and validation record v (no wall_s)."""
-    from .sweep import _task_row, _thesis_table_row
+    from .sweep import _task_row, _thesis_table_row, solution_fields
 
     ref = v["unpowered_reference"]
     feedback = v["feedback"]
     row = _task_row(task)
     row["partitions"] = sol.options.partitions
+    row.update(solution_fields(sol))
     row.update(
-        status=sol.status.value,
-        ipopt_status=sol.ipopt_status,
-        iterations=sol.iterations,
-        objective_value=sol.objective,
-        objective_node_sum=sol.objective_node_sum,
-        max_violation=sol.max_constraint_violation,
-        solve_s=sol.solve_seconds,
         verdict=str(v["verdict"]),
         max_base_dev_m=_number(v["max_base_deviation_m"]),
         max_angle_dev_deg=_number(v["max_angle_deviation_deg"]),

@@ -100,6 +100,20 @@ def _task_row(task: Task) -> dict:
     }
 
 
+def solution_fields(sol) -> dict:
+    """The results row's fields that come from the Solution (the same for a run made now and
+    one kept by --resume)."""
+    return dict(
+        status=sol.status.value,
+        ipopt_status=sol.ipopt_status,
+        iterations=sol.iterations,
+        objective_value=sol.objective,
+        objective_node_sum=sol.objective_node_sum,
+        max_violation=sol.max_constraint_violation,
+        solve_s=sol.solve_seconds,
+    )
+
+
 def _solve_and_write(task: Task, row: dict) -> dict:
     """Solve and validate the task, write its run folder; the row's result fields.
 
@@ -129,14 +143,7 @@ def _solve_and_write(task: Task, row: dict) -> dict:
         extra=lambda d: write_validation(v, d, plots=False, reference=ref),
         summary_extra={"verdict": v.verdict.value},
     )
-    return dict(
-        status=sol.status.value,
-        ipopt_status=sol.ipopt_status,
-        iterations=sol.iterations,
-        objective_value=sol.objective,
-        objective_node_sum=sol.objective_node_sum,
-        max_violation=sol.max_constraint_violation,
-        solve_s=sol.solve_seconds,
+    return solution_fields(sol) | dict(
         verdict=v.verdict.value,
         max_base_dev_m=v.max_base_deviation_m,
         max_angle_dev_deg=v.max_angle_deviation_deg,
@@ -290,6 +297,7 @@ __all__ = [
     "SCALING_PARTITIONS",
     "NoWorkersError",
     "SweepInterrupted",
+    "solution_fields",
     "Task",
     "check_sweep_folder",
     "clear_report",
