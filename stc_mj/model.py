@@ -196,10 +196,16 @@ def _compile_error(what: str, exc: Exception) -> ValueError:
 def _from_file(path: Path, source: str) -> Model:
     if not path.is_file():
         raise FileNotFoundError(f"model file not found: {path}")
+    binary = path.suffix == ".mjb"  # MuJoCo's compiled binary: no MJCF text to keep
     try:
-        m = mujoco.MjModel.from_xml_path(str(path))
+        if binary:
+            m = mujoco.MjModel.from_binary_path(str(path))
+        else:
+            m = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
         raise _compile_error(str(path), exc) from None
+    if binary:
+        return Model(_binary(m), "", source)
     try:
         xml = _spec_xml(mujoco.MjSpec.from_file(str(path)))
     except Exception:
@@ -252,14 +258,6 @@ def load_model(
     path = Path(source)
     if path == lamp_model_path():
         return lamp()
-    if path.suffix == ".mjb":
-        if not path.is_file():
-            raise FileNotFoundError(f"model file not found: {path}")
-        try:
-            m = mujoco.MjModel.from_binary_path(str(path))
-        except ValueError as exc:
-            raise _compile_error(str(path), exc) from None
-        return Model(_binary(m), "", str(path))
     return _from_file(path, str(path))
 
 

@@ -122,15 +122,7 @@ def kept_row(task: Task) -> dict:
 def _check_same_task(task: Task, folder: Path, sol: Solution) -> None:
     """Raise ValueError unless the loaded run sol in folder is task's run (example, mode, mesh,
     transcription, backend, problem and options)."""
-    from .examples import get_example
-
-    scenario = get_example(
-        task.example,
-        mode=task.mode,
-        transcription=task.transcription,
-        backend=task.backend,
-        partitions=task.partitions,
-    )
+    scenario = task.scenario()
     want = dict(
         example=task.example,
         mode=task.mode,

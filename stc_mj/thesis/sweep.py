@@ -41,6 +41,18 @@ class Task:
         """The run folder's name: the example, with -N<partitions> when the mesh is overridden."""
         return self.example if self.partitions is None else f"{self.example}-N{self.partitions}"
 
+    def scenario(self):
+        """The thesis example's Scenario with this task's mode, mesh, transcription, backend."""
+        from .examples import get_example
+
+        return get_example(
+            self.example,
+            mode=self.mode,
+            transcription=self.transcription,
+            backend=self.backend,
+            partitions=self.partitions,
+        )
+
 
 def tasks_for(
     names: Iterable[str],
@@ -122,15 +134,8 @@ def _solve_and_write(task: Task, row: dict) -> dict:
     from ..nlp.solve import solve
     from ..runs import save_run
     from ..validation import unpowered_reference, validate, write_validation
-    from .examples import get_example
 
-    scenario = get_example(
-        task.example,
-        mode=task.mode,
-        transcription=task.transcription,
-        backend=task.backend,
-        partitions=task.partitions,
-    )
+    scenario = task.scenario()
     row["partitions"] = scenario.options.partitions
     sol = solve(scenario)
     v = validate(sol)
