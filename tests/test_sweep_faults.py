@@ -186,6 +186,9 @@ def test_a_killed_pool_worker_is_an_error_row_and_the_rest_run(tmp_path):
     args = ["--examples", ",".join(NAMES), "--out", str(out), "--workers", "2"]
     with _sweep(tmp_path, args) as s:
         s.wait_for_progress(1)
+        # Both workers run equal tasks (1.5 s of sleep each) in step: wait half a task so the
+        # victim is in the middle of one, not between writing its folder and reporting it.
+        time.sleep(0.75)
         victim = s.workers()[0]
         os.kill(victim, signal.SIGKILL)  # as the OOM killer would
         assert s.wait(timeout=60) == 4, s.stderr()  # an error row: Status.FAILED
