@@ -424,13 +424,18 @@ def test_fault_injection_50_solves_killed_at_random_moments(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_during_start_up_is_an_ordinary_interrupt(tmp_path):
     """The command line imports MuJoCo and CasADi inside main(): a Ctrl-C while they load
-    (the first ~0.4 s) exits 130 with one line, never a traceback, and writes nothing."""
+    (the first ~0.4 s) exits 130 with one line, never a traceback, and writes nothing.
+
+    The signal is sent a delay after numpy's library is mapped into the child (the first heavy
+    import, made by main()): a fixed delay after the start could land in Python's own start-up,
+    before any stc-mj code runs (CI once took more than 50 ms to get there)."""
     import signal
     import time
 
-    for delay in (0.05, 0.1, 0.15, 0.2, 0.3, 0.4):
+    for delay in (0.0, 0.05, 0.1, 0.15, 0.2, 0.3):
         out = tmp_path / f"r{delay}"
         p = _spawn(["solve", "--example", "MPA1c", "--out", out.name], tmp_path)
+        _wait_until_mapped(p, "numpy", timeout=60.0)
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         code = p.wait(timeout=120)
@@ -438,6 +443,20 @@ def test_ctrl_c_during_start_up_is_an_ordinary_interrupt(tmp_path):
         assert code == 130, (delay, code, err)
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1, (delay, err)
         assert not out.exists()
+
+
+def _wait_until_mapped(p: subprocess.Popen, library: str, timeout: float) -> None:
+    """Return once a file whose path contains `library` is mapped into process p (Linux)."""
+    import time
+
+    end = time.monotonic() + timeout
+    maps = Path(f"/proc/{p.pid}/maps")
+    while time.monotonic() < end:
+        assert p.poll() is None, "the child ended before loading " + library
+        if library in maps.read_text():
+            return
+        time.sleep(0.002)
+    raise AssertionError(f"{library} not loaded within {timeout} s")
 
 
 def _mount_tmpfs(where: Path, options: str) -> bool:
