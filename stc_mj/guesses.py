@@ -21,6 +21,7 @@ import numpy as np
 from .dynamics.kinematics import Kinematics
 from .objectives import path_targets
 from .options import GUESSES, SolveOptions
+from .phases import boundaries
 from .problem import OBJECTIVES, Problem, objective_terms
 from .solution import Solution
 from .transcription import Points, get_transcription
@@ -48,6 +49,45 @@ def ctrl_start(problem: Problem, options: SolveOptions) -> np.ndarray:
 def _linear_q(problem: Problem, t: np.ndarray) -> np.ndarray:
     q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
     return q0[:, None] + (q1 - q0)[:, None] * (t / problem.duration)[None, :]
+
+
+def _phased_q(problem: Problem, t: np.ndarray) -> np.ndarray:
+    """With contact phases: the initial pose held through a first stance and the final pose
+    through a last one (the feet stay where they are), linear in between."""
+    b = boundaries(problem.phases)
+    kinds = [ph.kind for ph in problem.phases]
+    t0 = b[1] if kinds[0] == "stance" and len(kinds) > 1 else 0.0
+    t1 = b[-2] if kinds[-1] == "stance" and len(kinds) > 1 else problem.duration
+    s = np.clip((t - t0) / max(t1 - t0, 1e-12), 0.0, 1.0)
+    q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
+    q = q0[:, None] + (q1 - q0)[:, None] * s[None, :]
+    z = vertical_slide(problem.model.mj)
+    if z is not None:  # flights follow the free-fall parabola of their duration
+        g = float(-problem.model.mj.opt.gravity[2])
+        for i, ph in enumerate(problem.phases):
+            if ph.kind == "flight":
+                a, e = b[i], b[i + 1]
+                inside = (t > a) & (t < e)
+                q[z, inside] += 0.5 * g * (t[inside] - a) * (e - t[inside])
+    return q
+
+
+def vertical_slide(m) -> int | None:
+    """qpos index of a slide along world z on the first moving body (a floating base's
+    height), None if there is none."""
+    import mujoco
+
+    for j in range(m.njnt):
+        if int(m.jnt_bodyid[j]) != int(m.jnt_bodyid[0]):
+            break
+        if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_SLIDE):
+            axis = np.asarray(m.jnt_axis[j], float)
+            body_rot = np.zeros(9)
+            mujoco.mju_quat2Mat(body_rot, m.body_quat[int(m.jnt_bodyid[j])])
+            world = body_rot.reshape(3, 3) @ axis
+            if abs(world[2]) > 1 - 1e-9 and abs(world[2]) == np.abs(world).max():
+                return int(m.jnt_qposadr[j])
+    return None
 
 
 def _with_derivatives(q: np.ndarray, t: np.ndarray, ctrl: np.ndarray) -> Points:
@@ -81,6 +121,8 @@ def initial_guess(problem: Problem, options: SolveOptions, t: np.ndarray) -> Poi
     nu = c0.size
     ctrl = np.repeat(c0[:, None], t.size, axis=1)
     q = _linear_q(problem, t)
+    if problem.phases and kind == "linear":
+        return _with_derivatives(_phased_q(problem, t), t, ctrl)
     if kind == "linear":
         q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
         v = np.repeat(((q1 - q0) / problem.duration)[:, None], t.size, axis=1)

@@ -8,12 +8,13 @@ solve it (mesh, transcription, backend, solver settings) is `options.SolveOption
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any, cast
 
 from .model import Model, load_model
 from .objectives import OBJECTIVES as OBJECTIVES  # re-exported: the registry lives there
 from .objectives import objective_terms
+from .phases import Contact, Phase, check_schedule
 
 PATH_TIMINGS = ("arc_length", "parameter")
 
@@ -59,6 +60,8 @@ class Problem:
     per step (rad); they scale with the step the solve options choose.
     mode: "default" or "thesis", the formulation the bounds came from (a label).
     bound_ctrl_interpolant: the controls between points stay within the bounds too.
+    contact, phases: the sites that may touch the floor and the schedule of stance and flight
+    phases (see `phases.py`); none: a contact-free motion (the thesis's flights).
     Hashable: equal problems (same model, same numbers) hash alike.
     """
 
@@ -80,6 +83,8 @@ class Problem:
     path_samples: tuple[tuple[float, float, float, float], ...] = ()  # (t s, x, y, z m)
     path_timing: str = "arc_length"
     bound_ctrl_interpolant: bool = True
+    contact: Contact | None = None
+    phases: tuple[Phase, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "model", load_model(self.model))
@@ -107,12 +112,28 @@ class Problem:
             if any(len(r) != nq for r in k.rows):
                 raise ValueError(f"keyframe '{k.label}': rows need {nq} entries")
         objective_terms(self.objective)
+        object.__setattr__(self, "phases", tuple(self.phases))
+        check_schedule(self.contact, self.phases, self.duration)
+        self._check_contact_sites()
         _choice("path_timing", self.path_timing, PATH_TIMINGS)
         self._check_path()
         for name in ("max_stiffness_omega_h", "max_angle_step"):
             x = getattr(self, name)
             if x is not None and (not math.isfinite(x) or x <= 0):
                 raise ValueError(f"{name} must be > 0 or None (got {x})")
+
+    def _check_contact_sites(self) -> None:
+        if self.contact is None:
+            return
+        kin = self.model.kinematics
+        for s in self.contact.sites:
+            if s not in kin.site_names:
+                raise ValueError(
+                    f"contact site '{s}' is not a site of the model; sites: "
+                    f"{', '.join(kin.site_names) or 'none'}"
+                )
+            if kin.site_names.index(s) not in kin.moving_sites:
+                raise ValueError(f"contact site '{s}' is on a body no joint moves")
 
     def _check_path(self) -> None:
         if len(self.bezier) != 2 or any(len(b) not in (2, 3) for b in self.bezier):
@@ -165,6 +186,10 @@ class Problem:
                     }
                     for k in x
                 ]
+            elif f.name == "contact":
+                out["contact"] = None if x is None else asdict(x)
+            elif f.name == "phases":
+                out["phases"] = [asdict(ph) for ph in x]
             else:
                 out[f.name] = x
         return out
@@ -186,6 +211,12 @@ class Problem:
         if "bezier" in d:
             d["bezier"] = tuple(tuple(b) for b in d["bezier"])
         d["path_samples"] = tuple(tuple(r) for r in d.get("path_samples", ()))
+        if d.get("contact") is not None:
+            c = d["contact"]
+            d["contact"] = Contact(tuple(c["sites"]), c["friction"], c["floor"])
+        d["phases"] = tuple(
+            Phase(ph["kind"], ph["duration"], tuple(ph["sites"])) for ph in d.get("phases", ())
+        )
         # None -> the packaged lamp, as the model field's default
         return Problem(model=cast(Model, model), **d)
 

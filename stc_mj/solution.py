@@ -33,6 +33,7 @@ class Trajectory:
     ctrl: np.ndarray  # (n, nu)
     is_node: np.ndarray  # (n,) bool
     dynamics_enforced: np.ndarray  # (n,) bool
+    contact_force: np.ndarray | None = None  # (n, nsite, 3) N, world axes; 0 in flight
 
     def points(self) -> Points:
         """Column-per-point view, as the transcriptions use."""
@@ -75,6 +76,7 @@ class Solution:
     solve_seconds: float
     trajectory: Trajectory
     objective_node_sum: float = float("nan")
+    objective_regulariser: float = 0.0  # added to the objective for the solve, reported apart
     nlp: dict[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
@@ -119,6 +121,7 @@ class Solution:
             "iterations": self.iterations,
             "objective": self.objective,
             "objective_node_sum": self.objective_node_sum,
+            "objective_regulariser": self.objective_regulariser,
             "max_constraint_violation": self.max_constraint_violation,
             "worst_constraint": self.worst_constraint,
             "max_dynamics_residual": self.max_dynamics_residual,

@@ -18,6 +18,7 @@ from ..solution import Solution
 from ..transcription import Layout, Points, Transcription, get_transcription
 from . import constraints
 from .checks import check_memory, check_model, check_problem
+from .contact import ContactVariables, contact_variables
 from .resolution import resolution_ctrl_bounds
 
 
@@ -42,6 +43,8 @@ class Nlp:
     options: SolveOptions
     callbacks: tuple[object, ...]  # CasADi callbacks g calls: alive as long as this Nlp
     stop: threading.Event  # the cancellation token the callbacks read
+    contact: ContactVariables | None = None  # the contact forces (None: contact-free)
+    regulariser: ca.MX | None = None  # the part of f that is not the user's objective
 
     @property
     def model(self) -> Model:
@@ -93,7 +96,10 @@ def build_nlp(
     dec = tr.decision(lay, m.nq, m.nu)
     h = problem.duration / options.partitions
     ctrl_upper = resolution_ctrl_bounds(model, problem.ctrl_upper, problem.max_stiffness_omega_h, h)
-    ctx = constraints.Context(problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop)
+    cv = contact_variables(problem, lay)
+    ctx = constraints.Context(
+        problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv
+    )
     cons = constraints.assemble([b for family in constraints.FAMILIES for b in family(ctx)])
     f = objective_expression(problem, model.kinematics, lay, dec.points)
     lbx, ubx = _bounds(lay, dec.blocks, m.nq, m.nu, dec.w.numel(), problem.ctrl_lower, ctrl_upper)
@@ -101,9 +107,20 @@ def build_nlp(
         start = warm_start(warm, lay.t)
     else:
         start = initial_guess(problem, options, lay.t)
-    x0 = np.clip(tr.pack(lay, start), lbx, ubx)
+    x0 = tr.pack(lay, start)
+    w, regulariser = dec.w, None
+    if cv is not None:  # the forces follow the transcription's variables in w
+        w = ca.vertcat(w, ca.vec(cv.force))
+        lbx, ubx = np.concatenate([lbx, cv.lbx]), np.concatenate([ubx, cv.ubx])
+        x0 = np.concatenate([x0, force_start(cv, warm, lay.t)])
+        regulariser = FORCE_REGULARISATION * force_regulariser(cv, lay)
+        regulariser += RATE_REGULARISATION * rate_regulariser(
+            cv, lay, dec.points, problem.ctrl_lower, ctrl_upper
+        )
+        f = f + regulariser
+    x0 = np.clip(x0, lbx, ubx)
     return Nlp(
-        dec.w,
+        w,
         f,
         cons.g,
         lbx,
@@ -120,4 +137,57 @@ def build_nlp(
         options,
         cons.owners,
         stop,
+        cv,
+        regulariser,
     )
+
+
+# Two sites on one rigid foot can push against each other along it without moving anything:
+# the split of the stance force between them is not decided by the motion. A small quadratic
+# cost on the forces (relative to the weight, integrated over time) picks the least-norm split;
+# at 1e-6 it is far below the objectives' own size and is reported apart (objective_contact).
+FORCE_REGULARISATION = 1e-6
+
+
+def force_regulariser(cv: ContactVariables, lay) -> ca.MX:
+    """Integral of sum_c |f_c / (m g)|^2 dt by the transcription's quadrature, s."""
+    return ca.sum1(cv.force**2) @ ca.DM(lay.weights)
+
+
+# With contact the trapezoidal rule lets accelerations, controls and forces alternate from point
+# to point at no cost to the motion (v_{k+1} - v_k fixes only a_k + a_{k+1}): measured on the
+# hopper's hop, controls zig-zagged by 75% of their span and forces by 4 x the weight. A cost on
+# their rates, integral of |du/dt / span|^2 + |df/dt / (m g)|^2 dt, removes the alternation.
+RATE_REGULARISATION = 1e-4
+
+
+def rate_regulariser(cv: ContactVariables, lay, p, lower, upper) -> ca.MX:
+    """Sum over neighbouring points of |du / span|^2 / dt and, where a site is in contact at
+    both, |df / (m g)|^2 / dt: the integral of the squared rates, s^-1."""
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    dt = np.diff(lay.t)
+    du = (p.ctrl[:, 1:] - p.ctrl[:, :-1]) / ca.DM(span)
+    cost = ca.sum2(ca.sum1(du**2) / ca.DM(dt).T)
+    on = cv.schedule.stance  # the fall to 0 at take-off counts too
+    both = on[1:] | on[:-1]  # (npts - 1, nsite)
+    df = cv.force[:, 1:] - cv.force[:, :-1]
+    mask = np.repeat(both.T, 3, axis=0).astype(float)  # (3 nsite, npts - 1)
+    return cost + ca.sum2(ca.sum1((df * ca.DM(mask)) ** 2) / ca.DM(dt).T)
+
+
+def force_start(cv: ContactVariables, warm: Solution | None, t: np.ndarray) -> np.ndarray:
+    """Starting forces / weight, vec order: an earlier solution's, resampled linearly; else the
+    weight shared equally by the sites in contact (0 in flight)."""
+    active = cv.schedule.active
+    nsite = active.shape[1]
+    f = np.zeros((t.size, nsite, 3))
+    previous = None if warm is None else warm.trajectory.contact_force
+    if previous is not None and previous.shape[1] == nsite:
+        for j in range(nsite):
+            for a in range(3):
+                f[:, j, a] = np.interp(t, warm.trajectory.t, previous[:, j, a]) / cv.weight
+    else:
+        share = active.sum(axis=1, keepdims=True)
+        f[:, :, 2] = np.where(active, 1.0 / np.maximum(share, 1), 0.0)
+    return f.reshape(t.size, 3 * nsite).ravel()

@@ -3,7 +3,8 @@
 Every family returns `Block`s: an expression (rows x columns, CasADi MX), its bounds, and labels
 so that the worst violation can be named ("floor z[tip3] at t=0.25s"). Units are the
 constraint's own: N and N.m (dynamics), m and rad (poses, keyframes, floor, ranges), rad/s
-(angular speed), the actuators' units (control hull). Contact forces will be the next family.
+(angular speed), the actuators' units (control hull), N / (m g) (friction cone), m and m/s
+(stance pins, touchdown velocities).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from ..model import Model
 from ..options import SolveOptions
 from ..problem import Problem
 from ..transcription import Layout, Points, Transcription
+from .contact import AXES, ContactVariables, pin_rows, qfrc_contact, site_functions
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,6 +40,7 @@ class Context:
     ctrl_upper: np.ndarray  # (nu,) after the resolution bounds
     symbolic: SymbolicModel | None  # the symbolic backend's dynamics (None for mujoco)
     stop: threading.Event  # the solve's cancellation token
+    contact: ContactVariables | None = None  # the contact forces (None: contact-free)
 
     @property
     def point_labels(self) -> list[str]:
@@ -91,6 +94,9 @@ def dynamics(c: Context) -> list[Block]:
     else:
         assert c.symbolic is not None
         r = c.symbolic.residual.map(idx.size)(z)
+    if c.contact is not None:  # - sum_c J_c^T f_c: the floor's push
+        jtf = qfrc_contact(c.model, c.contact.site_ids).map(idx.size)
+        r = r - jtf(p.q[:, idx.tolist()], c.contact.newton[:, idx.tolist()])
     labels = c.point_labels
     cols = [labels[i] for i in idx]
     return [Block("dynamics", r, 0.0, 0.0, c.model.joint_names, cols, True, owner)]
@@ -142,7 +148,12 @@ def floor(c: Context) -> list[Block]:
     z_sites = ca.reshape(sites[2, :], m.nsite, len(inner))[moving, :]
     names = [kin.site_names[s] for s in moving]
     labels = c.point_labels  # once: a property that builds the whole list
-    return [Block("floor z", z_sites, 0.0, np.inf, names, [labels[i] for i in inner])]
+    height = c.problem.contact.floor if c.problem.contact is not None else 0.0
+    lower = np.full((len(inner), len(moving)), height)
+    if c.contact is not None:  # a site in stance is pinned to the floor instead
+        for j, s in enumerate(c.contact.site_ids):
+            lower[c.contact.schedule.stance[inner, j], moving.index(s)] = -np.inf
+    return [Block("floor z", z_sites, lower, np.inf, names, [labels[i] for i in inner])]
 
 
 def joint_ranges(c: Context) -> list[Block]:
@@ -193,6 +204,84 @@ def angular_speed(c: Context) -> list[Block]:
     return [Block("angular speed", rows @ c.points.v, -w_max, w_max, names, c.point_labels)]
 
 
+def friction_cone(c: Context) -> list[Block]:
+    """|f_t| <= mu f_z for every tangential axis at every point of contact (forces / weight)."""
+    cv = c.contact
+    if cv is None:
+        return []
+    assert c.problem.contact is not None
+    mu, labels, out = c.problem.contact.friction, c.point_labels, []
+    for j, site in enumerate(c.problem.contact.sites):
+        pts = np.flatnonzero(cv.schedule.active[:, j]).tolist()
+        f = cv.force[3 * j : 3 * j + 3, pts]
+        for a in (ax for ax in cv.free_axes if ax != 2):
+            out.append(
+                Block(
+                    f"friction cone {AXES[a]}",
+                    ca.vertcat(f[a, :] - mu * f[2, :], f[a, :] + mu * f[2, :]),
+                    np.array([-np.inf, 0.0]),
+                    np.array([0.0, np.inf]),
+                    [f"{site}: f{AXES[a]} - mu fz", f"{site}: f{AXES[a]} + mu fz"],
+                    [labels[k] for k in pts],
+                )
+            )
+    return out
+
+
+def stance_pins(c: Context) -> list[Block]:
+    """Sites in stance on the floor without slipping, and at rest where they land (m, m/s)."""
+    cv, contact = c.contact, c.problem.contact
+    if cv is None or contact is None:
+        return []
+    position, velocity = site_functions(c.model, cv.site_ids)
+    p, labels, last = c.points, c.point_labels, c.layout.npts - 1
+    fixed = {0, last}  # the poses fix q there: a pin would repeat them
+    out = []
+    starts = cv.schedule.phase_start
+    for i, ph in enumerate(c.problem.phases):
+        if ph.kind != "stance":
+            continue
+        lo, hi = int(starts[i]), int(starts[i + 1])
+        local = [contact.sites.index(s) for s in ph.sites]
+        rows = pin_rows(c.model, [cv.site_ids[j] for j in local], cv.free_axes)
+        for ls, a in rows:
+            j, site = local[ls], contact.sites[local[ls]]
+            nodes = [k for k in range(lo, hi + 1) if c.layout.is_node[k]]
+            if a == 2:
+                pts = [k for k in nodes if k not in fixed]
+                target: ca.MX | float = contact.floor
+            else:
+                pts = [k for k in nodes[1:] if not (k in fixed and lo in fixed)]
+                target = position(p.q[:, lo])[a, j]
+            if not pts:
+                continue
+            at = position.map(len(pts))(p.q[:, pts])[a, j :: len(cv.site_ids)]
+            out.append(
+                Block(
+                    f"stance {i + 1} {AXES[a]}",
+                    at - target,
+                    0.0,
+                    0.0,
+                    [site],
+                    [labels[k] for k in pts],
+                )
+            )
+            landing = [k for k in cv.schedule.touchdown[j] if k == lo]
+            if landing:
+                k = landing[0]
+                out.append(
+                    Block(
+                        f"touchdown v{AXES[a]}",
+                        velocity(p.q[:, k], p.v[:, k])[a, j],
+                        0.0,
+                        0.0,
+                        [site],
+                        [labels[k]],
+                    )
+                )
+    return out
+
+
 # In this order the rows of g are laid out (dynamics second: as before the split).
 FAMILIES: tuple[Callable[[Context], list[Block]], ...] = (
     defects,
@@ -203,6 +292,8 @@ FAMILIES: tuple[Callable[[Context], list[Block]], ...] = (
     joint_ranges,
     control_hull,
     angular_speed,
+    friction_cone,
+    stance_pins,
 )
 
 

@@ -30,8 +30,10 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
     problem, lay, p = nlp.problem, nlp.layout, nlp.points
     w = np.array(res["x"]).ravel()
     node_sum = node_sum_expression(problem, problem.model.kinematics, lay, p)
-    unpack = ca.Function("unpack", [nlp.w], [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum])
-    q, v, a, ctrl, g, node_sum = (np.array(x) for x in unpack(w))
+    extra = nlp.regulariser if nlp.regulariser is not None else ca.MX(0)
+    force = nlp.contact.newton if nlp.contact is not None else ca.MX(0)
+    unpack = ca.Function("unpack", [nlp.w], [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum, extra, force])
+    q, v, a, ctrl, g, node_sum, extra, force = (np.array(x) for x in unpack(w))
     g = g.ravel()
     viol_g = np.maximum(nlp.lbg - g, g - nlp.ubg).clip(min=0)
     viol_x = np.maximum(nlp.lbx - w, w - nlp.ubx).clip(min=0)
@@ -44,7 +46,8 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
     )
     ipopt_status = str(stats.get("return_status", "unknown"))
     status, message = classify(ipopt_status, violation)
-    objective = float(res["f"])
+    regulariser = float(extra.item())
+    objective = float(res["f"]) - regulariser  # the user's objective, the regulariser apart
     if not math.isfinite(objective):
         status, message = Status.FAILED, "objective is not finite at the returned point"
     return Solution(
@@ -60,6 +63,7 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
         max_dynamics_residual=float(np.abs(g[nlp.dynamics]).max(initial=0)),
         solve_seconds=seconds,
         objective_node_sum=float(node_sum.item()),
+        objective_regulariser=regulariser,
         nlp={
             "x": w,
             "lam_x": np.array(res["lam_x"]).ravel(),
@@ -73,6 +77,7 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
             ctrl=ctrl.T,
             is_node=lay.is_node.copy(),
             dynamics_enforced=lay.dynamics.copy(),
+            contact_force=(None if nlp.contact is None else force.T.reshape(lay.npts, -1, 3)),
         ),
     )
 
