@@ -1,0 +1,294 @@
+"""The model a contact plan is judged on: MuJoCo's soft contact switched on and resolved.
+
+A plan with contact phases is solved contact-free, with an explicit force per contact site; its
+judge replays it with MuJoCo's own contacts. `contact_model` builds that replay model from the
+model as written and states every choice in a JSON-ready dict:
+
+- margin and gap 0 on every geom that can touch (a pair's margin is the sum of its geoms'; a
+  positive margin makes a resting foot hover or, started on the floor, bounce);
+- solref (timeconst, dampratio 1) with timeconst at most h / 5 (the plan's mesh step h): the
+  soft contact's penetration and take-off delay follow the time constant, and h / 5 keeps both
+  below what a mesh interval can resolve. A solref the model's MJCF states itself is kept (and
+  the reported time constant is the smallest among the touching geoms');
+- a physics timestep that divides h exactly, resolves the time constant (at most timeconst / 4)
+  and is at most the model's own; the model's integrator;
+- a floor plane at z = floor when the model has none (an upward plane on the world body), with
+  the lowest priority so that its contacts take the touching geom's solref and friction.
+
+It also gives the two numbers a standing start needs: the static controls and contact forces of
+a pose (`stance_statics`), and the resting penetration at which MuJoCo's soft contact carries
+them (`resting_offset`). Lengths m, forces N (world axes), controls in ctrl units.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.optimize import root_scalar
+
+from ..contacts import contact_pairs
+from ..model import Model
+from .contact_sites import SiteContacts, floor_geom, site_ids
+
+TIMECONST_PER_H = 0.2  # solref time constant at most this share of the mesh step h
+STEPS_PER_TIMECONST = 4  # physics steps per solref time constant, at least
+DAMPRATIO = 1.0  # critically damped contact
+FLOOR_NAME = "stc_floor"  # name of the floor plane added to a model without one
+_DEFAULT_SOLREF = (0.02, 1.0)  # MuJoCo's default geom solref
+
+
+def _states_solref(model: Model, geoms: np.ndarray) -> bool:
+    """True when the model's MJCF sets solref on a geom or pair (or, without MJCF text, when a
+    touching geom's solref is not MuJoCo's default)."""
+    if model.xml:
+        root = ET.fromstring(model.xml)
+        return any("solref" in el.attrib for el in root.iter() if el.tag in ("geom", "pair"))
+    m = model.written
+    own = ~np.all(np.isclose(m.geom_solref[geoms], _DEFAULT_SOLREF), axis=1)
+    return bool(own.any() or m.npair)
+
+
+def _with_floor(model: Model, floor: float) -> mujoco.MjModel:
+    if not model.xml:
+        raise ValueError(
+            "the model has no floor plane and no MJCF text to add one to (it was loaded as a "
+            "compiled MjModel); load it from its MJCF file"
+        )
+    spec = mujoco.MjSpec.from_string(model.xml)
+    spec.worldbody.add_geom(
+        name=FLOOR_NAME, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], pos=[0, 0, floor]
+    )
+    return spec.compile()
+
+
+def contact_model(
+    model: Model, h: float, sites: tuple[str, ...], floor: float
+) -> tuple[mujoco.MjModel, dict]:
+    """The replay model with contacts on (see module docstring) and its settings.
+
+    Args:
+        model: the planned model; its `written` view (contacts as the file sets them) is used.
+        h: the plan's mesh step, s.
+        sites: the contact sites (MuJoCo site names).
+        floor: the floor's height, m (world z).
+
+    Returns:
+        (the contact model, a JSON-ready dict of its contact settings).
+
+    Raises:
+        ValueError: contacts disabled by the model, an unknown site, a floor plane at another
+            height, h not positive.
+    """
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"the mesh step h must be > 0 s (got {h})")
+    written = model.written
+    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    if written.opt.disableflags & off:
+        raise ValueError("the model disables contacts itself: a contact replay would ignore them")
+    unknown = [s for s in sites if mujoco.mj_name2id(written, mujoco.mjtObj.mjOBJ_SITE, s) < 0]
+    if unknown or not sites:
+        raise ValueError(
+            f"contact sites {unknown or '()'} not in the model "
+            f"(its sites: {', '.join(model.site_names)})"
+        )
+    g_floor = floor_geom(written)
+    added = g_floor is None
+    if added:
+        m = _with_floor(model, floor)
+        g_floor = floor_geom(m)
+        assert g_floor is not None
+    else:
+        m = copy.copy(written)
+        height = float(m.geom_pos[g_floor, 2])
+        if abs(height - floor) > 1e-9:
+            raise ValueError(
+                f"the model's floor plane is at z = {height:.9g} m, the plan's at {floor:.9g} m"
+            )
+    geom = mujoco.mjtObj.mjOBJ_GEOM
+    touching = sorted(
+        {mujoco.mj_name2id(m, geom, n) for pair in contact_pairs(m) for n in pair} - {-1}
+    )
+    ids = np.array(touching, int)
+    m.geom_margin[ids] = 0.0
+    m.geom_gap[ids] = 0.0
+    m.pair_margin[:] = 0.0
+    m.pair_gap[:] = 0.0
+    own = _states_solref(model, ids)
+    if added:  # below every geom's priority: its pairs take the other geom's solref, friction
+        m.geom_priority[g_floor] = int(m.geom_priority.min()) - 1
+    if own:
+        # A pair mixes its geoms' solref (weights solmix): the smallest time constant among
+        # the touching geoms bounds every pair's from below, and the step must resolve it.
+        kept = ids[ids != g_floor] if added else ids
+        timeconst = float(m.geom_solref[kept, 0].min())
+        dampratio = float(m.geom_solref[kept, 1].min())
+    else:
+        timeconst, dampratio = TIMECONST_PER_H * h, DAMPRATIO
+        m.geom_solref[ids] = (timeconst, dampratio)
+        m.pair_solref[:] = (timeconst, dampratio)
+    dt_max = written.opt.timestep
+    if timeconst > 0:  # a negative solref is (-stiffness, -damping): no time constant
+        dt_max = min(dt_max, timeconst / STEPS_PER_TIMECONST)
+    steps = max(1, math.ceil(h / dt_max - 1e-9))
+    m.opt.timestep = h / steps
+    settings = {
+        "timeconst_s": timeconst,
+        "dampratio": dampratio,
+        "solref_from_model": own,
+        "timestep_s": h / steps,
+        "steps_per_interval": steps,
+        "integrator": mujoco.mjtIntegrator(m.opt.integrator).name.removeprefix("mjINT_"),
+        "margin_m": 0.0,
+        "gap_m": 0.0,
+        "floor_z_m": floor,
+        "floor_added": added,
+        "floor_geom": mujoco.mj_id2name(m, geom, g_floor) or f"#{g_floor}",
+        "contact_geoms": [mujoco.mj_id2name(m, geom, g) or f"#{g}" for g in touching],
+        "sites": list(sites),
+    }
+    return m, settings
+
+
+def actuator_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    """(qfrc at ctrl 0 (nv,), d qfrc / d ctrl (nv, nu)) at d's state, for actuators whose force
+    is affine in ctrl (motors, the lamp's springs): columns from unit controls, exact."""
+    saved = d.ctrl.copy()
+    d.ctrl[:] = 0.0
+    mujoco.mj_fwdActuation(m, d)
+    base = d.qfrc_actuator.copy()
+    cols = np.empty((m.nv, m.nu))
+    for j in range(m.nu):
+        d.ctrl[:] = 0.0
+        d.ctrl[j] = 1.0
+        mujoco.mj_fwdActuation(m, d)
+        cols[:, j] = d.qfrc_actuator - base
+    d.ctrl[:] = saved
+    mujoco.mj_fwdActuation(m, d)
+    return base, cols
+
+
+def stance_statics(
+    m: mujoco.MjModel, qpos: np.ndarray, sites: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Controls and contact forces holding qpos at rest: (ctrl (nu,), force (nsites, 3) N, world
+    axes, the floor's force on each site).
+
+    Solves qfrc_bias - qfrc_passive = qfrc_actuator(ctrl) + sum_i J_i^T f_i at qvel = 0 (J_i
+    from `mj_jacSite`, translational): the rows the actuators cannot reach fix the forces
+    (least squares, minimum norm: no internal squeeze between the sites), the rest the controls
+    (least squares). Controls are not clipped to their range.
+    """
+    mc = copy.copy(m)
+    mc.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)  # forces are the unknowns
+    d = mujoco.MjData(mc)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(mc, d)
+    d.qacc[:] = 0.0
+    mujoco.mj_inverse(mc, d)
+    need = d.qfrc_inverse.copy()  # bias - passive at rest
+    base, act = actuator_matrix(mc, d)
+    jac = np.empty((3 * len(sites), m.nv))
+    for i, s in enumerate(site_ids(m, sites)):
+        mujoco.mj_jacSite(mc, d, jac[3 * i : 3 * i + 3], None, s)
+    rhs = need - base
+    unreached = np.eye(m.nv) - act @ np.linalg.pinv(act)
+    force = np.linalg.lstsq(unreached @ jac.T, unreached @ rhs, rcond=None)[0]
+    ctrl = np.linalg.lstsq(act, rhs - jac.T @ force, rcond=None)[0]
+    return ctrl, force.reshape(len(sites), 3)
+
+
+def vertical_base_dof(m: mujoco.MjModel) -> tuple[int, int]:
+    """(qpos address, dof address) of the floating base's vertical coordinate: a free joint's
+    z, or a slide joint along +z whose body hangs from the world."""
+    for j in range(m.njnt):
+        if m.body_parentid[m.jnt_bodyid[j]] != 0:
+            continue
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            return int(m.jnt_qposadr[j]) + 2, int(m.jnt_dofadr[j]) + 2
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and np.allclose(
+            m.jnt_axis[j], (0.0, 0.0, 1.0)
+        ):
+            return int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+    raise ValueError("the model has no floating base with a vertical coordinate (free or z slide)")
+
+
+@dataclass(frozen=True, eq=False)
+class RestingOffset:
+    """Where MuJoCo's soft contact carries a pose at rest.
+
+    Attributes:
+        offset_m: how far the floating base is lowered (world z, m; > 0 is into the floor).
+        residual: (nv,) generalised force still unbalanced there at rest with the given
+            controls, qfrc_inverse - qfrc_actuator (N or N.m): 0 on every row is an exact
+            equilibrium.
+        site_force: (nsites, 3) MuJoCo's contact force on each site there (N, world axes).
+    """
+
+    offset_m: float
+    residual: np.ndarray
+    site_force: np.ndarray
+
+    def to_dict(self) -> dict:
+        """JSON-ready offset (m), largest residual (N or N.m) and site forces (N, world)."""
+        return {
+            "resting_offset_m": self.offset_m,
+            "max_residual": float(np.abs(self.residual).max(initial=0.0)),
+            "site_force_n": self.site_force.tolist(),
+        }
+
+
+def lowered(m: mujoco.MjModel, qpos: np.ndarray, offset: float) -> np.ndarray:
+    """qpos (..., nq) with the floating base lowered by offset (m, world z)."""
+    out = np.array(qpos, float, copy=True)
+    out[..., vertical_base_dof(m)[0]] -= offset
+    return out
+
+
+def resting_offset(
+    m: mujoco.MjModel,
+    qpos: np.ndarray,
+    ctrl: np.ndarray,
+    sites: tuple[str, ...],
+    *,
+    max_offset: float = 0.05,
+) -> RestingOffset:
+    """The downward offset of the floating base at which MuJoCo's contact carries qpos at rest.
+
+    MuJoCo's inverse dynamics with contacts on (`mj_inverse`, qvel = qacc = 0) gives the
+    generalised force a rest at the lowered pose needs, contact forces included; the offset is
+    the root (Brent, to 1e-12 m) where its vertical base row equals the actuators' (zero for
+    joint motors): the soft contact then carries the weight. m: a contact model, invdiscrete
+    off; qpos (nq,), ctrl (nu,); max_offset: the search's bound, m.
+    """
+    if m.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_INVDISCRETE):
+        raise ValueError("invdiscrete makes mj_inverse a discrete-time inverse: clear it")
+    qadr, dof = vertical_base_dof(m)
+    d = mujoco.MjData(m)
+    d.ctrl[:] = ctrl
+
+    def unbalanced(offset: float) -> np.ndarray:
+        d.qpos[:] = qpos
+        d.qpos[qadr] -= offset
+        d.qvel[:] = 0.0
+        d.qacc[:] = 0.0
+        mujoco.mj_inverse(m, d)
+        mujoco.mj_fwdActuation(m, d)  # mj_inverse leaves qfrc_actuator stale
+        return d.qfrc_inverse - d.qfrc_actuator
+
+    if unbalanced(max_offset)[dof] > 0:
+        raise ValueError(f"the contact does not carry the pose even {max_offset} m into the floor")
+    lo = -max_offset
+    if unbalanced(lo)[dof] < 0:
+        raise ValueError(f"the pose is carried even {max_offset} m above where it is given")
+    found = root_scalar(
+        lambda z: unbalanced(z)[dof], bracket=(lo, max_offset), method="brentq", xtol=1e-12
+    )
+    offset = float(found.root)
+    residual = unbalanced(offset)
+    force = SiteContacts(m, sites).measure(d).force
+    return RestingOffset(offset, residual, force)

@@ -1,0 +1,332 @@
+"""Replay of a contact plan with MuJoCo's contacts on, stabilised by a time-varying LQR.
+
+The plan (q, v, ctrl and a force per contact site at every physics step: `ContactReference`)
+is solved without MuJoCo's contacts; the judge replays it on the contact model
+(`contact_model.contact_model`), where the floor pushes back through MuJoCo's soft contact. A
+stance on a crouched leg is unstable (the hopper's grows as e^(3.1 t)), so an open-loop replay
+tells about the instability, not the plan. `track_contact` adds the correction a robot would:
+
+1. MuJoCo's linearisation of one physics step WITH contacts, x+ = A_k x + B_k u + c_k
+   (`mjd_transitionFD`, centred differences, on an Euler copy because it refuses RK4; control
+   clamping off so that B is not 0 at a bound), at the reference's state and control at every
+   physics step; c_k, the affine term, is the model's own step from the reference state minus
+   the next reference state (the plan is not exactly a MuJoCo trajectory);
+2. the affine Riccati recursion backwards for gains K_k and feedforward k_k, with weights from
+   tolerances: a position error of position_tol_m (slides, a free joint's position) or
+   angle_tol_deg (hinges, rotations) costs as much as a correction of correction_share of the
+   control's span; a velocity error of tolerance / velocity_time_s as much as that position;
+3. the closed loop u_k = ctrl_k - K_k (x_k - x_ref,k) - k_k, clipped to the control bounds.
+
+State x = (qpos tangent, qvel) in MuJoCo's order (m, rad, m/s, rad/s). At every physics step
+the contacts are measured before the step (`contact_sites.SiteContacts`).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .contact_sites import SiteContacts, position_angle_dofs
+from .replay import collected_warnings
+
+CORRECTION_SHARE = 0.1  # a tolerance-sized error is worth a correction of 10% of the span
+VELOCITY_TIME_S = 0.05  # a velocity of tolerance / 0.05 s costs as much as the tolerance
+FD_EPS = 1e-6  # mjd_transitionFD's step: ~1e-7 relative accuracy (MUJOCO-CASADI-NOTES)
+_STEP_RTOL = 1e-9  # the reference's step equals the model's timestep to this share
+
+
+def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
+    out = np.array(a, float, copy=True)
+    if out.shape != shape:
+        raise ValueError(f"ContactReference.{name} has shape {out.shape}, expected {shape}")
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ContactReference:
+    """A contact plan sampled at the replay's physics steps.
+
+    Attributes:
+        t: (n + 1,) physics-step boundaries, s, evenly spaced by the contact model's timestep.
+        qpos: (n + 1, nq) planned positions (MuJoCo qpos order; m, rad).
+        qvel: (n + 1, nv) planned velocities (m/s, rad/s).
+        ctrl: (n, nu) planned control held over each physics step.
+        contact_force: (n + 1, nsites, 3) the floor's force on each site, N, world axes; 0 in
+            flight.
+        sites: the contact sites' MuJoCo names, in contact_force's order.
+        ctrl_lower, ctrl_upper: (nu,) control bounds (corrections are clipped to them).
+    """
+
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    contact_force: np.ndarray
+    sites: tuple[str, ...]
+    ctrl_lower: np.ndarray
+    ctrl_upper: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, float)
+        if t.ndim != 1 or t.size < 2:
+            raise ValueError(f"ContactReference.t needs >= 2 times (got shape {t.shape})")
+        n, nq = t.size - 1, np.shape(self.qpos)[-1]
+        nv, nu = np.shape(self.qvel)[-1], np.shape(self.ctrl)[-1]
+        ns = len(self.sites)
+        for name, shape in [
+            ("t", (n + 1,)),
+            ("qpos", (n + 1, nq)),
+            ("qvel", (n + 1, nv)),
+            ("ctrl", (n, nu)),
+            ("contact_force", (n + 1, ns, 3)),
+            ("ctrl_lower", (nu,)),
+            ("ctrl_upper", (nu,)),
+        ]:
+            object.__setattr__(self, name, _frozen(getattr(self, name), shape, name))
+        dt = np.diff(self.t)
+        if not np.allclose(dt, dt[0], rtol=_STEP_RTOL, atol=0) or dt[0] <= 0:
+            raise ValueError(
+                f"ContactReference.t must be evenly spaced and increasing (steps "
+                f"{dt.min():.9g} .. {dt.max():.9g} s)"
+            )
+        if not np.all(self.ctrl_lower <= self.ctrl_upper):
+            raise ValueError(
+                f"ctrl_lower {self.ctrl_lower} must be <= ctrl_upper {self.ctrl_upper}"
+            )
+
+    @property
+    def timestep(self) -> float:
+        """The physics step, s."""
+        return float(self.t[1] - self.t[0])
+
+
+@dataclass(frozen=True, eq=False)
+class ContactTracking:
+    """A contact replay's record (every array per state, n + 1 rows, unless said otherwise).
+
+    Attributes:
+        feedback: whether the TV-LQR corrected the controls (False: open loop).
+        t: (n + 1,) s. qpos: (n + 1, nq). qvel: (n + 1, nv).
+        ctrl: (n, nu) the controls applied (clipped).
+        deviation: (n + 1, nv) replay minus reference in the qpos tangent (m, rad).
+        max_deviation: (nv,) largest |deviation| per dof over the replay (m for positions,
+            deg for angles).
+        site_force: (n + 1, nsites, 3) MuJoCo's floor force on each site, N, world axes.
+        penetration: (n + 1, nsites) m. in_contact: (n + 1, nsites) bool.
+        site_pos: (n + 1, nsites, 3) m, world. unplanned_n: (n + 1,) floor force on bodies
+            without sites, N.
+        max_correction: (nu,) largest |applied - planned control| as a share of its span.
+        saturated_fraction: share of the steps where clipping changed some control.
+        diverged: the simulation went non-finite or MuJoCo warned; divergence says how.
+        warnings: MuJoCo's warnings.
+        seconds: wall time of (linearisation and Riccati, simulation), s.
+    """
+
+    feedback: bool
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    deviation: np.ndarray
+    max_deviation: np.ndarray
+    site_force: np.ndarray
+    penetration: np.ndarray
+    in_contact: np.ndarray
+    site_pos: np.ndarray
+    unplanned_n: np.ndarray
+    max_correction: np.ndarray
+    saturated_fraction: float
+    diverged: bool
+    divergence: str
+    warnings: tuple[str, ...]
+    seconds: tuple[float, float]
+    is_angle: np.ndarray  # (nv,) bool, which dofs are angles
+
+    @property
+    def max_position_m(self) -> float:
+        """Largest |deviation| of a position dof, m (inf when diverged)."""
+        return float(self.max_deviation[~self.is_angle].max(initial=0.0))
+
+    @property
+    def max_angle_deg(self) -> float:
+        """Largest |deviation| of an angle dof, deg (inf when diverged)."""
+        return float(self.max_deviation[self.is_angle].max(initial=0.0))
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary: deviations (m, deg), corrections (share of span), outcome."""
+        return {
+            "feedback": self.feedback,
+            "max_position_deviation_m": self.max_position_m,
+            "max_angle_deviation_deg": self.max_angle_deg,
+            "max_deviation_per_dof": self.max_deviation.tolist(),
+            "max_correction_of_span": self.max_correction.tolist(),
+            "saturated_fraction": self.saturated_fraction,
+            "diverged": self.diverged,
+            "divergence": self.divergence,
+            "seconds_linearise": self.seconds[0],
+            "seconds_simulate": self.seconds[1],
+        }
+
+
+def _tangent(m: mujoco.MjModel, q_ref: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
+    mujoco.mj_differentiatePos(m, out, 1.0, q_ref, q)
+
+
+def _gains(
+    m: mujoco.MjModel,
+    ref: ContactReference,
+    q_w: np.ndarray,
+    r_w: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(K (n, nu, 2nv), feedforward (n, nu)) of the affine TV-LQR about the reference."""
+    lin = copy.copy(m)
+    if lin.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+        lin.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    lin.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    d_lin, d = mujoco.MjData(lin), mujoco.MjData(m)
+    n, nv, nu = len(ref.ctrl), m.nv, m.nu
+    a_mats = np.zeros((n, 2 * nv, 2 * nv))
+    b_mats = np.zeros((n, 2 * nv, nu))
+    drift = np.zeros((n, 2 * nv))
+    for k in range(n):
+        d_lin.qpos[:], d_lin.qvel[:], d_lin.ctrl[:] = ref.qpos[k], ref.qvel[k], ref.ctrl[k]
+        mujoco.mjd_transitionFD(lin, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = ref.qpos[k], ref.qvel[k], ref.ctrl[k]
+        mujoco.mj_step(m, d)
+        _tangent(m, ref.qpos[k + 1], d.qpos, drift[k, :nv])
+        drift[k, nv:] = d.qvel - ref.qvel[k + 1]
+    gains = np.zeros((n, nu, 2 * nv))
+    ff = np.zeros((n, nu))
+    p, s = q_w.copy(), np.zeros(2 * nv)
+    for k in range(n - 1, -1, -1):
+        a, b = a_mats[k], b_mats[k]
+        bp = b.T @ p
+        lhs = r_w + bp @ b
+        gains[k] = np.linalg.solve(lhs, bp @ a)
+        pc = p @ drift[k] + s
+        ff[k] = np.linalg.solve(lhs, b.T @ pc)
+        closed = a - b @ gains[k]
+        s = closed.T @ pc
+        p = q_w + a.T @ p @ closed
+        p = 0.5 * (p + p.T)
+    return gains, ff
+
+
+def track_contact(
+    m: mujoco.MjModel,
+    ref: ContactReference,
+    *,
+    feedback: bool = True,
+    position_tol_m: float = 0.01,
+    angle_tol_deg: float = 1.0,
+    correction_share: float = CORRECTION_SHARE,
+    velocity_time_s: float = VELOCITY_TIME_S,
+    qpos0: np.ndarray | None = None,
+    qvel0: np.ndarray | None = None,
+) -> ContactTracking:
+    """Replay ref on the contact model m, with the TV-LQR tracker or open loop.
+
+    Args:
+        m: the contact model (`contact_model`), whose timestep is the reference's.
+        ref: the plan at the physics steps.
+        feedback: False for the open-loop replay of ref.ctrl.
+        position_tol_m: the position error (m) worth correction_share of a control's span.
+        angle_tol_deg: the angle error (deg) worth as much.
+        correction_share: that share of each control's span (ctrl_upper - ctrl_lower).
+        velocity_time_s: a velocity error of tolerance / velocity_time_s is worth as much.
+        qpos0: the initial positions (nq,), if not the reference's first (a disturbance).
+        qvel0: the initial velocities (nv,), likewise.
+    """
+    if abs(ref.timestep - m.opt.timestep) > _STEP_RTOL * m.opt.timestep:
+        raise ValueError(
+            f"the reference's step {ref.timestep:.9g} s is not the contact model's timestep "
+            f"{m.opt.timestep:.9g} s"
+        )
+    nq, nv, nu, n = m.nq, m.nv, m.nu, len(ref.ctrl)
+    angle = position_angle_dofs(m)
+    lo, hi = ref.ctrl_lower, ref.ctrl_upper
+    own = np.ptp(ref.ctrl, axis=0)
+    span = np.where(np.isfinite(hi - lo), hi - lo, np.maximum(own, 1.0))
+    start = time.perf_counter()
+    with collected_warnings() as messages:
+        if feedback:
+            tol = np.where(angle, math.radians(angle_tol_deg), position_tol_m)
+            q_w = np.diag(np.concatenate([1 / tol**2, (velocity_time_s / tol) ** 2]))
+            r_w = np.diag(1.0 / (correction_share * span) ** 2)
+            gains, ff = _gains(m, ref, q_w, r_w)
+        else:
+            gains, ff = np.zeros((n, nu, 2 * nv)), np.zeros((n, nu))
+        linearised = time.perf_counter()
+        meter = SiteContacts(m, ref.sites)
+        ns = len(ref.sites)
+        d = mujoco.MjData(m)
+        d.qpos[:] = ref.qpos[0] if qpos0 is None else qpos0
+        d.qvel[:] = ref.qvel[0] if qvel0 is None else qvel0
+        qpos, qvel = np.full((n + 1, nq), np.nan), np.full((n + 1, nv), np.nan)
+        force, pos = np.full((n + 1, ns, 3), np.nan), np.full((n + 1, ns, 3), np.nan)
+        depth, unplanned = np.full((n + 1, ns), np.nan), np.full(n + 1, np.nan)
+        touching = np.zeros((n + 1, ns), bool)
+        applied = np.array(ref.ctrl, float, copy=True)
+        err = np.zeros(2 * nv)
+        saturated, why = 0, ""
+        with np.errstate(all="ignore"):
+            for k in range(n + 1):
+                qpos[k], qvel[k] = d.qpos, d.qvel
+                _tangent(m, ref.qpos[k], d.qpos, err[:nv])
+                err[nv:] = d.qvel - ref.qvel[k]
+                j = min(k, n - 1)  # the last state is measured with the last control
+                u = ref.ctrl[j] - gains[j] @ err - ff[j]
+                if not np.all(np.isfinite(u)):
+                    why = f"non-finite state at t = {ref.t[k]:.6g} s"
+                    break
+                clipped = np.clip(u, lo, hi)
+                d.ctrl[:] = clipped
+                mujoco.mj_forward(m, d)
+                got = meter.measure(d)
+                force[k], depth[k], touching[k] = got.force, got.penetration, got.in_contact
+                pos[k], unplanned[k] = got.pos, got.unplanned_n
+                if k == n:
+                    break
+                saturated += bool(np.any(np.abs(clipped - u) > 1e-12))
+                applied[k] = clipped
+                before = d.time
+                mujoco.mj_step(m, d)
+                if messages or abs(d.time - before - m.opt.timestep) > 1e-9:
+                    why = f"MuJoCo reset or warned at t = {ref.t[k]:.6g} s: {messages[:1]}"
+                    break
+    done = time.perf_counter()
+    dev = np.full((n + 1, nv), np.nan)
+    for k in range(n + 1):
+        if np.isfinite(qpos[k]).all():
+            _tangent(m, ref.qpos[k], qpos[k], dev[k])
+    finite = bool(np.isfinite(dev).all()) and not why
+    shown = np.where(angle, np.degrees(np.abs(dev)), np.abs(dev))
+    max_dev = shown.max(axis=0) if finite else np.full(nv, math.inf)
+    correction = np.abs(applied - ref.ctrl).max(axis=0) / span
+    return ContactTracking(
+        feedback=feedback,
+        t=np.array(ref.t),
+        qpos=qpos,
+        qvel=qvel,
+        ctrl=applied,
+        deviation=dev,
+        max_deviation=max_dev,
+        site_force=force,
+        penetration=depth,
+        in_contact=touching,
+        site_pos=pos,
+        unplanned_n=unplanned,
+        max_correction=correction,
+        saturated_fraction=saturated / max(n, 1),
+        diverged=not finite,
+        divergence=why,
+        warnings=tuple(messages),
+        seconds=(linearised - start, done - linearised),
+        is_angle=angle,
+    )

@@ -1,0 +1,283 @@
+"""Contact replay: the hopper standing in a crouch with MuJoCo's contacts on, the resting
+penetration, per-site forces against MuJoCo's constraint force, and take-off / landing times
+against free fall."""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from stc_mj.model import load_model
+from stc_mj.validation.contact_model import (
+    FLOOR_NAME,
+    contact_model,
+    lowered,
+    resting_offset,
+    stance_statics,
+)
+from stc_mj.validation.contact_replay import ContactReference, track_contact
+from stc_mj.validation.contact_sites import SiteContacts, contact_report
+
+HOPPER = Path(__file__).resolve().parents[1] / "examples" / "models" / "hopper.xml"
+SITES = ("heel", "toe")
+H = 0.025  # s, the hop plan's mesh step (1.5 s / 60 partitions)
+# Heel and toe exactly on z = 0, the centre of mass above the middle of the foot.
+CROUCH = np.array([0.0, -0.11315809, -0.53139819, -0.3, -0.6, 0.36860181])
+ROOT, ANGLES = [0, 1], [2, 3, 4, 5]  # rootx, rootz (m); rooty and the three joints (rad)
+STAND_S = 1.5
+
+
+@functools.cache
+def hopper() -> tuple[mujoco.MjModel, dict]:
+    return contact_model(load_model(HOPPER), H, SITES, 0.0)
+
+
+@functools.cache
+def standing() -> tuple[ContactReference, float]:
+    """The crouch held for STAND_S on the contact model: static controls and forces, the base
+    lowered by the resting offset."""
+    m, _ = hopper()
+    ctrl, force = stance_statics(m, CROUCH, SITES)
+    offset = resting_offset(m, CROUCH, ctrl, SITES).offset_m
+    q = lowered(m, CROUCH, offset)
+    n = round(STAND_S / m.opt.timestep)
+    ref = ContactReference(
+        t=np.arange(n + 1) * m.opt.timestep,
+        qpos=np.tile(q, (n + 1, 1)),
+        qvel=np.zeros((n + 1, m.nv)),
+        ctrl=np.tile(ctrl, (n, 1)),
+        contact_force=np.tile(force, (n + 1, 1, 1)),
+        sites=SITES,
+        ctrl_lower=m.actuator_ctrlrange[:, 0],
+        ctrl_upper=m.actuator_ctrlrange[:, 1],
+    )
+    return ref, offset
+
+
+# A push: the thigh turning at 0.05 rad/s at t = 0. The crouch is an exact equilibrium of the
+# contact model (see test_resting_offset_is_an_equilibrium), so without a disturbance even the
+# open loop would stay put for 1.5 s; its fastest unstable mode grows as e^(3.1 t), about 100x
+# over the stand.
+PUSH = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 0.0])
+
+
+@functools.cache
+def pushed(feedback: bool):
+    m, _ = hopper()
+    ref, _ = standing()
+    return track_contact(m, ref, feedback=feedback, qvel0=PUSH)
+
+
+def test_standing_crouch_is_held_by_the_tracker_and_not_open_loop():
+    tracked, open_loop = pushed(True), pushed(False)
+    assert not tracked.diverged and not open_loop.diverged
+    dev = tracked.max_deviation  # m for the root slides, deg for the angles
+    # The thresholds the contact verdict will use: 1 cm for the base, 1 deg for angles.
+    assert np.all(dev[ROOT] <= 0.01), f"root off by {dev[ROOT]} m"
+    assert np.all(dev[ANGLES] <= 1.0), f"angles off by {dev[ANGLES]} deg"
+    # The tracker stays well inside its authority: no step at a control bound.
+    assert tracked.saturated_fraction == 0.0
+    assert np.all(tracked.max_correction < 0.5), tracked.max_correction
+    # Open loop the same push is amplified: at least 5x the angle tolerance and 3 cm at the root.
+    assert open_loop.max_angle_deg > 5.0, open_loop.max_deviation
+    assert open_loop.max_position_m > 0.03, open_loop.max_deviation
+    # Both stand on the foot throughout (no take-off, no other body on the floor).
+    for run in (tracked, open_loop):
+        assert run.in_contact.all()
+        assert np.nanmax(run.unplanned_n) == 0.0
+
+
+def test_resting_offset_is_an_equilibrium():
+    m, _ = hopper()
+    ref, offset = standing()
+    # The soft contact needs a little penetration to carry 155 N: tens of micrometres at a time
+    # constant of 5 ms (MuJoCo's default solimp makes it stiff at rest).
+    assert 1e-6 < offset < 1e-3, offset
+    # Independent witness: MuJoCo's forward dynamics at the lowered pose with the static
+    # controls. A residual of 1e-6 N (Brent's root to 1e-12 m times a contact stiffness of
+    # ~7e6 N/m) on 15.8 kg gives accelerations of ~1e-7; 1e-5 leaves 100x for the rotational
+    # rows (smaller inertias).
+    d = mujoco.MjData(m)
+    d.qpos[:], d.ctrl[:] = ref.qpos[0], ref.ctrl[0]
+    mujoco.mj_forward(m, d)
+    assert np.abs(d.qacc).max() < 1e-5, d.qacc
+    # MuJoCo's own contact force at rest splits the weight as the static solve does (the crouch
+    # has its centre of mass over the middle of the foot); 1e-4 N is 1e-6 of the weight.
+    measured = SiteContacts(m, SITES).measure(d).force
+    np.testing.assert_allclose(measured, ref.contact_force[0], atol=1e-4)
+    # The static controls are what MuJoCo's contact inverse dynamics asks of the actuators.
+    d.qacc[:] = 0.0
+    mujoco.mj_inverse(m, d)
+    mujoco.mj_fwdActuation(m, d)
+    np.testing.assert_allclose(d.qfrc_inverse, d.qfrc_actuator, atol=1e-5)
+
+
+def test_standing_contact_force_matches_the_plan():
+    m, _ = hopper()
+    ref, _ = standing()
+    rep = contact_report(m, ref, pushed(True))
+    # Tolerance 10% of m g, the share the contact verdict will allow: the reference forces are
+    # MuJoCo's own at rest (previous test), so what remains is the push's transient; the split
+    # between heel and toe is what is sensitive (~7e6 N/m per contact: a 1 um tilt moves 5% of
+    # the weight), the net force much less so.
+    assert rep.force_rms_of_weight <= 0.10, rep.to_dict()
+    assert rep.net_force_rms_of_weight <= 0.10, rep.to_dict()
+    for s in rep.sites:
+        assert s.takeoff_s == () and s.landing_s == ()
+        assert s.max_penetration_m < 1e-3  # a millimetre: tens of micrometres at rest
+        assert s.max_slip_m < 1e-3  # the footprint holds to a millimetre
+    assert rep.final_position_error_m < 0.01 and rep.final_angle_error_deg < 1.0
+
+
+def test_site_forces_are_the_constraint_force_on_the_base():
+    # A sliding stance: the hopper at rest on its foot, moving forward at 0.3 m/s, so friction
+    # acts. The base's two slides see exactly the total contact force (world x and z), which
+    # checks the contact frame's rotation, the sign and the assignment to sites.
+    m, _ = hopper()
+    ref, _ = standing()
+    d = mujoco.MjData(m)
+    d.qpos[:], d.ctrl[:] = ref.qpos[0], ref.ctrl[0]
+    d.qvel[0] = 0.3
+    mujoco.mj_forward(m, d)
+    f = SiteContacts(m, SITES).measure(d).force
+    assert abs(f[:, 0].sum()) > 1.0  # friction is acting (N)
+    # Joint limits act on the joints, not on the slides: rows 0 and 1 are contacts only.
+    np.testing.assert_allclose(f[:, 0].sum(), d.qfrc_constraint[0], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(f[:, 2].sum(), d.qfrc_constraint[1], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(f[:, 1], 0.0, atol=1e-9)  # planar: no force along y
+
+
+def _ballistic(m, qpos, qvel, duration) -> ContactReference:
+    n = round(duration / m.opt.timestep)
+    return ContactReference(
+        t=np.arange(n + 1) * m.opt.timestep,
+        qpos=np.tile(qpos, (n + 1, 1)),
+        qvel=np.tile(qvel, (n + 1, 1)),
+        ctrl=np.zeros((n, m.nu)),
+        contact_force=np.zeros((n + 1, len(SITES), 3)),
+        sites=SITES,
+        ctrl_lower=m.actuator_ctrlrange[:, 0],
+        ctrl_upper=m.actuator_ctrlrange[:, 1],
+    )
+
+
+def test_landing_of_a_drop_is_detected_within_one_step():
+    m, _ = hopper()
+    drop = 0.05  # m: heel and toe 5 cm above the floor, at rest
+    q = lowered(m, CROUCH, -drop)
+    run = track_contact(m, _ballistic(m, q, np.zeros(m.nv), 0.15), feedback=False)
+    rep = contact_report(m, _ballistic(m, q, np.zeros(m.nv), 0.15), run)
+    # Free fall: RK4 integrates a constant acceleration exactly and the joints do not move
+    # (uniform gravity, zero torque), so the sites reach z = 0 at sqrt(2 drop / g); the first
+    # state found in contact is the first after that instant.
+    fall = math.sqrt(2 * drop / abs(m.opt.gravity[2]))
+    for s in rep.sites:
+        assert len(s.landing_s) == 1, s
+        assert fall < s.landing_s[0] <= fall + m.opt.timestep + 1e-12, (s.landing_s, fall)
+
+
+def test_takeoff_and_landing_of_a_throw():
+    m, _ = hopper()
+    ref, _ = standing()
+    up = np.zeros(m.nv)
+    up[1] = 0.5  # m/s, the whole hopper thrown upwards from its resting crouch
+    run = track_contact(m, _ballistic(m, ref.qpos[0], up, 0.15), feedback=False)
+    rep = contact_report(m, _ballistic(m, ref.qpos[0], up, 0.15), run)
+    dt = m.opt.timestep
+    # It leaves the floor in the first step: 0.5 m/s clears tens of micrometres in < dt.
+    assert all(s.takeoff_s == (dt,) for s in rep.sites), rep.to_dict()
+    # From the first free state the sites fly a parabola; landing = the first state after
+    # they return to z = 0 (both sites at the same height: the foot is level).
+    z0, vz = run.site_pos[1, 0, 2], run.qvel[1, 1]
+    g = abs(m.opt.gravity[2])
+    back = dt + (vz + math.sqrt(vz**2 + 2 * g * z0)) / g
+    for s in rep.sites:
+        assert len(s.landing_s) == 1, s
+        assert back < s.landing_s[0] <= back + dt + 1e-12, (s.landing_s, back)
+
+
+def test_settings_of_the_hopper():
+    m, settings = hopper()
+    assert settings["timeconst_s"] == pytest.approx(H / 5)
+    assert settings["dampratio"] == 1.0 and not settings["solref_from_model"]
+    steps = settings["steps_per_interval"]
+    assert settings["timestep_s"] * steps == pytest.approx(H, rel=1e-12)
+    assert settings["timestep_s"] <= settings["timeconst_s"] / 4
+    assert settings["timestep_s"] <= 0.002  # the model's own
+    assert settings["integrator"] == "RK4"
+    assert not settings["floor_added"] and settings["floor_geom"] == "floor"
+    assert settings["margin_m"] == 0.0 and settings["gap_m"] == 0.0
+    assert m.opt.timestep == settings["timestep_s"]
+    np.testing.assert_array_equal(m.geom_margin, 0.0)
+    np.testing.assert_allclose(m.geom_solref, np.tile([H / 5, 1.0], (m.ngeom, 1)))
+    assert not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+
+
+def _leg_xml(floor: str = "", foot: str = "") -> str:
+    return f"""
+<mujoco>
+  <option timestep="0.004"/>
+  <worldbody>
+    {floor}
+    <body name="leg" pos="0 0 0.3">
+      <joint name="z" type="slide" axis="0 0 1"/>
+      <geom name="shin" type="capsule" fromto="0 0 0 0 0 -0.2" size="0.03" margin="0.02"/>
+      <body name="foot" pos="0 0 -0.2">
+        <joint name="ankle" type="hinge" axis="0 1 0"/>
+        <geom name="sole" type="sphere" size="0.05" {foot}/>
+        <site name="sole" pos="0 0 -0.05"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="ankle" ctrlrange="-1 1"/></actuator>
+</mujoco>"""
+
+
+def test_settings_floor_added_and_own_solref_kept():
+    m, settings = contact_model(
+        load_model(_leg_xml(foot='solref="0.01 0.8"')), 0.02, ("sole",), 0.1
+    )
+    assert settings["floor_added"] and settings["floor_geom"] == FLOOR_NAME
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_NAME)
+    assert m.geom_pos[g, 2] == 0.1 and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
+    assert settings["solref_from_model"]
+    sole = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "sole")
+    np.testing.assert_allclose(m.geom_solref[sole], [0.01, 0.8])
+    # The added floor yields to the model's geom: the sole's contact carries the sole's solref
+    # (the sole, 5 cm in radius at z = 0.1 m, is half into the floor at 0.1 m).
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    [c] = [d.contact[i] for i in range(d.ncon) if sole in d.contact[i].geom]
+    np.testing.assert_allclose(c.solref, [0.01, 0.8])
+    # The shin's 2 cm margin is gone; the step resolves the model's own 10 ms, divides 20 ms.
+    np.testing.assert_array_equal(m.geom_margin, 0.0)
+    assert settings["timestep_s"] == pytest.approx(0.0025) and settings["steps_per_interval"] == 8
+
+
+def test_settings_refuse_a_floor_elsewhere_and_unknown_sites():
+    plane = '<geom name="ground" type="plane" size="1 1 0.1" pos="0 0 0.05"/>'
+    with pytest.raises(ValueError, match="z = 0.05 m, the plan's at 0"):
+        contact_model(load_model(_leg_xml(floor=plane)), 0.02, ("sole",), 0.0)
+    with pytest.raises(ValueError, match="not in the model"):
+        contact_model(load_model(_leg_xml()), 0.02, ("heel",), 0.0)
+
+
+def test_reference_says_what_is_wrong():
+    m, _ = hopper()
+    ref, _ = standing()
+    with pytest.raises(ValueError, match=r"contact_force has shape \(3, 1, 3\), expected"):
+        ContactReference(
+            ref.t[:3], ref.qpos[:3], ref.qvel[:3], ref.ctrl[:2], np.zeros((3, 1, 3)), SITES,
+            ref.ctrl_lower, ref.ctrl_upper,
+        )  # fmt: skip
+    half = ContactReference(
+        ref.t[:3] / 2, ref.qpos[:3], ref.qvel[:3], ref.ctrl[:2], ref.contact_force[:3], SITES,
+        ref.ctrl_lower, ref.ctrl_upper,
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="not the contact model's timestep"):
+        track_contact(m, half)
