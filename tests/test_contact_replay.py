@@ -11,6 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from scipy.interpolate import CubicHermiteSpline
 
 from stc_mj.model import load_model
 from stc_mj.validation.contact_model import (
@@ -18,10 +19,11 @@ from stc_mj.validation.contact_model import (
     contact_model,
     lowered,
     resting_offset,
+    stance_inverse,
     stance_statics,
 )
 from stc_mj.validation.contact_replay import ContactReference, track_contact
-from stc_mj.validation.contact_sites import SiteContacts, contact_report
+from stc_mj.validation.contact_sites import CLEARANCE_M, SiteContacts, contact_report
 
 HOPPER = Path(__file__).resolve().parents[1] / "examples" / "models" / "hopper.xml"
 SITES = ("heel", "toe")
@@ -120,13 +122,14 @@ def test_resting_offset_is_an_equilibrium():
 def test_standing_contact_force_matches_the_plan():
     m, _ = hopper()
     ref, _ = standing()
-    rep = contact_report(m, ref, pushed(True))
+    rep = contact_report(m, ref, pushed(True), interval_s=H)
     # Tolerance 10% of m g, the share the contact verdict will allow: the reference forces are
     # MuJoCo's own at rest (previous test), so what remains is the push's transient; the split
     # between heel and toe is what is sensitive (~7e6 N/m per contact: a 1 um tilt moves 5% of
     # the weight), the net force much less so.
     assert rep.force_rms_of_weight <= 0.10, rep.to_dict()
     assert rep.net_force_rms_of_weight <= 0.10, rep.to_dict()
+    assert rep.interval_force_rms_of_weight <= 0.10, rep.to_dict()
     for s in rep.sites:
         assert s.takeoff_s == () and s.landing_s == ()
         assert s.max_penetration_m < 1e-3  # a millimetre: tens of micrometres at rest
@@ -150,6 +153,102 @@ def test_site_forces_are_the_constraint_force_on_the_base():
     np.testing.assert_allclose(f[:, 0].sum(), d.qfrc_constraint[0], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(f[:, 2].sum(), d.qfrc_constraint[1], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(f[:, 1], 0.0, atol=1e-9)  # planar: no force along y
+
+
+def _squat_pose(m, s: float, guess: np.ndarray) -> np.ndarray:
+    """The crouch lowered by 0.15 s m and leaning 0.4 s rad forward (s in 0..1), the heel where
+    it was, the foot level, the centre of mass over the middle of the foot (Newton)."""
+    d = mujoco.MjData(m)
+    heel, toe = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in SITES)
+
+    def place(q):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+
+    place(CROUCH)
+    heel0, middle = d.site_xpos[heel].copy(), 0.5 * (d.site_xpos[heel, 0] + d.site_xpos[toe, 0])
+    q = guess.copy()
+    q[1], q[2] = CROUCH[1] - 0.15 * s, CROUCH[2] - 0.4 * s
+    free = [0, 3, 4, 5]  # rootx and the three joints
+    jh, jc = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for _ in range(30):
+        place(q)
+        r = [*(d.site_xpos[heel, [0, 2]] - heel0[[0, 2]]), q[2] - q[3:].sum(),
+             d.subtree_com[1, 0] - middle]  # fmt: skip
+        if np.abs(r).max() < 1e-13:
+            return q
+        mujoco.mj_jacSite(m, d, jh, None, heel)
+        mujoco.mj_jacSubtreeCom(m, d, jc, 1)
+        jac = np.array([jh[0], jh[2], [0, 0, 1, -1, -1, -1], jc[0]])[:, free]
+        q[free] -= np.linalg.solve(jac, r)
+    raise AssertionError(f"squat pose at s = {s} did not converge: {r}")
+
+
+@functools.cache
+def squat() -> ContactReference:
+    """A 15 cm squat, down and up in 0.75 s, as a plan gives it: q, v, ctrl and forces at mesh
+    nodes h apart (inverse dynamics with the sites on the floor), positions interpolated by
+    cubic Hermite from (q, v), controls and forces linearly, sampled at the physics steps."""
+    m, _ = hopper()
+    duration, eps = 0.75, 1e-4  # s; eps: the central differences' step for v and a
+    nodes = np.arange(round(duration / H) + 1) * H
+    poses, guess = [], CROUCH.copy()
+    for t in nodes:
+        for dt in (-eps, 0.0, eps):
+            guess = _squat_pose(m, 0.5 * (1 - math.cos(2 * math.pi * (t + dt) / duration)), guess)
+            poses.append(guess)
+    p = np.array(poses).reshape(len(nodes), 3, m.nq)
+    q, v, a = p[:, 1], (p[:, 2] - p[:, 0]) / (2 * eps), (p[:, 2] - 2 * p[:, 1] + p[:, 0]) / eps**2
+    solved = [stance_inverse(m, *x, SITES) for x in zip(q, v, a, strict=True)]
+    ctrl, force = np.array([c for c, _ in solved]), np.array([f for _, f in solved])
+    step = m.opt.timestep
+    t = np.arange(round(duration / step) + 1) * step
+    path = CubicHermiteSpline(nodes, q, v)
+    mid = t[:-1] + step / 2  # a control is held over its step: its value at the middle
+    offset = resting_offset(m, q[0], ctrl[0], SITES).offset_m
+    return ContactReference(
+        t=t,
+        qpos=lowered(m, path(t), offset),
+        qvel=path(t, 1),
+        ctrl=np.stack([np.interp(mid, nodes, c) for c in ctrl.T], axis=1),
+        contact_force=np.stack(
+            [
+                np.stack([np.interp(t, nodes, f) for f in site.T], axis=1)
+                for site in force.transpose(1, 0, 2)
+            ],
+            axis=1,
+        ),  # fmt: skip
+        sites=SITES,
+        ctrl_lower=m.actuator_ctrlrange[:, 0],
+        ctrl_upper=m.actuator_ctrlrange[:, 1],
+    )
+
+
+def test_squat_is_tracked_and_chatter_is_not_flight():
+    m, _ = hopper()
+    ref = squat()
+    # The plan stays inside the joints' ranges (a limit would push back in MuJoCo).
+    lo, hi = m.jnt_range[3:, 0], m.jnt_range[3:, 1]
+    assert np.all((ref.qpos[:, 3:] > lo) & (ref.qpos[:, 3:] < hi))
+    run = track_contact(m, ref)
+    rep = contact_report(m, ref, run, interval_s=H)
+    assert np.all(run.max_deviation[ROOT] <= 0.01), run.max_deviation
+    assert np.all(run.max_deviation[ANGLES] <= 1.0), run.max_deviation
+    # The stiff soft contact breaks for single steps as the load moves between heel and toe
+    # (micrometres, measured: the same share of steps at a quarter of the step and with Euler
+    # or implicitfast); the report calls those chatter, not flight.
+    breaks = ~run.in_contact
+    assert breaks.any(), "the squat no longer chatters: this test lost its point"
+    assert np.all(run.site_pos[:, :, 2][breaks] < CLEARANCE_M)
+    for s in rep.sites:
+        assert s.takeoff_s == () and s.landing_s == (), s
+        assert s.chatter_count > 0 and s.max_slip_m < 1e-3
+    # Per interval (the momentum the plan's force carries) the force follows the plan to 10%
+    # of the weight, as standing does; per physics step the chatter moves whole loads between
+    # the sites, so that number is larger (reported, not bounded here).
+    assert rep.interval_force_rms_of_weight <= 0.10, rep.to_dict()
+    assert rep.force_rms_of_weight > rep.interval_force_rms_of_weight
 
 
 def _ballistic(m, qpos, qvel, duration) -> ContactReference:

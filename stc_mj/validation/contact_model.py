@@ -172,25 +172,31 @@ def actuator_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np
     return base, cols
 
 
-def stance_statics(
-    m: mujoco.MjModel, qpos: np.ndarray, sites: tuple[str, ...]
+def stance_inverse(
+    m: mujoco.MjModel,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    qacc: np.ndarray,
+    sites: tuple[str, ...],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Controls and contact forces holding qpos at rest: (ctrl (nu,), force (nsites, 3) N, world
-    axes, the floor's force on each site).
+    """Controls and contact forces producing qacc at (qpos, qvel) with the sites on the floor:
+    (ctrl (nu,), force (nsites, 3) N, world axes, the floor's force on each site).
 
-    Solves qfrc_bias - qfrc_passive = qfrc_actuator(ctrl) + sum_i J_i^T f_i at qvel = 0 (J_i
-    from `mj_jacSite`, translational): the rows the actuators cannot reach fix the forces
-    (least squares, minimum norm: no internal squeeze between the sites), the rest the controls
-    (least squares). Controls are not clipped to their range.
+    Solves M qacc + qfrc_bias - qfrc_passive = qfrc_actuator(ctrl) + sum_i J_i^T f_i (MuJoCo's
+    continuous-time inverse dynamics with constraints off; J_i from `mj_jacSite`,
+    translational): the rows the actuators cannot reach fix the forces (least squares, minimum
+    norm: no internal squeeze between the sites), the rest the controls (least squares).
+    Controls are not clipped to their range, forces not checked against friction.
     """
     mc = copy.copy(m)
     mc.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)  # forces are the unknowns
+    mc.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_INVDISCRETE)
     d = mujoco.MjData(mc)
-    d.qpos[:] = qpos
+    d.qpos[:], d.qvel[:] = qpos, qvel
     mujoco.mj_forward(mc, d)
-    d.qacc[:] = 0.0
+    d.qacc[:] = qacc
     mujoco.mj_inverse(mc, d)
-    need = d.qfrc_inverse.copy()  # bias - passive at rest
+    need = d.qfrc_inverse.copy()
     base, act = actuator_matrix(mc, d)
     jac = np.empty((3 * len(sites), m.nv))
     for i, s in enumerate(site_ids(m, sites)):
@@ -200,6 +206,14 @@ def stance_statics(
     force = np.linalg.lstsq(unreached @ jac.T, unreached @ rhs, rcond=None)[0]
     ctrl = np.linalg.lstsq(act, rhs - jac.T @ force, rcond=None)[0]
     return ctrl, force.reshape(len(sites), 3)
+
+
+def stance_statics(
+    m: mujoco.MjModel, qpos: np.ndarray, sites: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Controls and contact forces holding qpos at rest: `stance_inverse` at qvel = qacc = 0."""
+    zero = np.zeros(m.nv)
+    return stance_inverse(m, qpos, zero, zero, sites)
 
 
 def vertical_base_dof(m: mujoco.MjModel) -> tuple[int, int]:

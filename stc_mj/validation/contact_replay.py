@@ -227,6 +227,7 @@ def track_contact(
     angle_tol_deg: float = 1.0,
     correction_share: float = CORRECTION_SHARE,
     velocity_time_s: float = VELOCITY_TIME_S,
+    affine: bool = True,
     qpos0: np.ndarray | None = None,
     qvel0: np.ndarray | None = None,
 ) -> ContactTracking:
@@ -240,6 +241,7 @@ def track_contact(
         angle_tol_deg: the angle error (deg) worth as much.
         correction_share: that share of each control's span (ctrl_upper - ctrl_lower).
         velocity_time_s: a velocity error of tolerance / velocity_time_s is worth as much.
+        affine: False drops the feedforward of the affine term (pure TV-LQR, for comparison).
         qpos0: the initial positions (nq,), if not the reference's first (a disturbance).
         qvel0: the initial velocities (nv,), likewise.
     """
@@ -260,6 +262,8 @@ def track_contact(
             q_w = np.diag(np.concatenate([1 / tol**2, (velocity_time_s / tol) ** 2]))
             r_w = np.diag(1.0 / (correction_share * span) ** 2)
             gains, ff = _gains(m, ref, q_w, r_w)
+            if not affine:
+                ff[:] = 0.0
         else:
             gains, ff = np.zeros((n, nu, 2 * nv)), np.zeros((n, nu))
         linearised = time.perf_counter()

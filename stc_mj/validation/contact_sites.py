@@ -8,8 +8,10 @@ signed as the floor's force on the site's body. Contacts of the floor with bodie
 site (a knee, a torso) are unplanned: their total force is kept apart.
 
 The report compares a contact replay (`contact_replay.track_contact`) with its plan per site:
-take-off and landing times, largest penetration, footprint slip while in contact, and the RMS
-force error relative to the weight m g. Lengths m, forces N (world axes), times s.
+take-off and landing times (with single-step chatter told apart from flight), largest
+penetration, footprint slip during stance, and the RMS force error relative to the weight m g,
+per physics step and averaged over the plan's intervals. Lengths m, forces N (world axes),
+times s.
 """
 
 from __future__ import annotations
@@ -110,18 +112,31 @@ class SiteContacts:
         return SiteSample(force, depth, touching, pos, float(np.linalg.norm(unplanned)))
 
 
+CLEARANCE_M = 1e-4  # a break in contact is a flight when the site rises this far (m)
+
+
 @dataclass(frozen=True)
 class SiteReport:
-    """One contact site in the replay vs the plan (times s, lengths m, force share of m g)."""
+    """One contact site in the replay vs the plan (times s, lengths m, forces share of m g).
+
+    MuJoCo's stiff soft contact breaks for single steps while the load moves between sites
+    (micrometre vibrations: measured on a squatting hopper, the same share of steps at a
+    quarter of the step and with any integrator); a break counts as a flight only when the
+    site rises CLEARANCE_M above the floor (10x the hopper's resting penetration), otherwise
+    as chatter, and stance (for slip) spans chatter.
+    """
 
     site: str
-    takeoff_s: tuple[float, ...]  # replay: first state without contact after a stance
-    landing_s: tuple[float, ...]  # replay: first state in contact after a flight
+    takeoff_s: tuple[float, ...]  # replay: first state without contact of each flight
+    landing_s: tuple[float, ...]  # replay: first state in contact after each flight
     planned_takeoff_s: tuple[float, ...]
     planned_landing_s: tuple[float, ...]
+    chatter_count: int  # breaks in contact that are not flights
+    chatter_s: float  # their total duration
     max_penetration_m: float
-    max_slip_m: float  # horizontal drift of the site within one stretch of contact
-    force_rms_of_weight: float  # RMS over time of |f_replay - f_plan| / (m g)
+    max_slip_m: float  # horizontal drift of the site within one stance
+    force_rms_of_weight: float  # RMS over the states of |f_replay - f_plan| / (m g)
+    interval_force_rms_of_weight: float  # the same for forces averaged over each interval
 
 
 @dataclass(frozen=True)
@@ -130,40 +145,62 @@ class ContactReport:
 
     sites: tuple[SiteReport, ...]
     weight_n: float  # m g
-    force_rms_of_weight: float  # RMS over time and sites of |f_replay - f_plan| / (m g)
-    net_force_rms_of_weight: float  # the same for the sum over sites (split-insensitive)
+    force_rms_of_weight: float  # RMS over states and sites of |f_replay - f_plan| / (m g)
+    interval_force_rms_of_weight: float  # the same for forces averaged over each interval
+    net_force_rms_of_weight: float  # as force_rms for the sum over sites (split-insensitive)
     max_unplanned_force_n: float  # floor force on bodies without sites
-    final_position_error_m: float  # largest |error| of a position coordinate at the end
-    final_angle_error_deg: float  # largest |error| of an angle coordinate at the end
+    final_position_error_m: float  # largest |error| of a position dof at the end
+    final_angle_error_deg: float  # largest |error| of an angle dof at the end
+    interval_s: float  # the averaging interval (the plan's mesh step h, or the physics step)
 
     def to_dict(self) -> dict:
         """JSON-ready report (the fields above; per site a dict of SiteReport's fields)."""
         out = {k: v for k, v in self.__dict__.items() if k != "sites"}
-        out["sites"] = [dict(s.__dict__) for s in self.sites]
-        for s in out["sites"]:
-            for k, v in s.items():
-                if isinstance(v, tuple):
-                    s[k] = list(v)
+        out["sites"] = [
+            {k: list(v) if isinstance(v, tuple) else v for k, v in s.__dict__.items()}
+            for s in self.sites
+        ]
         return out
 
 
-def _events(t: np.ndarray, on: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    change = np.diff(on.astype(int))
-    takeoff = tuple(float(x) for x in t[1:][change < 0])
-    landing = tuple(float(x) for x in t[1:][change > 0])
-    return takeoff, landing
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of every run of True in a 1-D mask."""
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges > 0).tolist(), np.flatnonzero(edges < 0).tolist()
+    return list(zip(starts, stops, strict=True))
 
 
-def _max_slip(pos: np.ndarray, on: np.ndarray) -> float:
-    """Largest horizontal distance of the site from where a stretch of contact began."""
-    worst, start = 0.0, None
-    for k in range(len(on)):
-        if not on[k]:
-            start = None
-            continue
-        if start is None:
-            start = pos[k, :2]
-        worst = max(worst, float(np.linalg.norm(pos[k, :2] - start)))
+@dataclass(frozen=True)
+class _Phases:
+    takeoff: tuple[float, ...]
+    landing: tuple[float, ...]
+    chatter: int
+    chatter_steps: int
+    stance: np.ndarray  # (n + 1,) bool, contact with chatter breaks filled in
+
+
+def _phases(t: np.ndarray, on: np.ndarray, height: np.ndarray, clearance: float) -> _Phases:
+    takeoff, landing, chatter, steps = [], [], 0, 0
+    stance = on.copy()
+    for a, b in _runs(~on):
+        if np.nanmax(height[a:b]) >= clearance:
+            if a > 0:
+                takeoff.append(float(t[a]))
+            if b < len(on):
+                landing.append(float(t[b]))
+        elif 0 < a and b < len(on):  # a break inside a stance
+            chatter += 1
+            steps += b - a
+            stance[a:b] = True
+    return _Phases(tuple(takeoff), tuple(landing), chatter, steps, stance)
+
+
+def _max_slip(pos: np.ndarray, stance: np.ndarray) -> float:
+    """Largest horizontal distance of the site from where its stance began."""
+    worst = 0.0
+    for a, b in _runs(stance):
+        drift = np.linalg.norm(pos[a:b, :2] - pos[a, :2], axis=1)
+        worst = max(worst, float(np.nanmax(drift, initial=0.0)))
     return worst
 
 
@@ -181,53 +218,80 @@ def position_angle_dofs(m: mujoco.MjModel) -> np.ndarray:
     return angle
 
 
+def _rms(err: np.ndarray, axis) -> np.ndarray:
+    """RMS of the vector norm over the last axis of err, over the given axes."""
+    return np.sqrt(np.mean(np.sum(err**2, axis=-1), axis=axis))
+
+
 def contact_report(
     m: mujoco.MjModel,
     ref: ContactReference,
     tracking: ContactTracking,
     planned_events: Mapping[str, tuple[tuple[float, ...], tuple[float, ...]]] | None = None,
+    *,
+    interval_s: float | None = None,
+    clearance_m: float = CLEARANCE_M,
 ) -> ContactReport:
-    """The per-site report of a contact replay (see module docstring).
+    """The per-site report of a contact replay (see module docstring and SiteReport).
 
-    planned_events: site -> (take-off times, landing times) of the plan's phases, s.
+    Args:
+        m: the contact model the replay ran on.
+        ref: the replayed reference.
+        tracking: the replay (`track_contact`).
+        planned_events: site -> (take-off times, landing times) of the plan's phases, s.
+        interval_s: the plan's mesh step h: forces are also compared as averages over each
+            interval (the momentum a plan's force carries, which single-step chatter does
+            not change); None: over each physics step.
+        clearance_m: how high a site must rise for a break in contact to be a flight, m.
     """
     weight = float(mujoco.mj_getTotalmass(m) * np.linalg.norm(m.opt.gravity))
+    dt = float(ref.t[1] - ref.t[0])
+    window = max(1, round(interval_s / dt)) if interval_s else 1
     err = tracking.site_force - ref.contact_force  # (n + 1, nsites, 3)
-    valid = np.isfinite(err).all(axis=(1, 2))
-    err = err[valid]
-    per_site = np.sqrt(np.mean(np.sum(err**2, axis=-1), axis=0)) / weight if err.size else None
+    blocks = (len(err) - 1) // window
+    # the force measured at state k acts over step k: interval j is steps j w .. (j + 1) w - 1
+    mean_err = err[: blocks * window].reshape(blocks, window, *err.shape[1:]).mean(axis=1)
+    finite = bool(np.isfinite(err).all()) and len(err) > 0
+    per_site = _rms(err, 0) / weight if finite else np.full(len(ref.sites), math.inf)
+    per_interval = (
+        _rms(mean_err, 0) / weight if finite and blocks else np.full(len(ref.sites), math.inf)
+    )
+    floor_z = float(m.geom_pos[SiteContacts(m, ref.sites).floor, 2])
     reports = []
     for i, s in enumerate(ref.sites):
-        takeoff, landing = _events(tracking.t, tracking.in_contact[:, i])
+        on = tracking.in_contact[:, i]
+        ph = _phases(tracking.t, on, tracking.site_pos[:, i, 2] - floor_z, clearance_m)
         plan_off, plan_on = (planned_events or {}).get(s, ((), ()))
         reports.append(
             SiteReport(
                 site=s,
-                takeoff_s=takeoff,
-                landing_s=landing,
+                takeoff_s=ph.takeoff,
+                landing_s=ph.landing,
                 planned_takeoff_s=tuple(plan_off),
                 planned_landing_s=tuple(plan_on),
+                chatter_count=ph.chatter,
+                chatter_s=ph.chatter_steps * dt,
                 max_penetration_m=float(np.nanmax(tracking.penetration[:, i], initial=0.0)),
-                max_slip_m=_max_slip(tracking.site_pos[:, i], tracking.in_contact[:, i]),
-                force_rms_of_weight=float(per_site[i]) if per_site is not None else math.inf,
+                max_slip_m=_max_slip(tracking.site_pos[:, i], ph.stance),
+                force_rms_of_weight=float(per_site[i]),
+                interval_force_rms_of_weight=float(per_interval[i]),
             )
         )
-    total = np.sqrt(np.mean(np.sum(err**2, axis=-1))) / weight if err.size else math.inf
-    net = err.sum(axis=1)
-    net_rms = np.sqrt(np.mean(np.sum(net**2, axis=-1))) / weight if err.size else math.inf
     final = tracking.deviation[-1]
     angle = position_angle_dofs(m)
-    finite = bool(np.isfinite(final).all())
+    done = bool(np.isfinite(final).all())
     return ContactReport(
         sites=tuple(reports),
         weight_n=weight,
-        force_rms_of_weight=float(total),
-        net_force_rms_of_weight=float(net_rms),
+        force_rms_of_weight=float(_rms(err, (0, 1)) / weight) if finite else math.inf,
+        interval_force_rms_of_weight=float(_rms(mean_err, (0, 1)) / weight)
+        if finite and blocks
+        else math.inf,
+        net_force_rms_of_weight=float(_rms(err.sum(axis=1), 0) / weight) if finite else math.inf,
         max_unplanned_force_n=float(np.nanmax(tracking.unplanned_n, initial=0.0)),
-        final_position_error_m=float(np.abs(final[~angle]).max(initial=0.0))
-        if finite
-        else math.inf,
+        final_position_error_m=float(np.abs(final[~angle]).max(initial=0.0)) if done else math.inf,
         final_angle_error_deg=float(np.degrees(np.abs(final[angle]).max(initial=0.0)))
-        if finite
+        if done
         else math.inf,
+        interval_s=window * dt,
     )
