@@ -4,7 +4,9 @@ against free fall."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import json
 import math
 from pathlib import Path
 
@@ -92,6 +94,25 @@ def test_standing_crouch_is_held_by_the_tracker_and_not_open_loop():
     for run in (tracked, open_loop):
         assert run.in_contact.all()
         assert np.nanmax(run.unplanned_n) == 0.0
+        assert run.unsupported_steps == 0
+        assert json.loads(json.dumps(run.to_dict()))["diverged"] is False
+
+
+def test_a_stance_exactly_on_the_floor_is_flagged():
+    # Not lowered by the resting offset, the crouch's sites are at a distance of exactly 0, where
+    # MuJoCo's contact is not active: every state of the stance is unsupported.
+    m, _ = hopper()
+    ref, _ = standing()
+    short = 40  # physics steps: the flag is set before the simulation, which may be short
+    on_floor = dataclasses.replace(
+        ref,
+        t=ref.t[: short + 1],
+        qpos=np.tile(CROUCH, (short + 1, 1)),
+        qvel=ref.qvel[: short + 1],
+        ctrl=ref.ctrl[:short],
+        contact_force=ref.contact_force[: short + 1],
+    )
+    assert track_contact(m, on_floor, feedback=False).unsupported_steps == short + 1
 
 
 def test_resting_offset_is_an_equilibrium():
@@ -135,6 +156,7 @@ def test_standing_contact_force_matches_the_plan():
         assert s.max_penetration_m < 1e-3  # a millimetre: tens of micrometres at rest
         assert s.max_slip_m < 1e-3  # the footprint holds to a millimetre
     assert rep.final_position_error_m < 0.01 and rep.final_angle_error_deg < 1.0
+    assert json.loads(json.dumps(rep.to_dict()))["sites"][0]["site"] == "heel"
 
 
 def test_site_forces_are_the_constraint_force_on_the_base():
@@ -315,6 +337,8 @@ def test_settings_of_the_hopper():
     np.testing.assert_array_equal(m.geom_margin, 0.0)
     np.testing.assert_allclose(m.geom_solref, np.tile([H / 5, 1.0], (m.ngeom, 1)))
     assert not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    assert json.loads(json.dumps(settings)) == settings
+    assert json.loads(json.dumps(resting_offset(m, CROUCH, standing()[0].ctrl[0], SITES).to_dict()))
 
 
 def _leg_xml(floor: str = "", foot: str = "") -> str:

@@ -37,6 +37,7 @@ from .replay import collected_warnings
 CORRECTION_SHARE = 0.1  # a tolerance-sized error is worth a correction of 10% of the span
 VELOCITY_TIME_S = 0.05  # a velocity of tolerance / 0.05 s costs as much as the tolerance
 FD_EPS = 1e-6  # mjd_transitionFD's step: ~1e-7 relative accuracy (MUJOCO-CASADI-NOTES)
+SUPPORT_SHARE = 0.01  # a planned normal force above 1% of m g is a site pushing on the floor
 _STEP_RTOL = 1e-9  # the reference's step equals the model's timestep to this share
 
 
@@ -58,7 +59,10 @@ class ContactReference:
         qvel: (n + 1, nv) planned velocities (m/s, rad/s).
         ctrl: (n, nu) planned control held over each physics step.
         contact_force: (n + 1, nsites, 3) the floor's force on each site, N, world axes; 0 in
-            flight.
+            flight. In stance the sites must be a little into the floor (the plan lowered by
+            `contact_model.resting_offset`): MuJoCo's contact at a distance of exactly 0 is
+            not active, and a tracker linearised there sees flight (the hopper's crouch then
+            falls over with the tracker, 90 deg in 1.5 s; see unsupported_steps).
         sites: the contact sites' MuJoCo names, in contact_force's order.
         ctrl_lower, ctrl_upper: (nu,) control bounds (corrections are clipped to them).
     """
@@ -125,6 +129,10 @@ class ContactTracking:
         saturated_fraction: share of the steps where clipping changed some control.
         diverged: the simulation went non-finite or MuJoCo warned; divergence says how.
         warnings: MuJoCo's warnings.
+        unsupported_steps: reference states where the plan has a site pushing on the floor
+            (normal force > SUPPORT_SHARE of m g) but MuJoCo's contact is not active there: a
+            stance at exactly the floor's height (MuJoCo's contact needs a little penetration;
+            see `contact_model.resting_offset`), which the linearisation then sees as flight.
         seconds: wall time of (linearisation and Riccati, simulation), s.
     """
 
@@ -145,6 +153,7 @@ class ContactTracking:
     diverged: bool
     divergence: str
     warnings: tuple[str, ...]
+    unsupported_steps: int
     seconds: tuple[float, float]
     is_angle: np.ndarray  # (nv,) bool, which dofs are angles
 
@@ -169,6 +178,7 @@ class ContactTracking:
             "saturated_fraction": self.saturated_fraction,
             "diverged": self.diverged,
             "divergence": self.divergence,
+            "unsupported_steps": self.unsupported_steps,
             "seconds_linearise": self.seconds[0],
             "seconds_simulate": self.seconds[1],
         }
@@ -216,6 +226,20 @@ def _gains(
         p = q_w + a.T @ p @ closed
         p = 0.5 * (p + p.T)
     return gains, ff
+
+
+def _unsupported(m: mujoco.MjModel, ref: ContactReference, meter: SiteContacts) -> int:
+    """Reference states with a planned push on the floor where MuJoCo has no contact."""
+    weight = mujoco.mj_getTotalmass(m) * np.linalg.norm(m.opt.gravity)
+    pushing = ref.contact_force[..., 2] > SUPPORT_SHARE * weight  # (n + 1, nsites)
+    d = mujoco.MjData(m)
+    count = 0
+    for k in np.flatnonzero(pushing.any(axis=1)):
+        d.qpos[:], d.qvel[:] = ref.qpos[k], ref.qvel[k]
+        d.ctrl[:] = ref.ctrl[min(k, len(ref.ctrl) - 1)]
+        mujoco.mj_forward(m, d)
+        count += bool(np.any(pushing[k] & ~meter.measure(d).in_contact))
+    return count
 
 
 def track_contact(
@@ -268,6 +292,7 @@ def track_contact(
             gains, ff = np.zeros((n, nu, 2 * nv)), np.zeros((n, nu))
         linearised = time.perf_counter()
         meter = SiteContacts(m, ref.sites)
+        unsupported = _unsupported(m, ref, meter)
         ns = len(ref.sites)
         d = mujoco.MjData(m)
         d.qpos[:] = ref.qpos[0] if qpos0 is None else qpos0
@@ -331,6 +356,7 @@ def track_contact(
         diverged=not finite,
         divergence=why,
         warnings=tuple(messages),
+        unsupported_steps=unsupported,
         seconds=(linearised - start, done - linearised),
         is_angle=angle,
     )
