@@ -322,6 +322,26 @@ def test_takeoff_and_landing_of_a_throw():
         assert back < s.landing_s[0] <= back + dt + 1e-12, (s.landing_s, back)
 
 
+def test_open_loop_is_mujocos_own_rollout():
+    # The contact replay measures each state with an extra mj_forward before mj_step; that must
+    # not change the simulation: bit for bit the same as mujoco.rollout, through a landing.
+    from mujoco import rollout
+
+    m, _ = hopper()
+    q = lowered(m, CROUCH, -0.02)
+    ref = _ballistic(m, q, np.zeros(m.nv), 0.1)
+    ref = dataclasses.replace(ref, ctrl=np.tile(standing()[0].ctrl[0], (len(ref.ctrl), 1)))
+    run = track_contact(m, ref, feedback=False)
+    assert run.in_contact.any()  # it lands
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    out, _ = rollout.rollout(m, d, state[None], ref.ctrl[None])
+    np.testing.assert_array_equal(out[0, :, 1 : 1 + m.nq], run.qpos[1:])
+
+
 def test_settings_of_the_hopper():
     m, settings = hopper()
     assert settings["timeconst_s"] == pytest.approx(H / 5)
