@@ -15,9 +15,10 @@ model as written and states every choice in a JSON-ready dict:
 - a floor plane at z = floor when the model has none (an upward plane on the world body), with
   the lowest priority so that its contacts take the touching geom's solref and friction.
 
-It also gives the two numbers a standing start needs: the static controls and contact forces of
-a pose (`stance_statics`), and the resting penetration at which MuJoCo's soft contact carries
-them (`resting_offset`). Lengths m, forces N (world axes), controls in ctrl units.
+It also gives what a stance needs: the controls and contact forces of a pose in motion with the
+sites on the floor (`stance_inverse`; at rest `stance_statics`), and the resting penetration at
+which MuJoCo's soft contact carries them (`resting_offset`; a reference must be lowered by it,
+see `contact_replay.ContactReference`). Lengths m, forces N (world axes), controls in ctrl units.
 """
 
 from __future__ import annotations

@@ -133,7 +133,7 @@ class ContactTracking:
             (normal force > SUPPORT_SHARE of m g) but MuJoCo's contact is not active there: a
             stance at exactly the floor's height (MuJoCo's contact needs a little penetration;
             see `contact_model.resting_offset`), which the linearisation then sees as flight.
-        seconds: wall time of (linearisation and Riccati, simulation), s.
+        seconds: wall time of (linearisation, Riccati and the support check; simulation), s.
     """
 
     feedback: bool
@@ -290,9 +290,9 @@ def track_contact(
                 ff[:] = 0.0
         else:
             gains, ff = np.zeros((n, nu, 2 * nv)), np.zeros((n, nu))
-        linearised = time.perf_counter()
         meter = SiteContacts(m, ref.sites)
         unsupported = _unsupported(m, ref, meter)
+        linearised = time.perf_counter()
         ns = len(ref.sites)
         d = mujoco.MjData(m)
         d.qpos[:] = ref.qpos[0] if qpos0 is None else qpos0
