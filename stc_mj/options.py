@@ -10,12 +10,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
 
 from .ipopt_options import check_ipopt_option
 from .problem import Problem
 from .transcription import TRANSCRIPTIONS as _TRANSCRIPTIONS
+
+if TYPE_CHECKING:
+    from .scenario.expect import Expectations
 
 MAX_PARTITIONS = 4096
 BACKENDS = ("mujoco", "symbolic")  # dynamics/: MuJoCo's inverse dynamics, or the Lagrangian
@@ -122,19 +125,23 @@ FLAGS = {
 @dataclass(frozen=True)
 class Scenario:
     """A problem with the options it is meant to be solved with (a thesis example, a scenario
-    file). `solve(scenario)` uses both; `replace` routes each field to the one that has it."""
+    file). `solve(scenario)` uses both; `replace` routes each field to the one that has it.
+    expect: a scenario file's [expect] table (`stc-mj check`), None without one; it is not part
+    of the scenario's equality or hash, which are those of the problem and its options."""
 
     problem: Problem
     options: SolveOptions = SolveOptions()
+    expect: Expectations | None = field(default=None, compare=False)
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with fields of the problem or of the options changed, by name."""
         opt_names = {f.name for f in fields(SolveOptions)}
         opt = {k: v for k, v in changes.items() if k in opt_names}
         prob = {k: v for k, v in changes.items() if k not in opt_names}
-        return Scenario(
-            dataclasses.replace(self.problem, **prob) if prob else self.problem,
-            dataclasses.replace(self.options, **opt) if opt else self.options,
+        return dataclasses.replace(
+            self,
+            problem=dataclasses.replace(self.problem, **prob) if prob else self.problem,
+            options=dataclasses.replace(self.options, **opt) if opt else self.options,
         )
 
     @property
@@ -150,7 +157,7 @@ class Scenario:
     def __getattr__(self, name: str) -> Any:
         """Read a field of the problem or of the options by name (scenario.partitions,
         scenario.initial_qpos); a field is in exactly one of the two."""
-        if name.startswith("__") or name in ("problem", "options"):
+        if name.startswith("__") or name in ("problem", "options", "expect"):
             raise AttributeError(name)
         for part in (self.problem, self.options):
             if name in {f.name for f in fields(part)}:

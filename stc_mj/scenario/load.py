@@ -21,6 +21,7 @@ from ..options import (
 from ..problem import PATH_TIMINGS, Problem
 from ..thesis.examples import DURATION, MODES
 from .controls import control_fields
+from .expect import read_expect
 from .figure import figure_xml
 from .path import path_fields, read_objective
 from .poses import poses_and_keyframes
@@ -51,6 +52,7 @@ TOP = (
     "resolution",
     "path",
     "solver",
+    "expect",
 )
 TABLES = {
     "stiffness": ("lower", "upper", "guess"),
@@ -203,7 +205,7 @@ def scenario_problem(
             ctrl_guess=ctrl_guess,
             **solver_kw,
         )
-        return Scenario(problem, options)
+        return Scenario(problem, options, read_expect(r, data.get("expect")))
     except ScenarioError:
         raise
     except ValueError as exc:
