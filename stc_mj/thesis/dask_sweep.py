@@ -13,7 +13,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .sweep import Task, _task_row, run_task
+from .sweep import SweepTask
 
 CONNECT_TIMEOUT_S = 10.0  # a Dask scheduler must answer within this
 NO_WORKERS_TIMEOUT_S = 30.0  # a Dask sweep ends after this long without any worker
@@ -84,9 +84,9 @@ def _run_dask(tasks, address, done, connect_timeout: float, no_workers_timeout: 
     if not address.startswith("inproc://"):
         _check_scheduler(address, connect_timeout)
     # Workers run in their own working directory: give them absolute run folders.
-    tasks = [replace(t, out_dir=os.path.abspath(t.out_dir)) for t in tasks]
+    tasks = [replace(t, out_dir=os.path.abspath(t.out_dir)) if t.out_dir else t for t in tasks]
     with Client(address, timeout=connect_timeout, set_as_default=False) as client:
-        futures = {client.submit(run_task, t, pure=False): i for i, t in enumerate(tasks)}
+        futures = {client.submit(_run_task, t, pure=False): i for i, t in enumerate(tasks)}
         pending = set(futures)
         seen = next_check = time.monotonic()
         try:
@@ -109,6 +109,11 @@ def _run_dask(tasks, address, done, connect_timeout: float, no_workers_timeout: 
             raise
 
 
+def _run_task(task) -> dict:
+    """What a Dask worker runs: the task's own run() (a thesis example, a check case)."""
+    return task.run()
+
+
 def _cancel(client, futures: list) -> None:
     """Cancel the futures on the cluster, waiting at most a few seconds for the scheduler."""
 
@@ -129,7 +134,7 @@ def _n_workers(client) -> int:
         return 0
 
 
-def _dask_row(future, task: Task) -> dict:
+def _dask_row(future, task: SweepTask) -> dict:
     """The task's row from a finished Dask future: its result, or an error row saying why."""
     if future.status == "finished":
         row = future.result()
@@ -145,4 +150,4 @@ def _dask_row(future, task: Task) -> dict:
         why = f"Dask task {future.status}"
     except Exception as exc:  # noqa: BLE001 - the task's failure, or why Dask cancelled it
         why = f"{type(exc).__name__}: {exc}" if str(exc) else f"Dask task {future.status}"
-    return _task_row(task) | dict(status="error", verdict="", error=why, wall_s=0.0)
+    return task.base_row() | dict(status="error", verdict="", error=why, wall_s=0.0)

@@ -13,11 +13,11 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
 
-from .sweep import Task, _error_row, _task_row, run_task
+from .sweep import SweepTask, _error_row
 
 # --- local pool: one spawned process per worker, one task at a time over a pipe -------------
 
@@ -62,9 +62,9 @@ def _worker_main(conn: Connection, parent_pid: int) -> None:
         while (msg := conn.recv()) is not None:
             i, task = msg
             try:
-                row = run_task(task)
+                row = task.run()
             except Exception as exc:  # noqa: BLE001 - e.g. an unknown example in a hand-made Task
-                row = {"name": task.label, "example": task.example, "wall_s": 0.0}
+                row = {"name": task.label, "example": getattr(task, "example", ""), "wall_s": 0.0}
                 row |= _error_row(exc)
             if _terminating:
                 raise _Terminated
@@ -102,7 +102,7 @@ class _Worker:
         self.index: int | None = None
         self.started = 0.0
 
-    def assign(self, i: int, task: Task) -> None:
+    def assign(self, i: int, task: SweepTask) -> None:
         """Send the task (if the process is gone, that shows as its death, with the task)."""
         self.index, self.started = i, time.perf_counter()
         with contextlib.suppress(OSError):
@@ -118,7 +118,7 @@ class _Worker:
         return None
 
 
-def _died_row(task: Task, exitcode: int | None, wall: float) -> dict:
+def _died_row(task: SweepTask, exitcode: int | None, wall: float) -> dict:
     """The error row of a task whose worker process died under it."""
     if exitcode is not None and exitcode < 0:
         why = f"worker died (signal {-exitcode}, {signal.Signals(-exitcode).name})"
@@ -127,19 +127,21 @@ def _died_row(task: Task, exitcode: int | None, wall: float) -> dict:
     if exitcode == -signal.SIGKILL:
         why += "; killed, perhaps for memory"
     _remove_incomplete(task)
-    return _task_row(task) | dict(status="error", verdict="", error=why, wall_s=wall)
+    return task.base_row() | dict(status="error", verdict="", error=why, wall_s=wall)
 
 
-def _remove_incomplete(task: Task) -> None:
+def _remove_incomplete(task: SweepTask) -> None:
     """Remove what save_run left for task when its process was killed (its hidden temporary
     folder and lock file): taking the run folder's lock recovers it (folders.recover)."""
     from ..folders import OutputError, output_lock
 
+    if not task.out_dir:  # a task that writes no run folder left none
+        return
     with contextlib.suppress(OutputError, OSError), output_lock(Path(task.out_dir) / task.label):
         pass
 
 
-def _run_local(tasks: list[Task], workers: int, done: Callable[[int, dict], None]) -> None:
+def _run_local(tasks: Sequence[SweepTask], workers: int, done: Callable[[int, dict], None]) -> None:
     """Run tasks on `workers` spawned processes; a dead worker's task becomes an error row."""
     ctx = multiprocessing.get_context("spawn")
     queue = deque(range(len(tasks)))
@@ -180,7 +182,7 @@ def _run_local(tasks: list[Task], workers: int, done: Callable[[int, dict], None
             _stop_pool(pool, tasks)
 
 
-def _stop_pool(pool: list[_Worker], tasks: list[Task]) -> None:
+def _stop_pool(pool: list[_Worker], tasks: Sequence[SweepTask]) -> None:
     """Stop the workers: idle ones by message, busy ones (interrupted) by SIGTERM, then -9."""
     for w in pool:
         if w.index is None:

@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import time
 import traceback
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from .examples import thesis_example
 from .resume import (
@@ -25,9 +26,36 @@ from .resume import (
 SCALING_PARTITIONS = (64, 128)  # extra MPA1 meshes for the time-vs-partitions figure
 
 
+class SweepTask(Protocol):
+    """What the pool and Dask need of a task (a thesis example's Task, a check case): see Task."""
+
+    @property
+    def label(self) -> str:
+        """The task's name, and its run folder's."""
+        ...
+
+    @property
+    def out_dir(self) -> str:
+        """The folder of its run folder; "" when it writes none."""
+        ...
+
+    def run(self) -> dict:
+        """The task's row; never raises for the task's own failure."""
+        ...
+
+    def base_row(self) -> dict:
+        """The row's fields known before running."""
+        ...
+
+
 @dataclass(frozen=True)
 class Task:
-    """One example to solve: the run folder is out_dir / label."""
+    """One example to solve: the run folder is out_dir / label.
+
+    The pool and Dask run any task with the same four members: `label`, `out_dir` (the folder
+    of its run folder out_dir / label; "" when it writes none), `run()` (its row; never raises)
+    and `base_row()` (the row's fields known before running, for a task whose worker died).
+    """
 
     example: str
     mode: str
@@ -40,6 +68,14 @@ class Task:
     def label(self) -> str:
         """The run folder's name: the example, with -N<partitions> when the mesh is overridden."""
         return self.example if self.partitions is None else f"{self.example}-N{self.partitions}"
+
+    def run(self) -> dict:
+        """Solve, validate and write the run folder: the results row (run_task)."""
+        return run_task(self)
+
+    def base_row(self) -> dict:
+        """The row's fields known before solving (the task and the thesis's results)."""
+        return _task_row(self)
 
     def scenario(self):
         """The thesis example's Scenario with this task's mode, mesh, transcription, backend."""
@@ -197,7 +233,9 @@ class SweepInterrupted(KeyboardInterrupt):
     and the local workers stopped; rows maps each finished task's index to its row.
     """
 
-    def __init__(self, tasks: list[Task], rows: dict[int, dict], since: float, note: str) -> None:
+    def __init__(
+        self, tasks: Sequence[SweepTask], rows: dict[int, dict], since: float, note: str
+    ) -> None:
         self.tasks, self.rows = tasks, rows
         super().__init__(_stopped_message("sweep interrupted", tasks, rows, since, note))
 
@@ -206,20 +244,20 @@ class NoWorkersError(ConnectionError):
     """The Dask cluster had no workers for too long; the queued examples were cancelled."""
 
     def __init__(
-        self, message: str, tasks: list[Task], rows: dict[int, dict], since: float
+        self, message: str, tasks: Sequence[SweepTask], rows: dict[int, dict], since: float
     ) -> None:
         self.tasks, self.rows = tasks, rows
         super().__init__(_stopped_message(message, tasks, rows, since, ""))
 
 
 def _stopped_message(
-    what: str, tasks: list[Task], rows: dict[int, dict], since: float, note: str
+    what: str, tasks: Sequence[SweepTask], rows: dict[int, dict], since: float, note: str
 ) -> str:
     """One line: which run folders this sweep wrote before it stopped (those of its rows, and
     any written since `since` whose row was lost in the stop), and what did not run.
     """
 
-    def written_now(t: Task) -> bool:
+    def written_now(t: SweepTask) -> bool:
         summary = Path(t.out_dir, t.label, "summary.json")
         return summary.exists() and summary.stat().st_mtime >= since
 
@@ -239,7 +277,7 @@ def _stopped_message(
 
 
 def run_sweep(
-    tasks: list[Task],
+    tasks: Sequence[SweepTask],
     *,
     workers: int = 2,
     dask_scheduler: str | None = None,
@@ -286,7 +324,7 @@ def run_sweep(
             )
         elif workers <= 1:
             for i, t in enumerate(tasks):
-                done(i, run_task(t))
+                done(i, t.run())
         else:
             _run_local(tasks, workers, done)
     except SweepInterrupted:
@@ -302,6 +340,7 @@ __all__ = [
     "SCALING_PARTITIONS",
     "NoWorkersError",
     "SweepInterrupted",
+    "SweepTask",
     "solution_fields",
     "Task",
     "check_sweep_folder",
