@@ -3,7 +3,8 @@ swap of old for new, recovery after a kill, and a manifest of checksums.
 
 - **What may be replaced**: only a folder this tool wrote (a run: `manifest.json` of kind
   "run", or a run of format 1; a sweep: `manifest.json` of kind "sweep" or results.csv with
-  run folders) or an empty one. Anything else is refused, naming what is there.
+  run folders; a check's output: `manifest.json` of kind "check") or an empty one. Anything
+  else is refused, naming what is there.
 - **One writer per folder**: `output_lock` holds an exclusive `flock` on a hidden sibling
   `.NAME.lock` for the whole solve/validate/sweep; a second writer is refused at once. The
   kernel drops the lock when its holder dies, even by kill -9.
@@ -35,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 MANIFEST = "manifest.json"
-RUN, SWEEP = "run", "sweep"
+RUN, SWEEP, CHECK = "run", "sweep", "check"  # CHECK: `stc-mj check --out`, run folders inside
 _TEMP_MARKS = (".tmp-", ".old-")
 _RENAME_EXCHANGE = 2  # linux/fs.h
 _SWEEP_FILES = {"results.csv", "report.md", "figures", MANIFEST}
@@ -77,7 +78,7 @@ def folder_kind(folder: Path) -> str | None:
     if not entries and all(_is_temporary(p.name) for p in hidden):
         return "empty"
     manifest = read_manifest(folder)
-    if manifest is not None and manifest.get("kind") in (RUN, SWEEP):
+    if manifest is not None and manifest.get("kind") in (RUN, SWEEP, CHECK):
         return str(manifest["kind"])
     names = {p.name for p in entries}
     if {"summary.json", "solution.npz"} <= names and _legacy_run(folder):

@@ -1,9 +1,10 @@
-"""Command line: `stc-mj solve | validate | sweep | examples | view | render | plot`.
+"""Command line: `stc-mj solve | validate | sweep | check | examples | view | render | plot`.
 
 Exit codes: solve: 0 converged; 1 suboptimal; 3 infeasible; 4 failed (the verdict is printed and
 saved, not folded into the code). validate: 0 realisable; 6 not realisable or diverged. Both:
 2 bad command line or input; 5 output folder refused; 7 no graphics (view/render: no OpenGL
-context or display, or the media extra missing); 130 interrupted.
+context or display, or the media extra missing); 130 interrupted. check: 0 every expectation
+holds; 1 one missed.
 Errors are one line on stderr (traceback with --debug).
 """
 
@@ -23,6 +24,7 @@ EXIT = {s.value: code for s, code in STATUS_EXIT.items()}  # by status name, as 
 
 def _parser() -> argparse.ArgumentParser:
     from ..viewer.commands import add_commands as add_viewer_commands
+    from .check import add_check_parser
     from .model import add_model_parsers
     from .solve import add_solve_parser, add_validate_parser
     from .sweep import add_sweep_parser
@@ -34,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     add_solve_parser(sub)
     add_validate_parser(sub)
     add_sweep_parser(sub)
+    add_check_parser(sub)
     add_viewer_commands(sub)
     add_model_parsers(sub)
     return ap
@@ -54,6 +57,7 @@ def _terminate_as_interrupt():
 
 def _handlers() -> dict:
     from ..viewer.commands import HANDLERS as VIEWER_HANDLERS
+    from .check import check_command
     from .model import examples_command, inspect_command, model_command
     from .solve import solve_command, validate_command
     from .sweep import sweep_command
@@ -62,6 +66,7 @@ def _handlers() -> dict:
         "solve": solve_command,
         "validate": validate_command,
         "sweep": sweep_command,
+        "check": check_command,
         "examples": examples_command,
         "model": model_command,
         "inspect": inspect_command,
