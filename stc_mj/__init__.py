@@ -28,6 +28,8 @@ _EXPORTS = {
     "Trajectory": ".solution",
     "Validation": ".validation",
     "Verdict": ".outcome",
+    "assert_paths_close": ".testing",
+    "assert_realisable": ".testing",
     "example_problem": ".thesis.examples",
     "examples": ".thesis.examples",
     "get_example": ".thesis.examples",
@@ -50,6 +52,7 @@ if TYPE_CHECKING:
     from .runs import load_run, save_run
     from .scenario import load_scenario
     from .solution import Solution, Trajectory
+    from .testing import assert_paths_close, assert_realisable
     from .thesis.examples import example_problem, examples, get_example
     from .validation import Reference, Thresholds, Validation, unpowered_reference, validate
 
@@ -91,6 +94,8 @@ __all__ = [
     "Trajectory",
     "Validation",
     "Verdict",
+    "assert_paths_close",
+    "assert_realisable",
     "example_problem",
     "examples",
     "get_example",
