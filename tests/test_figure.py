@@ -14,7 +14,7 @@ from stc_mj import load_model, solve
 from stc_mj.cli import main
 from stc_mj.figure import Figure, build_xml, thesis_lamp
 from stc_mj.scenario import ScenarioError, load_scenario, scenario_problem
-from stc_mj.validation import validate
+from stc_mj.testing import assert_paths_close, assert_realisable
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -115,10 +115,10 @@ def test_built_figures_jump_and_validate(links):
     assert (m.nq, m.nu) == (links + 2, links - 1)
     sol = solve(problem)
     assert sol.status == "converged", sol.message
-    v = validate(sol)
-    assert v.verdict == "realisable", v.reasons
-    # Resolved Hermite-Simpson solutions replay to ~1e-5 m / 0.01 deg (measured 4e-6 / 0.007).
-    assert v.max_base_deviation_m < 1e-3 and v.max_angle_deviation_deg < 0.1
+    v = assert_realisable(sol)
+    # Resolved Hermite-Simpson solutions replay to ~1e-5 m / 0.01 deg (measured 4e-6 / 0.007),
+    # per coordinate of the plan against its replay.
+    assert_paths_close(sol, v, position_m=1e-3, angle_deg=0.1)
 
 
 def test_joint_limits_hold_at_the_solution():

@@ -12,6 +12,7 @@ from conftest import solved
 
 from stc_mj import Problem, Scenario, SolveOptions, load_model, solve
 from stc_mj.cli import main
+from stc_mj.testing import assert_paths_close, assert_realisable
 from stc_mj.thesis.tables import table_names, table_solution
 from stc_mj.units import thesis_to_qpos
 from stc_mj.validation import Thresholds, unpowered_problem, validate
@@ -32,11 +33,11 @@ POWER_EXAMPLES = [f"MPA{p}{c}" for p in (1, 2, 3) for c in "abc"]
 def test_default_mode_power_examples_are_realisable(name):
     sol = solved(name, "hermite_simpson", "mujoco")
     assert sol.status == "converged", sol.message
-    v = validate(sol)
-    assert v.verdict == "realisable", v.reasons
+    v = assert_realisable(sol)
     # The default thresholds are 1 cm / 1 deg; resolved Hermite-Simpson solutions reach ~1 mm /
-    # 0.5 deg (measured here: at most 0.2 mm / 0.3 deg at 8 partitions).
-    assert v.max_base_deviation_m < 1e-3 and v.max_angle_deviation_deg < 0.5
+    # 0.5 deg (measured here: at most 0.2 mm / 0.3 deg at 8 partitions), per coordinate of the
+    # plan against its replay (a miss names the coordinate and the time).
+    assert_paths_close(sol, v, position_m=1e-3, angle_deg=0.5)
 
 
 @pytest.mark.slow
