@@ -128,6 +128,16 @@ def _run(task: CheckTask) -> dict[str, Any]:
             baseline = {"run_dir": str(folder)} | (diff.to_dict() if diff is not None else {})
         else:
             baseline = {"run_dir": str(folder), "missing": True}
+    if expect.max_solve_time_ratio is not None and not (baseline and "missing" not in baseline):
+        outcomes.append(
+            Outcome(
+                "max_solve_time_ratio",
+                True,
+                expect.max_solve_time_ratio,
+                None,
+                "max_solve_time_ratio: not checked (no baseline run to compare with)",
+            )
+        )
     passed = all(o.passed for o in outcomes)
     run_dir = ""
     if task.out_dir:

@@ -138,7 +138,7 @@ def assert_paths_close(
         if not w.difference <= limits[w.unit]
     ]
     if ctrl_of_span is not None:
-        if ctrl_of_span is not None and not diff.controls:
+        if not diff.controls:
             raise AssertionError(f"controls not compared: {pa.label} or {pb.label} has none")
         missed += [
             f"{w.text()} > {100 * ctrl_of_span:g}% of its span"
