@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from stc_mj import load_run, load_scenario
+from stc_mj.check import CheckTask, junit_xml, run_case
 from stc_mj.cli import main
 from stc_mj.scenario import ScenarioError, example_scenario
 
@@ -136,6 +137,19 @@ def test_a_missed_expectation_fails_its_case_and_the_others_pass(tmp_path, capsy
     again = ["check", str(motions / "loose.toml"), "--workers", "1", "--out", str(out)]
     assert main([*again, "--overwrite"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["check.json", "loose", "manifest.json"]
+
+
+def test_a_case_that_cannot_run_is_a_junit_error_not_a_failure(tmp_path):
+    # The file vanished after the command checked it (a real exception inside the case).
+    row = run_case(CheckTask(str(tmp_path / "gone.toml"), "gone"))
+    assert row["status"] == "error" and "scenario file not found" in row["error"]
+    path = tmp_path / "junit.xml"
+    path.write_bytes(junit_xml([row], row["wall_s"]))
+    suite = _junit(path)
+    assert suite.attrib["errors"] == "1" and suite.attrib["failures"] == "0"
+    error = suite.find("testcase/error")
+    assert error is not None and "scenario file not found" in error.attrib["message"]
+    assert error.text and "Traceback" in error.text
 
 
 def test_bad_input_exits_2_before_solving(tmp_path, capsys):
