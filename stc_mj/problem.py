@@ -11,12 +11,15 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any, cast
 
+import numpy as np
+
 from .model import Model, load_model
 from .objectives import OBJECTIVES as OBJECTIVES  # re-exported: the registry lives there
 from .objectives import objective_terms
 from .phases import Contact, Phase, check_schedule
 
 PATH_TIMINGS = ("arc_length", "parameter")
+ON_FLOOR_TOL = 1e-6  # m: a stance site of a fixed pose this close to the floor is on it
 
 
 @dataclass(frozen=True)
@@ -134,6 +137,21 @@ class Problem:
                 )
             if kin.site_names.index(s) not in kin.moving_sites:
                 raise ValueError(f"contact site '{s}' is on a body no joint moves")
+        ends = ((0, self.initial_qpos, "initial"), (-1, self.final_qpos, "final"))
+        for i, qpos, which in ends:
+            ph = self.phases[i]
+            if ph.kind != "stance":
+                continue
+            z = np.array(kin.site_positions(np.array(qpos)))[2]
+            for s in ph.sites:
+                height = float(z[kin.site_names.index(s)])
+                if abs(height - self.contact.floor) > ON_FLOOR_TOL:
+                    n = len(self.phases) if i == -1 else 1
+                    raise ValueError(
+                        f"phase {n} (stance): the {which} pose puts site '{s}' at z = "
+                        f"{height:.6g} m, not on the floor (z = {self.contact.floor:g} m, "
+                        f"within {ON_FLOOR_TOL:g} m)"
+                    )
 
     def _check_path(self) -> None:
         if len(self.bezier) != 2 or any(len(b) not in (2, 3) for b in self.bezier):

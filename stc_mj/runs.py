@@ -177,6 +177,8 @@ _OUTPUT_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EDQUOT, errno.E
 def _write_files(sol: Solution, tmp: Path, summary_extra: dict | None) -> None:
     tr = sol.trajectory
     arrays = {k: getattr(tr, k) for k in ARRAYS}
+    if tr.contact_force is not None:  # (points, sites, 3) N, world axes
+        arrays["contact_force"] = tr.contact_force
     arrays.update({f"nlp_{k}": v for k, v in (sol.nlp or {}).items()})
     np.savez(tmp / "solution.npz", **arrays)  # pyright: ignore[reportArgumentType]
     digest = hashlib.sha256((tmp / "solution.npz").read_bytes()).hexdigest()
@@ -323,7 +325,10 @@ def _read_arrays(npath: Path, digest: str | None) -> tuple[Trajectory, dict | No
             missing = [k for k in ARRAYS if k not in z.files]
             if missing:
                 raise _damaged(npath, f"arrays {missing} missing")
-            tr = Trajectory(**{k: z[k] for k in ARRAYS})
+            tr = Trajectory(
+                **{k: z[k] for k in ARRAYS},
+                contact_force=z["contact_force"] if "contact_force" in z.files else None,
+            )
             nlp = {k[4:]: z[k] for k in z.files if k.startswith("nlp_")} or None
     except (zipfile.BadZipFile, EOFError, OSError) as exc:
         raise _damaged(npath, f"unreadable: {exc}") from None

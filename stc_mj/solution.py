@@ -14,6 +14,7 @@ import numpy as np
 from .model import Model
 from .options import SolveOptions
 from .outcome import Status
+from .phases import boundaries
 from .problem import Problem
 from .transcription import Points
 from .units import Coordinates
@@ -107,7 +108,7 @@ class Solution:
 
     def summary(self) -> dict[str, Any]:
         """The JSON record of summary.json (without the run folder's checksums)."""
-        tr = self.trajectory
+        tr, p = self.trajectory, self.problem
         return {
             "format_version": FORMAT_VERSION,
             "example": self.problem.name,
@@ -128,9 +129,20 @@ class Solution:
             "solve_seconds": self.solve_seconds,
             "points": int(tr.t.size),
             "dynamics_points": _describe_points(tr),
+            "contact_sites": [] if p.contact is None else list(p.contact.sites),
+            "phases": phase_table(p),
             "problem": self.problem.to_dict(),
             "options": self.options.to_dict(),
         }
+
+
+def phase_table(problem: Problem) -> list[dict[str, Any]]:
+    """The contact phases as summary.json lists them: kind, sites, start and end (s)."""
+    b = boundaries(problem.phases)
+    return [
+        {"kind": ph.kind, "sites": list(ph.sites), "start_s": float(b[i]), "end_s": float(b[i + 1])}
+        for i, ph in enumerate(problem.phases)
+    ]
 
 
 def _describe_points(tr: Trajectory) -> str:

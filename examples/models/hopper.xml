@@ -1,7 +1,9 @@
 <!-- A planar one-legged hopper in the form of the widely used MuJoCo hopper benchmark: torso,
      thigh, leg and foot capsules (density 1000 kg/m^3, 15.8 kg in all), a planar base (slide x,
-     slide z, hinge about y), three motors of +-200 N.m. Heel and toe sites mark the bottom of the
-     foot capsule's end spheres, where MuJoCo's capsule-plane contacts act. Contact parameters are
+     slide z, hinge about y), three motors of +-200 N.m. The foot touches the floor through two
+     small spheres (1 cm) at its ends, whose lowest points are the heel and toe sites: a foot
+     rolling on the 6 cm end of its capsule would move its contact point by 6 cm per radian,
+     which a plan that pivots about a site cannot know. Contact parameters are
      MuJoCo's defaults (stc-mj's contact replay chooses solref from the mesh step). -->
 <mujoco model="hopper">
   <compiler angle="radian" inertiafromgeom="true"/>
@@ -29,7 +31,9 @@
           <geom name="leg" fromto="0 0 0 0 0 -0.5" size="0.04"/>
           <body name="foot" pos="0 0 -0.5">
             <joint name="foot_joint" range="-0.785 0.785"/>
-            <geom name="foot" fromto="-0.13 0 0 0.26 0 0" size="0.06"/>
+            <geom name="foot" fromto="-0.13 0 0 0.26 0 0" size="0.06" contype="0" conaffinity="0"/>
+            <geom name="heel" type="sphere" pos="-0.13 0 -0.05" size="0.01"/>
+            <geom name="toe" type="sphere" pos="0.26 0 -0.05" size="0.01"/>
             <site name="heel" pos="-0.13 0 -0.06"/>
             <site name="toe" pos="0.26 0 -0.06"/>
           </body>

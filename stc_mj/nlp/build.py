@@ -154,11 +154,16 @@ def force_regulariser(cv: ContactVariables, lay) -> ca.MX:
     return ca.sum1(cv.force**2) @ ca.DM(lay.weights)
 
 
-# With contact the trapezoidal rule lets accelerations, controls and forces alternate from point
-# to point at no cost to the motion (v_{k+1} - v_k fixes only a_k + a_{k+1}): measured on the
-# hopper's hop, controls zig-zagged by 75% of their span and forces by 4 x the weight. A cost on
-# their rates, integral of |du/dt / span|^2 + |df/dt / (m g)|^2 dt, removes the alternation.
-RATE_REGULARISATION = 1e-4
+# With contact the forces are free variables the motion does not pin down point by point: the
+# trapezoidal rule lets accelerations, controls and forces alternate at no cost to the motion
+# (v_{k+1} - v_k fixes only a_k + a_{k+1}; on the hopper's hop the controls zig-zagged by 75% of
+# their span, the forces by 4 x the weight), and Hermite-Simpson put force spikes of 10 x the
+# weight at single points before take-off. A cost on the rates, integral of |du/dt / span|^2 +
+# |df/dt / (m g)|^2 dt (the fall to 0 at take-off included), smooths both. Its weight, measured
+# on the hop (Hermite-Simpson, 60 partitions) by MuJoCo's stabilised replay with contacts on:
+# 1e-5 -> 1.8 cm / 1.6 deg from the plan, 1e-4 -> 8 cm / 17 deg, 1e-3 -> 41 cm (the smoother
+# plans lean on larger accelerations elsewhere).
+RATE_REGULARISATION = 1e-5
 
 
 def rate_regulariser(cv: ContactVariables, lay, p, lower, upper) -> ca.MX:

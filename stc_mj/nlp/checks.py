@@ -13,6 +13,7 @@ from ..dynamics.planar import planar_chain
 from ..dynamics.symbolic import SymbolicModel, symbolic_model
 from ..model import Model, actuator_names, joint_names
 from ..options import SolveOptions
+from ..phases import phase_nodes
 from ..problem import Problem
 from ..transcription import get_transcription
 
@@ -88,6 +89,8 @@ def check_problem(problem: Problem, options: SolveOptions) -> None:
     _check_ctrl_guess(problem, options)
     _check_ctrlrange(problem, m)
     _check_poses(problem, m, kin)
+    if problem.phases:
+        phase_nodes(problem.phases, problem.duration, options.partitions)
 
 
 def _check_ctrl_guess(problem: Problem, options: SolveOptions) -> None:
@@ -159,13 +162,14 @@ def _check_poses(problem: Problem, m: mujoco.MjModel, kin: Kinematics) -> None:
         if same and np.abs(a @ x - b).max() > 1e-9:
             raise _contradiction(label, t, same)
         moving = list(kin.moving_sites)
+        height = problem.contact.floor if problem.contact is not None else 0.0
         if problem.floor and moving and np.linalg.matrix_rank(a) == m.nq:  # whole pose fixed
             z = np.array(kin.site_positions(x))[2, moving]
-            if z.size and z.min() < -1e-9:
+            if z.size and z.min() < height - 1e-9:
                 site = kin.site_names[moving[int(np.argmin(z))]]
                 raise ValueError(
                     f"the {label} at t = {t:g} s puts site '{site}' at "
-                    f"z = {z.min():.4g} m, below the floor (z >= 0)"
+                    f"z = {z.min():.4g} m, below the floor (z >= {height:g} m)"
                 )
         if np.linalg.matrix_rank(a) == m.nq:
             _check_range(problem, m, x, label, t)

@@ -138,10 +138,13 @@ def keyframes(c: Context) -> list[Block]:
 
 
 def floor(c: Context) -> list[Block]:
-    """Every moving site at z >= 0 m at every point but the two pose instants."""
+    """Every moving site at z >= 0 m (the contact's floor height) at every point but the two
+    pose instants; with floor off, the contact sites still (out of their stances)."""
     kin, m = c.model.kinematics, c.model.mj
     moving = list(kin.moving_sites)
-    if not c.problem.floor or not moving:
+    if not c.problem.floor:
+        moving = list(c.contact.site_ids) if c.contact is not None else []
+    if not moving:
         return []
     inner = list(range(1, c.layout.npts - 1))
     sites = kin.site_positions.map(len(inner))(c.points.q[:, inner])  # (3, nsite * len(inner))
@@ -236,6 +239,13 @@ def stance_pins(c: Context) -> list[Block]:
     position, velocity = site_functions(c.model, cv.site_ids)
     p, labels, last = c.points, c.point_labels, c.layout.npts - 1
     fixed = {0, last}  # the poses fix q there: a pin would repeat them
+    rest = {
+        0 if k.t < 1e-12 else last
+        for k in c.problem.keyframes
+        if k.order == 1
+        and (k.t < 1e-12 or k.t > c.problem.duration - 1e-12)
+        and np.linalg.matrix_rank(np.array(k.rows)) == c.model.mj.nv
+    }  # fully fixed velocities there: a velocity pin would repeat them
     out = []
     starts = cv.schedule.phase_start
     for i, ph in enumerate(c.problem.phases):
@@ -266,17 +276,25 @@ def stance_pins(c: Context) -> list[Block]:
                     [labels[k] for k in pts],
                 )
             )
-            landing = [k for k in cv.schedule.touchdown[j] if k == lo]
-            if landing:
-                k = landing[0]
+            # The site is at rest where it lands, and (when the scheme has points between the
+            # nodes, whose positions the node pins leave free) at every node of the stance:
+            # with Hermite-Simpson and positions pinned at the nodes only, the feet moved
+            # between nodes at up to 0.5 rad/s (the foot's angle) in the plan, which MuJoCo's
+            # contact then corrected with an impulse. Trapezoidal pins imply these velocities
+            # (q_{k+1} - q_k = h/2 (v_k + v_{k+1})) and would repeat them.
+            still = [k for k in cv.schedule.touchdown[j] if k == lo]
+            if not c.layout.is_node.all():
+                still = [k for k in nodes if k not in rest or k in still]
+            if still:
+                at_v = velocity.map(len(still))(p.q[:, still], p.v[:, still])
                 out.append(
                     Block(
-                        f"touchdown v{AXES[a]}",
-                        velocity(p.q[:, k], p.v[:, k])[a, j],
+                        f"stance {i + 1} v{AXES[a]}",
+                        at_v[a, j :: len(cv.site_ids)],
                         0.0,
                         0.0,
                         [site],
-                        [labels[k]],
+                        [labels[k] for k in still],
                     )
                 )
     return out

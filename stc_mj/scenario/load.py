@@ -20,6 +20,7 @@ from ..options import (
 )
 from ..problem import PATH_TIMINGS, Problem
 from ..thesis.examples import DURATION, MODES
+from .contact import contact_fields
 from .controls import control_fields
 from .expect import read_expect
 from .figure import figure_xml
@@ -53,6 +54,8 @@ TOP = (
     "path",
     "solver",
     "expect",
+    "contact",
+    "phases",
 )
 TABLES = {
     "stiffness": ("lower", "upper", "guess"),
@@ -151,8 +154,8 @@ def _solver(r: _Reader, solver: dict) -> dict[str, Any]:
     return {"max_iter": max_iter, "tol": tol, "ipopt": tuple(checked)}
 
 
-def _floor_and_name(r: _Reader, data: dict, lamp: bool) -> tuple[bool, str]:
-    floor = data.get("floor", lamp)
+def _floor_and_name(r: _Reader, data: dict, default: bool) -> tuple[bool, str]:
+    floor = data.get("floor", default)
     if not isinstance(floor, bool):
         r.fail("floor", "true or false", floor)
     name = data.get("name", Path(r.source).stem)
@@ -177,7 +180,7 @@ def scenario_problem(
     path_kw = path_fields(r, path)
     solver = data.get("solver", {})
     solver_kw = _solver(r, solver)  # SolveOptions sorts the IPOPT options
-    floor, name = _floor_and_name(r, data, model.is_planar_chain)
+    floor, name = _floor_and_name(r, data, model.is_planar_chain or "contact" in data)
     ctrl_guess = fields.pop("ctrl_guess")
     try:
         problem = Problem(
@@ -193,6 +196,7 @@ def scenario_problem(
             **path_kw,
             path_timing=r.choice(path.get("timing", "arc_length"), "path.timing", PATH_TIMINGS),
             **fields,
+            **contact_fields(r, data),
         )
         options = SolveOptions(
             partitions=partitions,

@@ -30,6 +30,14 @@ from ..outcome import Verdict
 from ..solution import Solution
 from ..units import Coordinates
 from .checks import Invariants, Resolution, invariants, resolution
+from .contact_judge import (
+    ContactJudgement,
+    ContactLimits,
+    as_replay,
+    contact_verdict,
+    interval_errors,
+    judge_contact,
+)
 from .feedback import Tracking, track
 from .judge import JudgeError, judged_replay
 from .replay import (
@@ -55,6 +63,10 @@ class Thresholds:
     max_interval_base_error_m: float = 0.01
     max_interval_angle_error_deg: float = 1.0
     max_omega_h: float = 1.0  # a spring with omega * h above this is not resolved by the mesh
+    # motions with contact phases (contact_judge.py):
+    max_penetration_m: float = 0.002  # how deep a contact site may sink into the floor
+    max_slip_m: float = 0.002  # how far a site may slide during one stance
+    max_contact_force_error: float = 0.1  # RMS floor-force error over the mesh intervals / m g
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -100,6 +112,17 @@ THRESHOLD_FLAGS = {
         "W",
         "spring natural frequency x step above which it is unresolved (rad)",
     ),
+    "max_penetration_m": (
+        "--max-penetration",
+        "M",
+        "contact: deepest a site may sink into the floor in the replay, m",
+    ),
+    "max_slip_m": ("--max-slip", "M", "contact: farthest a site may slide in one stance, m"),
+    "max_contact_force_error": (
+        "--max-contact-force-error",
+        "SHARE",
+        "contact: RMS error of MuJoCo's floor force against the plan's, share of the weight",
+    ),
 }
 
 
@@ -127,6 +150,8 @@ class Validation:
     stiffness_controls: bool = True  # Model.controls_are_stiffness: labels the figures
     feedback: Tracking | None = None  # the replay with LQR feedback (when not realisable)
     judge_error: JudgeError | None = None  # the replay's own integration error (judge.py)
+    contact: ContactJudgement | None = None  # motions with contact phases: replay is the
+    # stabilised replay with MuJoCo's contacts on (contact_judge.py)
 
     def __repr__(self) -> str:
         return (
@@ -161,6 +186,10 @@ class Validation:
                 "simulator_warnings": list(self.replay.warnings),
                 "feedback": None if self.feedback is None else self.feedback.to_dict(),
                 "judge_error": None if self.judge_error is None else self.judge_error.to_dict(),
+                "replay_kind": "open loop, contacts off"
+                if self.contact is None
+                else "stabilised (time-varying LQR), MuJoCo contacts on",
+                "contact": None if self.contact is None else self.contact.to_dict(),
             }
         )
 
@@ -288,6 +317,8 @@ def validate(
     th = thresholds or Thresholds()
     m, tr = sol.model.mj, sol.trajectory
     omega = spring_omega(m, tr.qpos, tr.ctrl)
+    if sol.problem.contact is not None:
+        return _validate_contact(sol, th, omega)
     judged = judged_replay(
         sol,
         m,
@@ -310,6 +341,56 @@ def validate(
         tracking = track(sol, c.schedule, th)
         reasons.append(tracking.summary())
     return _validation(c, measured, evidence, verdict, reasons, tracking)
+
+
+def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Validation:
+    """A motion with contact phases: judged by its stabilised replay with contacts on."""
+    j = judge_contact(sol, th.max_base_deviation_m, th.max_angle_deviation_deg)
+    limits = ContactLimits(
+        th.max_base_deviation_m,
+        th.max_angle_deviation_deg,
+        th.max_penetration_m,
+        th.max_slip_m,
+        th.max_contact_force_error,
+    )
+    verdict, reasons = contact_verdict(sol, j, limits)
+    rep = as_replay(sol, j, j.stabilised)
+    loc = interval_errors(sol, j)
+    steps = int(j.settings["steps_per_interval"])
+    c = _Context(sol, Schedule(rep.timestep, steps, rep.t, rep.ctrl, j.reference.qpos), th, omega)
+    cs = sol.model.coordinates
+    base, angle = position_angle(cs, rep.deviation)
+    measured: dict[str, Any] = {"replay": rep, "intervals": loc}
+    measured["resolution"] = _resolution(c, measured)
+    measured["invariants"] = invariants(m := sol.model.mj, *_plan(sol))
+    stride = max(1, len(rep.t) // MAX_INVARIANT_SAMPLES)
+    with np.errstate(all="ignore"):
+        measured["replay_invariants"] = invariants(
+            m, rep.t[::stride], rep.simulated_qpos[::stride], rep.simulated_qvel[::stride]
+        )
+    evidence = Evidence(
+        replay=rep,
+        intervals=loc,
+        resolution=measured["resolution"],
+        global_base_m=_finite_max(base),
+        global_angle_deg=_finite_max(angle),
+        local_base_m=_finite_max(loc.base_m),
+        local_angle_deg=_finite_max(loc.angle_deg),
+        local_base_interval=_argmax(loc.base_m),
+        local_angle_interval=_argmax(loc.angle_deg),
+        amplification=math.nan,
+        position_word="position",
+        ctrl_lower=np.array(sol.problem.ctrl_lower, float),
+        is_spring=sol.model.stiffness_per_ctrl > 0,
+        status=sol.status,
+        violation=sol.max_constraint_violation,
+        worst_constraint=sol.worst_constraint,
+        judge_base_m=0.0,
+        judge_angle_deg=0.0,
+        judge_estimated=False,
+    )
+    out = _validation(c, measured, evidence, verdict, reasons, None)
+    return dataclasses.replace(out, contact=j, judge_error=None)
 
 
 def _validation(
@@ -356,5 +437,5 @@ def _validation(
         coordinates=cs,
         stiffness_controls=sol.model.controls_are_stiffness,
         feedback=tracking,
-        judge_error=measured["judge"].error,
+        judge_error=measured["judge"].error if "judge" in measured else None,
     )

@@ -1,0 +1,282 @@
+"""MuJoCo's judgement of a plan with contact phases: the plan replayed with contacts on.
+
+A contact plan carries its own floor forces (the NLP's variables); the judge drops them and lets
+MuJoCo's soft contact push instead (`contact_model`). The plan is sampled at the contact model's
+physics steps with the transcription's own interpolant (controls at every step's middle, held
+over the step, as the contact-free replay does; forces linear between the plan's points, for
+comparison only), lowered by the soft contact's resting penetration (found at t = 0 when the
+motion starts on the floor), and replayed twice:
+
+- open loop: the plan's controls alone. A stance on a crouched leg is unstable (an inverted
+  pendulum), so this says how sensitive the plan is, not whether it is sound;
+- stabilised: with the time-varying LQR of `contact_replay` (linearised with contacts on),
+  corrections clipped to the control bounds. This is what the verdict judges, as a robot
+  following the plan would: positions within max_base_deviation_m, angles within
+  max_angle_deviation_deg over the whole motion; every planned take-off and landing replayed
+  within one mesh step; penetration, slip and the stance force's error within their limits.
+
+Also: every interval replayed alone with contacts on from the plan's (lowered) state at its
+start, open loop, the local consistency check of the contact-free judge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from ..outcome import Status, Verdict
+from ..phases import boundaries
+from ..solution import Solution
+from ..transcription import get_transcription
+from .contact_model import contact_model, lowered, resting_offset, vertical_base_dof
+from .contact_replay import ContactReference, ContactTracking, track_contact
+from .contact_sites import ContactReport, contact_report
+from .replay import IntervalErrors, Replay, collected_warnings, position_angle
+
+
+@dataclass(frozen=True, eq=False)
+class ContactJudgement:
+    """Everything the contact judge measured (lengths m, angles deg, forces share of m g)."""
+
+    settings: dict  # the contact model's choices (contact_model)
+    resting_offset_m: float  # how far the plan was lowered into the floor
+    reference: ContactReference
+    open_loop: ContactTracking
+    stabilised: ContactTracking
+    report: ContactReport  # of the stabilised replay
+    open_loop_report: ContactReport
+    model: mujoco.MjModel  # the contact model the replays ran on
+
+    def to_dict(self) -> dict[str, Any]:
+        """validation.json's "contact" block."""
+        return {
+            "settings": self.settings,
+            "resting_offset_m": self.resting_offset_m,
+            "stabilised": self.stabilised.to_dict() | self.report.to_dict(),
+            "open_loop": self.open_loop.to_dict()
+            | {
+                k: v
+                for k, v in self.open_loop_report.to_dict().items()
+                if k in ("force_rms_of_weight", "final_position_error_m", "final_angle_error_deg")
+            },
+        }
+
+
+def planned_events(sol: Solution) -> dict[str, tuple[tuple[float, ...], tuple[float, ...]]]:
+    """site -> (take-off times, landing times) of the plan's phases, s."""
+    p = sol.problem
+    assert p.contact is not None
+    b = boundaries(p.phases)
+    out = {}
+    for s in p.contact.sites:
+        on = [s in ph.sites for ph in p.phases]
+        off = tuple(float(b[i + 1]) for i in range(len(on) - 1) if on[i] and not on[i + 1])
+        land = tuple(float(b[i + 1]) for i in range(len(on) - 1) if not on[i] and on[i + 1])
+        out[s] = (off, land)
+    return out
+
+
+def reference(sol: Solution, m: mujoco.MjModel) -> tuple[ContactReference, float]:
+    """The plan at the contact model's physics steps, lowered by the resting offset."""
+    p, o = sol.problem, sol.options
+    assert p.contact is not None and sol.trajectory.contact_force is not None
+    tr = get_transcription(o.transcription)
+    lay = tr.layout(p.duration, o.partitions)
+    dt = m.opt.timestep
+    nstep = round(p.duration / dt)
+    t = np.arange(nstep + 1) * dt
+    t[-1] = min(t[-1], p.duration)
+    pts = sol.trajectory.points()
+    q, v, _ = tr.sample(lay, pts, t)
+    ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
+    f_plan = sol.trajectory.contact_force
+    force = np.empty((t.size, *f_plan.shape[1:]))
+    for j in range(f_plan.shape[1]):
+        for a in range(3):
+            force[:, j, a] = np.interp(t, sol.trajectory.t, f_plan[:, j, a])
+    offset = 0.0
+    starts_on_floor = p.phases[0].kind == "stance"
+    if starts_on_floor and _has_vertical_base(m):
+        offset = resting_offset(m, q[0], ctrl[0], p.contact.sites).offset_m
+        q = lowered(m, q, offset)
+    lo, hi = actuator_limits(m, p.ctrl_lower, p.ctrl_upper)
+    return ContactReference(t, q, v, ctrl, force, p.contact.sites, lo, hi), offset
+
+
+def actuator_limits(m: mujoco.MjModel, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds a correction is clipped to: the actuators' own ctrlrange where the model
+    limits them (a plan may keep a margin inside it for the feedback), else the plan's."""
+    lo, hi = np.array(lower, float), np.array(upper, float)
+    limited = np.asarray(m.actuator_ctrllimited, bool)
+    lo[limited] = m.actuator_ctrlrange[limited, 0]
+    hi[limited] = m.actuator_ctrlrange[limited, 1]
+    return lo, hi
+
+
+def _has_vertical_base(m: mujoco.MjModel) -> bool:
+    try:
+        vertical_base_dof(m)
+    except ValueError:
+        return False
+    return True
+
+
+def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) -> ContactJudgement:
+    """Build the contact model, sample the plan, replay it open loop and stabilised."""
+    p = sol.problem
+    assert p.contact is not None
+    m, settings = contact_model(sol.model, sol.h, p.contact.sites, p.contact.floor)
+    ref, offset = reference(sol, m)
+    open_loop = track_contact(m, ref, feedback=False)
+    stabilised = track_contact(
+        m, ref, feedback=True, position_tol_m=max_position_m, angle_tol_deg=max_angle_deg
+    )
+    events = planned_events(sol)
+    return ContactJudgement(
+        settings=settings,
+        resting_offset_m=offset,
+        reference=ref,
+        open_loop=open_loop,
+        stabilised=stabilised,
+        report=contact_report(m, ref, stabilised, events, interval_s=sol.h),
+        open_loop_report=contact_report(m, ref, open_loop, events, interval_s=sol.h),
+        model=m,
+    )
+
+
+def as_replay(sol: Solution, j: ContactJudgement, tracking: ContactTracking) -> Replay:
+    """A contact replay in the shape of the contact-free one (plots, viewer, validation.json)."""
+    cs = sol.model.coordinates
+    return Replay(
+        integrator=str(j.settings["integrator"]),
+        timestep=float(j.model.opt.timestep),
+        t=tracking.t,
+        planned=cs.from_qpos(j.reference.qpos),
+        simulated=cs.from_qpos(tracking.qpos),
+        simulated_qpos=tracking.qpos,
+        simulated_qvel=tracking.qvel,
+        ctrl=tracking.ctrl,
+        diverged=tracking.diverged,
+        divergence=tracking.divergence,
+        warnings=tracking.warnings,
+    )
+
+
+def interval_errors(sol: Solution, j: ContactJudgement) -> IntervalErrors:
+    """Every mesh interval replayed alone, open loop with contacts on, from the (lowered) plan
+    at its start; errors at its end in the model's coordinates (m, deg)."""
+    m, ref = j.model, j.reference
+    n = int(j.settings["steps_per_interval"])
+    parts = sol.options.partitions
+    d = mujoco.MjData(m)
+    cs = sol.model.coordinates
+    end = np.full((parts, m.nq), np.nan)
+    diverged = False
+    with np.errstate(all="ignore"), collected_warnings() as messages:
+        for i in range(parts):
+            k = i * n
+            mujoco.mj_resetData(m, d)
+            d.qpos[:], d.qvel[:] = ref.qpos[k], ref.qvel[k]
+            for step in range(n):
+                d.ctrl[:] = ref.ctrl[k + step]
+                mujoco.mj_step(m, d)
+            end[i] = d.qpos
+        diverged = bool(messages)
+    err = cs.from_qpos(end) - cs.from_qpos(ref.qpos[n::n][:parts])
+    diverged = diverged or not np.isfinite(err).all()
+    base, angle = position_angle(cs, err)
+    return IntervalErrors(err, base, angle, diverged)
+
+
+@dataclass(frozen=True)
+class ContactLimits:
+    """The contact judge's limits (m, deg, share of m g); events within one mesh step h."""
+
+    max_position_m: float
+    max_angle_deg: float
+    max_penetration_m: float
+    max_slip_m: float
+    max_force_error: float
+
+
+def contact_verdict(
+    sol: Solution, j: ContactJudgement, lim: ContactLimits
+) -> tuple[Verdict, list[str]]:
+    """The verdict on the stabilised replay and its reasons (each names the cause)."""
+    reasons: list[str] = []
+    st, rep = j.stabilised, j.report
+    if sol.status is not Status.CONVERGED:
+        reasons.append(
+            f"the plan did not converge ({sol.status.value}; violation "
+            f"{sol.max_constraint_violation:.3g} at {sol.worst_constraint})"
+        )
+    if st.diverged:
+        return Verdict.DIVERGED, [*reasons, f"the stabilised contact replay diverged: "
+                                  f"{st.divergence}"]  # fmt: skip
+    if st.max_position_m > lim.max_position_m:
+        reasons.append(
+            f"the stabilised replay leaves the plan by {st.max_position_m:.3g} m "
+            f"(limit {lim.max_position_m:g} m){_where(sol, st, angles=False)}"
+        )
+    if st.max_angle_deg > lim.max_angle_deg:
+        reasons.append(
+            f"the stabilised replay turns {st.max_angle_deg:.3g} deg off the plan "
+            f"(limit {lim.max_angle_deg:g} deg){_where(sol, st, angles=True)}"
+        )
+    h = sol.h
+    for s in rep.sites:
+        for kind, plan, got in (
+            ("take-off", s.planned_takeoff_s, s.takeoff_s),
+            ("landing", s.planned_landing_s, s.landing_s),
+        ):
+            for t_plan in plan:
+                near = [t for t in got if abs(t - t_plan) <= h + 1e-9]
+                if not near:
+                    seen = min(got, key=lambda t: abs(t - t_plan)) if got else None
+                    when = "never happens" if seen is None else f"happens at {seen:.4g} s"
+                    reasons.append(
+                        f"{s.site}: the planned {kind} at {t_plan:.4g} s {when} in the replay "
+                        f"(limit one mesh step, {h:.3g} s)"
+                    )
+        if s.max_penetration_m > lim.max_penetration_m:
+            reasons.append(
+                f"{s.site} sinks {1000 * s.max_penetration_m:.3g} mm into the floor "
+                f"(limit {1000 * lim.max_penetration_m:g} mm)"
+            )
+        if s.max_slip_m > lim.max_slip_m:
+            reasons.append(
+                f"{s.site} slips {1000 * s.max_slip_m:.3g} mm during a stance "
+                f"(limit {1000 * lim.max_slip_m:g} mm)"
+            )
+    if rep.interval_force_rms_of_weight > lim.max_force_error:
+        reasons.append(
+            f"MuJoCo's floor force differs from the plan's by "
+            f"{100 * rep.interval_force_rms_of_weight:.3g}% of the weight (RMS over the mesh "
+            f"intervals; limit {100 * lim.max_force_error:g}%)"
+        )
+    if reasons:
+        return Verdict.NOT_REALISABLE, reasons
+    worst = max(st.max_correction.tolist(), default=0.0)
+    return Verdict.REALISABLE, [
+        f"with contacts on and time-varying LQR feedback MuJoCo follows the plan to "
+        f"{st.max_position_m:.3g} m / {st.max_angle_deg:.3g} deg, correcting by up to "
+        f"{100 * worst:.3g}% of the control range; take-offs and landings within one mesh "
+        f"step; floor force within {100 * rep.interval_force_rms_of_weight:.3g}% of the weight"
+    ]
+
+
+def _where(sol: Solution, st: ContactTracking, angles: bool) -> str:
+    """' (largest on rootx at t = 0.61 s)': where the stabilised replay is furthest off among
+    the angle dofs (angles=True) or the position dofs."""
+    dev = np.abs(st.deviation)
+    dofs = np.flatnonzero(st.is_angle == angles)
+    if not dofs.size or not np.isfinite(dev).all() or dev.size == 0:
+        return ""
+    k, i = np.unravel_index(int(np.argmax(dev[:, dofs])), (dev.shape[0], dofs.size))
+    dof = int(dofs[i])
+    names = sol.model.joint_names
+    name = names[dof] if dof < len(names) else f"dof {dof}"
+    return f" (largest on {name} at t = {st.t[k]:.4g} s)"
