@@ -29,12 +29,15 @@ ZERO_FORCE_AT_BOUNDARIES = True  # relative: a phase boundary this close to a no
 
 @dataclass(frozen=True)
 class Contact:
-    """The sites that may touch the floor, the Coulomb friction coefficient (-) and the floor's
-    height (m, world z)."""
+    """The sites that may touch the floor, the Coulomb friction coefficient (-), the floor's
+    height (m, world z) and the clearance (m) every contact site keeps above the floor in the
+    middle of a stretch off it (a parabola in time, 0 at take-off and touchdown): without it
+    the optimiser may skim a foot 0.5 mm over the floor through a whole "flight"."""
 
     sites: tuple[str, ...]
     friction: float = 1.0
     floor: float = 0.0
+    clearance: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sites", tuple(str(s) for s in self.sites))
@@ -46,6 +49,8 @@ class Contact:
             raise ValueError(f"contact.friction must be in (0, 10] (got {self.friction!r})")
         if not math.isfinite(self.floor):
             raise ValueError(f"contact.floor must be a finite height in m (got {self.floor!r})")
+        if not (math.isfinite(self.clearance) and 0 <= self.clearance <= 10):
+            raise ValueError(f"contact.clearance must be in [0, 10] m (got {self.clearance!r})")
 
 
 @dataclass(frozen=True)

@@ -231,7 +231,9 @@ class Problem:
         d["path_samples"] = tuple(tuple(r) for r in d.get("path_samples", ()))
         if d.get("contact") is not None:
             c = d["contact"]
-            d["contact"] = Contact(tuple(c["sites"]), c["friction"], c["floor"])
+            d["contact"] = Contact(
+                tuple(c["sites"]), c["friction"], c["floor"], c.get("clearance", 0.0)
+            )
         d["phases"] = tuple(
             Phase(ph["kind"], ph["duration"], tuple(ph["sites"])) for ph in d.get("phases", ())
         )

@@ -24,7 +24,14 @@ from ..model import Model
 from ..options import SolveOptions
 from ..problem import Problem
 from ..transcription import Layout, Points, Transcription
-from .contact import AXES, ContactVariables, pin_rows, qfrc_contact, site_functions
+from .contact import (
+    AXES,
+    ContactVariables,
+    pin_rows,
+    planar_qfrc_contact,
+    qfrc_contact,
+    site_functions,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,8 +101,12 @@ def dynamics(c: Context) -> list[Block]:
     else:
         assert c.symbolic is not None
         r = c.symbolic.residual.map(idx.size)(z)
-    if c.contact is not None:  # - sum_c J_c^T f_c: the floor's push
-        jtf = qfrc_contact(c.model, c.contact.site_ids).map(idx.size)
+    if c.contact is not None:  # - sum_c J_c^T f_c: the floor's push, from the backend's own
+        # kinematics (the symbolic backend's planar geometry is the independent witness)
+        if c.symbolic is not None:
+            jtf = planar_qfrc_contact(c.symbolic, c.contact.site_ids).map(idx.size)
+        else:
+            jtf = qfrc_contact(c.model, c.contact.site_ids).map(idx.size)
         r = r - jtf(p.q[:, idx.tolist()], c.contact.newton[:, idx.tolist()])
     labels = c.point_labels
     cols = [labels[i] for i in idx]
@@ -154,9 +165,38 @@ def floor(c: Context) -> list[Block]:
     height = c.problem.contact.floor if c.problem.contact is not None else 0.0
     lower = np.full((len(inner), len(moving)), height)
     if c.contact is not None:  # a site in stance is pinned to the floor instead
+        swing = swing_height(c)[inner]  # (len(inner), nsite): the clearance asked in flight
         for j, s in enumerate(c.contact.site_ids):
+            lower[:, moving.index(s)] = np.maximum(lower[:, moving.index(s)], height + swing[:, j])
             lower[c.contact.schedule.stance[inner, j], moving.index(s)] = -np.inf
     return [Block("floor z", z_sites, lower, np.inf, names, [labels[i] for i in inner])]
+
+
+def swing_height(c: Context) -> np.ndarray:
+    """(npts, nsite) how high above the floor a contact site must be off its stances, m:
+    contact.clearance at the middle of each stretch off the floor, a parabola 4 s (1 - s) of
+    the stretch's time fraction s (0 at take-off and touchdown)."""
+    cv, contact = c.contact, c.problem.contact
+    assert cv is not None and contact is not None
+    t, on = c.layout.t, cv.schedule.stance
+    out = np.zeros(on.shape)
+    if contact.clearance <= 0:
+        return out
+    for j in range(on.shape[1]):
+        k = 0
+        while k < t.size:
+            if on[k, j]:
+                k += 1
+                continue
+            e = k
+            while e < t.size and not on[e, j]:
+                e += 1
+            a = t[k - 1] if k > 0 else t[0]  # the stance nodes around the stretch
+            b = t[e] if e < t.size else t[-1]
+            s = (t[k:e] - a) / max(b - a, 1e-12)
+            out[k:e, j] = contact.clearance * 4 * s * (1 - s)
+            k = e
+    return out
 
 
 def joint_ranges(c: Context) -> list[Block]:

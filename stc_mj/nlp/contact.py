@@ -162,3 +162,14 @@ def site_functions(model: Model, site_ids: tuple[int, ...]) -> tuple[ca.Function
         ca.Function("contact_sites", [q], [pos]),
         ca.Function("contact_site_velocities", [q, v], [vel]),
     )
+
+
+def planar_qfrc_contact(sym, site_ids: tuple[int, ...]) -> ca.Function:
+    """As qfrc_contact, from the symbolic backend's own planar geometry (x, z of the sites,
+    `dynamics.symbolic`): the force's y component does no work in the x-z plane."""
+    q = ca.SX.sym("q", sym.nq)
+    f = ca.SX.sym("f", 3 * len(site_ids))
+    xz = sym.site_positions(q)[:, list(site_ids)]  # (2, nsite)
+    fx, fz = f[0::3], f[2::3]
+    work = ca.dot(xz[0, :].T, fx) + ca.dot(xz[1, :].T, fz)
+    return ca.Function("planar_qfrc_contact", [q, f], [ca.gradient(work, q)])

@@ -18,7 +18,7 @@ from typing import Any
 from ..phases import PHASE_KINDS, Contact, Phase
 from .reader import _Reader
 
-CONTACT_KEYS = ("sites", "friction", "floor")
+CONTACT_KEYS = ("sites", "friction", "floor", "clearance")
 PHASE_KEYS = ("kind", "sites", "duration")
 
 
@@ -44,6 +44,7 @@ def contact_fields(r: _Reader, data: dict) -> dict[str, Any]:
         sites,
         r.number(table.get("friction", 1.0), "contact.friction", positive=True),
         r.number(table.get("floor", 0.0), "contact.floor"),
+        r.number(table.get("clearance", 0.0), "contact.clearance"),
     )
     raw = data.get("phases")
     if not isinstance(raw, list) or not raw or not all(isinstance(p, dict) for p in raw):

@@ -1,0 +1,313 @@
+"""Contact phases in the planner: the schedule, the NLP's contact terms against MuJoCo and the
+symbolic witness, and the hopper standing and hopping, judged by MuJoCo with contacts on."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import stc_mj
+from stc_mj.dynamics.inverse import MujocoResidual
+from stc_mj.dynamics.planar import planar_chain
+from stc_mj.dynamics.symbolic import symbolic_model
+from stc_mj.nlp.contact import planar_qfrc_contact, qfrc_contact
+from stc_mj.options import SolveOptions
+from stc_mj.phases import Contact, Phase, fitting_partitions, point_schedule
+from stc_mj.problem import Keyframe, Problem
+from stc_mj.transcription import get_transcription
+
+ROOT = Path(__file__).resolve().parent.parent
+HOPPER = ROOT / "examples" / "models" / "hopper.xml"
+HOP = ROOT / "examples" / "hopper_hop.toml"
+CROUCH = (0.0, -0.11315809, -0.53139819, -0.3, -0.6, 0.36860181)  # heel and toe on z = 0
+EYE = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
+
+
+def _standing(duration: float = 1.5) -> Problem:
+    rest = tuple(Keyframe(t, EYE, (0.0,) * 6, "rest", 1) for t in (0.0, duration))
+    return Problem(
+        model=stc_mj.load_model(HOPPER),
+        duration=duration,
+        initial_qpos=CROUCH,
+        final_qpos=CROUCH,
+        ctrl_lower=(-1.0,) * 3,
+        ctrl_upper=(1.0,) * 3,
+        keyframes=rest,
+        name="hopper_stand",
+        objective="effort",
+        contact=Contact(("heel", "toe"), 0.9),
+        phases=(Phase("stance", duration, ("heel", "toe")),),
+    )
+
+
+@pytest.fixture(scope="module")
+def standing():
+    """The hopper standing still in its crouch for 1.5 s (60 partitions), solved once."""
+    return stc_mj.solve(_standing(), SolveOptions(partitions=60))
+
+
+def test_schedule_is_checked_with_one_line_errors():
+    base = _standing(1.0)
+    kw = {f: getattr(base, f) for f in ("model", "duration", "initial_qpos", "final_qpos")}
+    kw |= {"ctrl_lower": base.ctrl_lower, "ctrl_upper": base.ctrl_upper}
+    c = Contact(("heel", "toe"), 0.9)
+    cases = [
+        ({"phases": (Phase("stance", 1.0, ("heel",)),)}, "phases need contact"),
+        ({"contact": c}, "give the phases too"),
+        ({"contact": c, "phases": (Phase("stance", 0.7, ("heel",)),)}, "must agree"),
+        (
+            {"contact": c, "phases": (Phase("stance", 1.0, ("foot",)),)},
+            "site 'foot' is not a contact site",
+        ),
+        ({"contact": Contact(("nose",)), "phases": (Phase("stance", 1.0, ("nose",)),)}, "nose"),
+        (
+            {"contact": c, "phases": (Phase("stance", 1.0, ("heel",)),), "initial_qpos": (0,) * 6},
+            "not on the floor",
+        ),
+    ]
+    for extra, words in cases:
+        with pytest.raises(ValueError, match=words) as err:
+            Problem(**(kw | extra))
+        assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="kind 'hop' is unknown"):
+        Phase("hop", 0.1)
+    with pytest.raises(ValueError, match="flight phase touches nothing"):
+        Phase("flight", 0.1, ("heel",))
+    with pytest.raises(ValueError, match=r"friction must be in \(0, 10\]"):
+        Contact(("heel",), friction=0.0)
+
+
+def test_phase_boundaries_must_be_mesh_nodes():
+    """0.45 s is not a node at 10 partitions of 1 s: refused before solving, naming a fit."""
+    c = Contact(("heel", "toe"), 0.9)
+    phases = (Phase("stance", 0.45, ("heel", "toe")), Phase("stance", 0.55, ("heel", "toe")))
+    assert fitting_partitions(phases, 1.0, 10) == 20
+    p = _standing(1.0)
+    p = Problem(**{**p.__dict__, "contact": c, "phases": phases})
+    with pytest.raises(ValueError, match="partitions = 20 fits"):
+        stc_mj.solve(p, SolveOptions(partitions=10))
+
+
+def test_point_schedule_on_a_hermite_simpson_mesh():
+    """Stance, toe-off, flight, landing at 20 partitions of 1 s: the boundary nodes carry no
+    force (the quadrature spreads a node's force into the flight interval next to it) but
+    belong to the stance; the landing node is a touchdown."""
+    c = Contact(("heel", "toe"))
+    phases = (
+        Phase("stance", 0.3, ("heel", "toe")),
+        Phase("stance", 0.1, ("toe",)),
+        Phase("flight", 0.2),
+        Phase("stance", 0.4, ("heel", "toe")),
+    )
+    lay = get_transcription("hermite_simpson").layout(1.0, 20)
+    s = point_schedule(c, phases, lay.t, lay.is_node, 20)
+    t = lay.t
+    heel, toe = 0, 1
+    k = lambda x: int(np.argmin(np.abs(t - x)))  # noqa: E731
+    assert s.stance[k(0.3), heel] and not s.active[k(0.3), heel]  # heel's take-off node
+    assert s.stance[k(0.4), toe] and not s.active[k(0.4), toe]  # toe's take-off node
+    assert not s.stance[k(0.5), :].any()  # flight
+    assert s.touchdown == ((k(0.6),), (k(0.6),))
+    assert not s.active[k(0.6), :].any() and s.active[k(0.65), :].all()
+    assert s.active[0].all() and s.active[-1].all()  # t = 0 and T: no flight next to them
+
+
+def test_contact_force_term_agrees_with_mujocos_own_jacobian():
+    """qfrc_contact (CasADi kinematics) against mj_applyFT (MuJoCo's J^T f of a force at a
+    point) at random hopper states: 1e-9 relative, the size of a double's round-off in
+    sums of O(100) terms."""
+    model = stc_mj.load_model(HOPPER)
+    m = model.mj
+    d = mujoco.MjData(m)
+    sites = tuple(model.kinematics.site_names.index(s) for s in ("heel", "toe"))
+    fn = qfrc_contact(model, sites)
+    rng = np.random.default_rng(14)
+    for _ in range(20):
+        q = rng.uniform(-1, 1, m.nq)
+        f = rng.normal(0, 100, (2, 3))
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        expected = np.zeros(m.nv)
+        for s, fs in zip(sites, f, strict=True):
+            out = np.zeros(m.nv)
+            mujoco.mj_applyFT(m, d, fs, np.zeros(3), d.site_xpos[s], int(m.site_bodyid[s]), out)
+            expected += out
+        got = np.array(fn(q, f.ravel())).ravel()
+        assert np.abs(got - expected).max() <= 1e-9 * np.abs(expected).max()
+
+
+def test_residual_with_contact_vanishes_on_mujocos_forward_dynamics():
+    """The MuJoCo backend's residual minus J^T f is 0 where MuJoCo's forward dynamics, with
+    the same forces applied at the sites (xfrc_applied), gives qacc: 1e-8 of the weight, the
+    forward-inverse round trip's precision (MUJOCO-CASADI-NOTES: 1e-14 relative)."""
+    model = stc_mj.load_model(HOPPER)
+    m = model.mj
+    d = mujoco.MjData(m)
+    sites = tuple(model.kinematics.site_names.index(s) for s in ("heel", "toe"))
+    jtf = qfrc_contact(model, sites)
+    residual = MujocoResidual("r", m, 1, second_order=False)
+    weight = float(m.body_mass.sum() * 9.81)
+    rng = np.random.default_rng(15)
+    lo = np.where(m.jnt_limited, m.jnt_range[:, 0], -1.0)
+    hi = np.where(m.jnt_limited, m.jnt_range[:, 1], 1.0)
+    for _ in range(10):  # inside the joint ranges: MuJoCo's limits would push otherwise
+        q, v = rng.uniform(lo, hi), rng.uniform(-1, 1, m.nv)
+        u, f = rng.uniform(-1, 1, m.nu), rng.normal(0, weight / 2, (2, 3))
+        d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
+        d.xfrc_applied[:] = 0
+        mujoco.mj_kinematics(m, d)
+        for s, fs in zip(sites, f, strict=True):
+            b = int(m.site_bodyid[s])
+            mujoco.mj_forward(m, d)
+            arm = d.site_xpos[s] - d.xipos[b]
+            d.xfrc_applied[b, :3] += fs
+            d.xfrc_applied[b, 3:] += np.cross(arm, fs)
+        mujoco.mj_forward(m, d)
+        r = np.array(residual(np.concatenate([q, v, d.qacc, u]))).ravel()
+        r -= np.array(jtf(q, f.ravel())).ravel()
+        assert np.abs(r).max() <= 1e-8 * weight
+
+
+def test_symbolic_witness_agrees_on_the_contact_residual():
+    """The independent witness: on the lamp (a planar chain) with forces at its base and tip
+    sites, the symbolic backend's residual (its own Lagrangian and planar site geometry)
+    minus its J^T f agrees with the MuJoCo backend's to 1e-8 relative at random states."""
+    model = stc_mj.load_model()
+    m = model.mj
+    sym = symbolic_model(planar_chain(m))
+    sites = tuple(model.kinematics.site_names.index(s) for s in ("base", "tip3"))
+    mj_res = MujocoResidual("r", m, 1, second_order=False)
+    mj_jtf, sym_jtf = qfrc_contact(model, sites), planar_qfrc_contact(sym, sites)
+    rng = np.random.default_rng(16)
+    for _ in range(20):
+        z = np.concatenate(
+            [rng.uniform(-1, 1, m.nq), rng.uniform(-3, 3, 2 * m.nv), rng.uniform(0, 1, m.nu)]
+        )
+        q = z[: m.nq]
+        f = rng.normal(0, 5, (2, 3))
+        f[:, 1] = 0.0  # the planar chain's plane: y does no work (it has no y dof)
+        a = np.array(mj_res(z)).ravel() - np.array(mj_jtf(q, f.ravel())).ravel()
+        b = np.array(sym.residual(z)).ravel() - np.array(sym_jtf(q, f.ravel())).ravel()
+        assert np.abs(a - b).max() <= 1e-8 * max(np.abs(a).max(), 1.0)
+
+
+def test_standing_plan_holds_the_pose_with_the_weight_on_both_feet(standing):
+    """Standing from rest to rest: converged; the floor's impulse balances gravity's over the
+    motion (integral of sum f_z - m g = change of vertical momentum = 0, by the scheme's own
+    quadrature), forces inside the friction cone, the feet on the floor at the nodes."""
+    sol = standing
+    assert sol.status.value == "converged", sol
+    f = sol.trajectory.contact_force
+    assert f is not None and f.shape == (sol.trajectory.t.size, 2, 3)
+    weight = float(sol.model.mj.body_mass.sum() * 9.81)
+    lay = get_transcription(sol.options.transcription).layout(1.5, sol.options.partitions)
+    impulse = float(lay.weights @ (f[:, :, 2].sum(axis=1) - weight))
+    # the dynamics rows hold to the solver's tolerance (~1e-6 N): 1e-5 of m g T is generous
+    assert abs(impulse) <= 1e-5 * weight * 1.5, impulse
+    assert (f[:, :, 2] >= -1e-9).all()
+    assert (np.abs(f[:, :, 0]) <= 0.9 * f[:, :, 2] + 1e-6).all()
+    assert np.abs(f[:, :, 1]).max() == 0.0  # a model in the x-z plane: no y force at all
+    kin, n = sol.model.kinematics, sol.trajectory.t.size
+    sites = np.array(kin.site_positions.map(n)(sol.trajectory.qpos.T))  # (3, n * nsite)
+    heel_toe = [kin.site_names.index(s) for s in ("heel", "toe")]
+    nodes = sol.trajectory.is_node
+    zs = sites[2].reshape(n, -1)[:, heel_toe]
+    assert np.abs(zs[nodes]).max() <= 1e-7  # pinned at the nodes (constraint tolerance)
+
+
+def test_standing_still_stabilised_with_contacts_on_within_a_centimetre(standing):
+    """The first target of the contact judge: the hopper standing still in its crouch for
+    1.5 s, replayed with MuJoCo's contacts on and the stabilising tracker, stays within 1 cm
+    and 1 deg of the plan (the verdict's defaults), and the floor force agrees with the plan's
+    within 10% of the weight; open loop it would need no more than MuJoCo's rounding to leave."""
+    v = stc_mj.validate(standing)
+    assert v.contact is not None
+    st = v.contact.stabilised
+    assert st.max_position_m <= 0.01 and st.max_angle_deg <= 1.0, v.reasons
+    assert v.contact.report.interval_force_rms_of_weight <= 0.1
+    assert v.verdict.value == "realisable", v.reasons
+    d = v.to_dict()
+    assert d["replay_kind"].startswith("stabilised")
+    assert d["contact"]["settings"]["timeconst_s"] == pytest.approx(standing.h / 5)
+    assert d["contact"]["resting_offset_m"] > 0
+
+
+def test_run_folder_keeps_the_contact_forces_and_phases(standing, tmp_path):
+    out = tmp_path / "run"
+    stc_mj.save_run(standing, out)
+    back = stc_mj.load_run(out)
+    np.testing.assert_array_equal(back.trajectory.contact_force, standing.trajectory.contact_force)
+    assert back.problem.phases == standing.problem.phases
+    assert back.problem.contact == standing.problem.contact
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["contact_sites"] == ["heel", "toe"]
+    assert summary["phases"] == [{"kind": "stance", "sites": ["heel", "toe"], "start_s": 0.0,
+                                  "end_s": 1.5}]  # fmt: skip
+
+
+def test_scenario_contact_tables_are_checked(tmp_path):
+    text = HOP.read_text().replace("models/hopper.xml", str(HOPPER))
+    cases = [
+        (text.replace('sites = ["heel", "toe"]\nfriction', "friction"), "contact.sites"),
+        (text.replace('kind = "flight"', 'kind = "flight"\nsites = ["toe"]'), "a flight touches"),
+        (text.replace('kind = "flight"', 'kind = "glide"'), "phases[3].kind"),
+        (text.replace("duration = 0.3\n", "duration = 0.35\n"), "must agree"),
+    ]
+    for i, (bad, words) in enumerate(cases):
+        path = tmp_path / f"bad{i}.toml"
+        path.write_text(bad)
+        with pytest.raises(ValueError, match=words.replace("[", r"\[")) as err:
+            stc_mj.load_scenario(path)
+        assert "\n" not in str(err.value)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("transcription", ["hermite_simpson", "trapezoidal"])
+def test_hopper_hop_plan(transcription):
+    """The example hop (0.3 m, 1.5 s, 60 partitions, toe-off, 0.3 s flight) converges with
+    both transcriptions; the plan keeps its own contact rules."""
+    sc = stc_mj.load_scenario(HOP)
+    sol = stc_mj.solve(sc.replace(transcription=transcription))
+    assert sol.status.value == "converged", sol
+    f = sol.trajectory.contact_force
+    t = sol.trajectory.t
+    flight = (t > 0.6 + 1e-9) & (t < 0.9 - 1e-9)
+    assert np.abs(f[flight]).max() == 0.0  # bounds fix them to 0
+    heel_air = (t > 0.5 + 1e-9) & (t < 0.9 - 1e-9)
+    assert np.abs(f[heel_air, 0]).max() == 0.0
+    assert (np.abs(f[:, :, 0]) <= 0.9 * f[:, :, 2] + 1e-6).all()
+    assert 0 <= sol.objective_regulariser < 0.1 * sol.objective  # reported apart, and small
+    kin = sol.model.kinematics
+    mid = int(np.argmin(np.abs(t - 0.75)))
+    z = np.array(kin.site_positions(sol.trajectory.qpos[mid]))[2]
+    feet = [kin.site_names.index(s) for s in ("heel", "toe")]
+    # mid-flight both feet are above the 5 mm clearance the scenario asks (to the solver's
+    # tolerance): without it the optimiser skimmed the toe 0.5 mm over the floor
+    assert z[feet].min() >= 0.005 - 1e-6
+
+
+@pytest.mark.slow
+def test_hopper_hop_judged_with_contacts_on():
+    """The hop's stabilised replay with MuJoCo's contacts on: the take-offs happen within one
+    mesh step of the plan's (heel at 0.5 s, toe at 0.6 s); the tracker keeps the replay 5x
+    closer to the plan than the open-loop replay and within 3 cm (measured: 1.35 cm).
+    The landing (50 ms late) and issue 14's 1 cm target are not met yet (README, Contact):
+    this test states what holds, so that a regression shows."""
+    sc = stc_mj.load_scenario(HOP)
+    sol = stc_mj.solve(sc)
+    v = stc_mj.validate(sol)
+    j = v.contact
+    assert j is not None
+    h = sol.h
+    for site, planned in (("heel", 0.5), ("toe", 0.6)):
+        rep = next(s for s in j.report.sites if s.site == site)
+        assert any(abs(t - planned) <= h for t in rep.takeoff_s), (site, rep.takeoff_s)
+    assert j.stabilised.max_position_m * 5 <= j.open_loop.max_position_m
+    assert j.stabilised.max_position_m <= 0.03
+    assert v.verdict.value in ("realisable", "not_realisable")
+    assert v.reasons  # each names its cause
