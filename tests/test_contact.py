@@ -311,3 +311,15 @@ def test_hopper_hop_judged_with_contacts_on():
     assert j.stabilised.max_position_m <= 0.03
     assert v.verdict.value in ("realisable", "not_realisable")
     assert v.reasons  # each names its cause
+
+
+def test_warm_start_carries_the_contact_forces(standing):
+    """A contact solve warm-started from its own answer starts at the optimum: its forces are
+    resampled too (the weight-sharing guess would be off), so IPOPT needs few iterations."""
+    again = stc_mj.solve(standing.problem, standing.options, warm=standing)
+    assert again.status.value == "converged"
+    assert again.iterations <= max(5, standing.iterations // 3), (again, standing)
+    # the same optimum: forces agree to the solver's tolerance scale (1e-3 of the weight)
+    weight = float(standing.model.mj.body_mass.sum() * 9.81)
+    diff = np.abs(again.trajectory.contact_force - standing.trajectory.contact_force).max()
+    assert diff <= 1e-3 * weight

@@ -355,7 +355,12 @@ def test_settings_of_the_hopper():
     assert settings["margin_m"] == 0.0 and settings["gap_m"] == 0.0
     assert m.opt.timestep == settings["timestep_s"]
     np.testing.assert_array_equal(m.geom_margin, 0.0)
-    np.testing.assert_allclose(m.geom_solref, np.tile([H / 5, 1.0], (m.ngeom, 1)))
+    touching = [
+        mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in settings["contact_geoms"]
+    ]
+    assert {"floor", "heel", "toe"} <= set(settings["contact_geoms"])  # the foot's spheres
+    assert "foot" not in settings["contact_geoms"]  # its capsule does not collide
+    np.testing.assert_allclose(m.geom_solref[touching], np.tile([H / 5, 1.0], (len(touching), 1)))
     assert not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     assert json.loads(json.dumps(settings)) == settings
     assert json.loads(json.dumps(resting_offset(m, CROUCH, standing()[0].ctrl[0], SITES).to_dict()))

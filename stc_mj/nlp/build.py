@@ -187,12 +187,14 @@ def force_start(cv: ContactVariables, warm: Solution | None, t: np.ndarray) -> n
     active = cv.schedule.active
     nsite = active.shape[1]
     f = np.zeros((t.size, nsite, 3))
-    previous = None if warm is None else warm.trajectory.contact_force
-    if previous is not None and previous.shape[1] == nsite:
-        for j in range(nsite):
-            for a in range(3):
-                f[:, j, a] = np.interp(t, warm.trajectory.t, previous[:, j, a]) / cv.weight
-    else:
-        share = active.sum(axis=1, keepdims=True)
-        f[:, :, 2] = np.where(active, 1.0 / np.maximum(share, 1), 0.0)
+    previous = None if warm is None else warm.trajectory
+    if previous is not None and previous.contact_force is not None:
+        if previous.contact_force.shape[1] == nsite:
+            for j in range(nsite):
+                for a in range(3):
+                    got = previous.contact_force[:, j, a]
+                    f[:, j, a] = np.interp(t, previous.t, got) / cv.weight
+            return f.reshape(t.size, 3 * nsite).ravel()
+    share = active.sum(axis=1, keepdims=True)
+    f[:, :, 2] = np.where(active, 1.0 / np.maximum(share, 1), 0.0)
     return f.reshape(t.size, 3 * nsite).ravel()

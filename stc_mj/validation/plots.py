@@ -81,4 +81,36 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
         a.grid(alpha=0.3)
     fig.tight_layout()
     out["deviation.png"] = _png(fig)
+    contact = getattr(v, "contact", None)
+    if contact is not None:
+        out["contact_force.png"] = _png(contact_force_figure(contact, str(v.verdict)))
     return out
+
+
+def contact_force_figure(j, verdict: str):
+    """Per contact site, the floor's force on it (N, world x and z) as planned and as MuJoCo's
+    contact gave it in the stabilised replay; the plan's stances shaded."""
+    from matplotlib.figure import Figure
+
+    ref, st = j.reference, j.stabilised
+    sites = ref.sites
+    fig = Figure(figsize=(8, 2.4 * len(sites)))
+    axes = fig.subplots(len(sites), 1, sharex=True, squeeze=False)[:, 0]
+    for i, (ax, site) in enumerate(zip(axes, sites, strict=True)):
+        planned_on = ref.contact_force[:, i, 2] > 0
+        ax.fill_between(
+            ref.t, 0, 1, where=planned_on, color="0.9", transform=ax.get_xaxis_transform()
+        )
+        ax.plot(ref.t, ref.contact_force[:, i, 2], lw=2, label="planned f_z")
+        ax.plot(st.t, st.site_force[:, i, 2], lw=0.8, label="MuJoCo f_z")
+        ax.plot(ref.t, ref.contact_force[:, i, 0], lw=1.5, label="planned f_x")
+        ax.plot(st.t, st.site_force[:, i, 0], lw=0.8, label="MuJoCo f_x")
+        ax.set_ylabel(f"{site} (N)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=4, loc="upper right")
+    axes[0].set_title(
+        f"floor force per site, plan vs stabilised replay (contacts on) - verdict: {verdict}"
+    )
+    axes[-1].set_xlabel("t (s)")
+    fig.tight_layout()
+    return fig
