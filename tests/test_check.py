@@ -235,7 +235,7 @@ def test_baseline_same_commit_is_zero_and_another_transcription_is_reported(tmp_
     assert main([*argv, str(tmp_path / "base_trap"), *loose]) == 0
 
 
-@pytest.mark.slow  # the four example scenarios: ~20 s, most of it the acrobot's 330 iterations
+@pytest.mark.slow  # the five example scenarios: ~27 s, most of it the acrobot's 330 iterations
 def test_check_examples_passes_with_a_junit_report(tmp_path):
     junit = tmp_path / "out.xml"
     run = subprocess.run(
@@ -248,5 +248,6 @@ def test_check_examples_passes_with_a_junit_report(tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     suite = _junit(junit)
     names = sorted(c.attrib["name"] for c in suite.findall("testcase"))
-    assert names == ["acrobot_swingup", "cartpole_swingup", "four_link_jump", "reacher_path"]
+    expected = ["acrobot_swingup", "cartpole_swingup", "four_link_jump", "hopper_hop"]
+    assert names == [*expected, "reacher_path"]  # one testcase per scenario file
     assert suite.attrib["failures"] == "0" and suite.attrib["errors"] == "0"

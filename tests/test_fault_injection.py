@@ -62,9 +62,14 @@ def test_five_sweeps_killed_at_random_moments(tmp_path):
         now = _runs(tmp_path / "S")  # complete runs only: old or new, never half-written
         assert set(now) <= {"MPA1a", "MPA2a"}, (trial, now)
         if code == 130:  # it said which folders it wrote: those are new, the others are not
-            assert "Traceback" not in err and "run folders written" in err, err
-            said = re.search(r"run folders written in \S+ \(([^)]*)\)", err)
-            written = set(said.group(1).split(", ")) if said else set()
+            assert "Traceback" not in err, err
+            if "interrupted while writing the report" in err:  # every run done, all new
+                assert f"the {len(now)} runs are done" in err, err
+                written = set(now)
+            else:
+                assert "run folders written" in err, err
+                said = re.search(r"run folders written in \S+ \(([^)]*)\)", err)
+                written = set(said.group(1).split(", ")) if said else set()
             for name in now:
                 fresh = (tmp_path / "S" / name / "summary.json").stat().st_mtime >= started
                 assert fresh == (name in written), (trial, sig, name, err)

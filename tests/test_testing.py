@@ -113,5 +113,11 @@ def test_readme_pytest_example_shares_one_solve(pytester):
         test_motions=code,
         test_zz_count="def test_count(stc_mj_solves):\n    assert stc_mj_solves.solves == 1\n",
     )
-    result = pytester.runpytest_inprocess("-p", "stc_mj.testing.plugin", "-q")
+    # Installed, the package registers the plugin by its pytest11 entry point (as users get
+    # it); a checkout that was not reinstalled since the entry point was added needs -p.
+    from importlib.metadata import entry_points
+
+    registered = any(e.value == "stc_mj.testing.plugin" for e in entry_points(group="pytest11"))
+    args = ("-q",) if registered else ("-p", "stc_mj.testing.plugin", "-q")
+    result = pytester.runpytest_inprocess(*args)
     result.assert_outcomes(passed=3)
