@@ -323,3 +323,22 @@ def test_warm_start_carries_the_contact_forces(standing):
     weight = float(standing.model.mj.body_mass.sum() * 9.81)
     diff = np.abs(again.trajectory.contact_force - standing.trajectory.contact_force).max()
     assert diff <= 1e-3 * weight
+
+
+def test_a_model_without_contacts_is_refused_before_solving():
+    """The packaged lamp's MJCF disables contacts: a contact plan on it could be solved but
+    never judged, so it is refused at once (one line saying why)."""
+    lamp = stc_mj.get_example("MPA1c").problem
+    p = Problem(
+        model=lamp.model,
+        duration=1.0,
+        initial_qpos=lamp.initial_qpos,
+        final_qpos=lamp.initial_qpos,
+        ctrl_lower=lamp.ctrl_lower,
+        ctrl_upper=lamp.ctrl_upper,
+        contact=Contact(("base",)),
+        phases=(Phase("stance", 1.0, ("base",)),),
+    )
+    with pytest.raises(ValueError, match="disables MuJoCo's contacts") as err:
+        stc_mj.solve(p, SolveOptions(partitions=8))
+    assert "\n" not in str(err.value)

@@ -91,6 +91,19 @@ def check_problem(problem: Problem, options: SolveOptions) -> None:
     _check_poses(problem, m, kin)
     if problem.phases:
         phase_nodes(problem.phases, problem.duration, options.partitions)
+        _check_contact_judgeable(problem)
+
+
+def _check_contact_judgeable(problem: Problem) -> None:
+    """A contact plan is judged with MuJoCo's contacts on: refuse, before solving, a model
+    whose MJCF switches them off (it could be planned but never judged)."""
+    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    if problem.model.written.opt.disableflags & off:
+        raise ValueError(
+            "contact: the model disables MuJoCo's contacts (<option><flag contact=\"disable\"/> "
+            "or constraint=\"disable\"), so a plan with contact phases could not be judged; "
+            "enable them in the MJCF"
+        )
 
 
 def _check_ctrl_guess(problem: Problem, options: SolveOptions) -> None:
