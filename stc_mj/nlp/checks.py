@@ -100,8 +100,8 @@ def _check_contact_judgeable(problem: Problem) -> None:
     off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     if problem.model.written.opt.disableflags & off:
         raise ValueError(
-            "contact: the model disables MuJoCo's contacts (<option><flag contact=\"disable\"/> "
-            "or constraint=\"disable\"), so a plan with contact phases could not be judged; "
+            'contact: the model disables MuJoCo\'s contacts (<option><flag contact="disable"/> '
+            'or constraint="disable"), so a plan with contact phases could not be judged; '
             "enable them in the MJCF"
         )
 

@@ -15,6 +15,7 @@ IPOPT's functions, IPOPT's run and the unpacking. Where the interrupt lands deci
 
 Once interrupted, what the abandoned solve still writes to stderr (CasADi's warnings about the
 evaluations it cut short) is dropped, so an interrupted command says one line, its own.
+A SIGTERM handled by Python (the command line turns it into an interrupt) is held alike.
 Off the main thread, or where SIGINT is ignored (a sweep's pool workers: Ctrl-C is their
 parent's), nothing is installed: only the solve's token (set by the caller) stops it.
 """
@@ -121,6 +122,13 @@ def interruptible(stop: threading.Event) -> Iterator[Interrupts]:
         return
     state = _active = Interrupts(stop)
     previous = signal.signal(signal.SIGINT, state._handler)
+    # A SIGTERM that the program turns into an interrupt (the command line does) is held the
+    # same way: raised at once inside a CasADi callback it became a RuntimeError and a traceback
+    # (measured: 1 of 50 random kills of `stc-mj solve`). SIG_DFL and SIG_IGN stay as they are.
+    term = signal.getsignal(signal.SIGTERM)
+    held_term = callable(term)
+    if held_term:
+        signal.signal(signal.SIGTERM, state._handler)
     try:
         yield state
     except Exception:
@@ -131,6 +139,8 @@ def interruptible(stop: threading.Event) -> Iterator[Interrupts]:
         raise
     finally:
         signal.signal(signal.SIGINT, previous)
+        if held_term:
+            signal.signal(signal.SIGTERM, term)
         state._restore()
         _active = None
     state.check()
