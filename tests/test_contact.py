@@ -246,8 +246,8 @@ def test_run_folder_keeps_the_contact_forces_and_phases(standing, tmp_path):
     assert back.problem.contact == standing.problem.contact
     summary = json.loads((out / "summary.json").read_text())
     assert summary["contact_sites"] == ["heel", "toe"]
-    assert summary["phases"] == [{"kind": "stance", "sites": ["heel", "toe"], "start_s": 0.0,
-                                  "end_s": 1.5}]  # fmt: skip
+    phase = {"kind": "stance", "sites": ["heel", "toe"], "start_s": 0.0, "end_s": 1.5}
+    assert summary["phases"] == [phase]
 
 
 def test_scenario_contact_tables_are_checked(tmp_path):

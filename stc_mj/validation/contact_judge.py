@@ -214,8 +214,8 @@ def contact_verdict(
             f"{sol.max_constraint_violation:.3g} at {sol.worst_constraint})"
         )
     if st.diverged:
-        return Verdict.DIVERGED, [*reasons, f"the stabilised contact replay diverged: "
-                                  f"{st.divergence}"]  # fmt: skip
+        why = f"the stabilised contact replay diverged: {st.divergence}"
+        return Verdict.DIVERGED, [*reasons, why]
     if st.max_position_m > lim.max_position_m:
         reasons.append(
             f"the stabilised replay leaves the plan by {st.max_position_m:.3g} m "
