@@ -189,3 +189,15 @@ def point_schedule(
             if ZERO_FORCE_AT_BOUNDARIES and not (before and after):
                 active[k, j] = False  # take-off or touchdown: the force is 0 there
     return PointSchedule(stance, active, stance_of, tuple(tuple(x) for x in touch), starts)
+
+
+def phase_at(phases: tuple[Phase, ...], t: float) -> str:
+    """What the schedule does at time t (s), for overlays: "stance on heel, toe (2/4,
+    0.5-0.6 s)", "flight (3/4, 0.6-0.9 s)"; "" without phases. At a boundary, the later phase."""
+    if not phases:
+        return ""
+    b = boundaries(phases)
+    i = int(np.clip(np.searchsorted(b, t, side="right") - 1, 0, len(phases) - 1))
+    ph = phases[i]
+    what = f"stance on {', '.join(ph.sites)}" if ph.kind == "stance" else "flight"
+    return f"{what} ({i + 1}/{len(phases)}, {b[i]:.3g}-{b[i + 1]:.3g} s)"

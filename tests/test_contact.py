@@ -342,3 +342,15 @@ def test_a_model_without_contacts_is_refused_before_solving():
     with pytest.raises(ValueError, match="disables MuJoCo's contacts") as err:
         stc_mj.solve(p, SolveOptions(partitions=8))
     assert "\n" not in str(err.value)
+
+
+def test_phase_overlay_names_the_phase_at_a_time():
+    """The viewer's and renderer's overlay line: the later phase at a boundary."""
+    from stc_mj.phases import phase_at
+
+    phases = stc_mj.load_scenario(HOP).problem.phases
+    assert phase_at(phases, 0.0) == "stance on heel, toe (1/4, 0-0.5 s)"
+    assert phase_at(phases, 0.5) == "stance on toe (2/4, 0.5-0.6 s)"
+    assert phase_at(phases, 0.75) == "flight (3/4, 0.6-0.9 s)"
+    assert phase_at(phases, 1.5) == "stance on heel, toe (4/4, 0.9-1.5 s)"
+    assert phase_at((), 0.3) == ""

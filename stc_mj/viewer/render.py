@@ -21,6 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..phases import phase_at
 from ..runs import atomic_write
 from .offscreen import (
     BACKENDS,
@@ -82,7 +83,8 @@ def _prepare(run_dir, simulated):
 
 def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool, held: bool) -> list:
     names, unit = control_labels(model)
-    left, right = status_text(t, ctrl, names, held=held, unit=unit)
+    phase = phase_at(run.solution.problem.phases, t)
+    left, right = status_text(t, ctrl, names, held=held, unit=unit, phase=phase)
     legend = legend_text(
         simulated=simulated,
         has_replay=run.replay is not None,

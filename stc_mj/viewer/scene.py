@@ -277,14 +277,15 @@ def status_text(
     *,
     held: bool = False,
     unit: str = " N.m/rad",
+    phase: str = "",
 ) -> tuple[str, str]:
-    """Overlay columns (labels, values): time in s and the planned controls (the lamp's
-    stiffnesses in N.m/rad).
+    """Overlay columns (labels, values): time in s, the contact phase (if the motion has
+    phases: `phases.phase_at`) and the planned controls (the lamp's stiffnesses in N.m/rad).
 
     held: the replay is not finite at t (it diverged) and the model shows an earlier pose.
     """
-    labels = ["t"] + [f"{a}" for a in actuators]
-    values = [f"{t:6.3f} s"] + [f"{k:8.3f}{unit}" for k in ctrl]
+    labels = ["t"] + (["phase"] if phase else []) + [f"{a}" for a in actuators]
+    values = [f"{t:6.3f} s"] + ([phase] if phase else []) + [f"{k:8.3f}{unit}" for k in ctrl]
     if held:
         labels.append("replay")
         values.append("not finite (diverged): last finite pose held")

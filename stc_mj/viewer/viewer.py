@@ -24,6 +24,7 @@ from pathlib import Path
 
 import mujoco
 
+from ..phases import phase_at
 from .playback import (
     KEY_L,
     PlaybackState,
@@ -136,7 +137,10 @@ class _Frame:
         draw_overlay(scn, self.overlay, None)
         if p.ghost is not None:
             self.ghost.draw(scn, p.ghost[0], self.overlay.ghost_rgba)
-        left, right = status_text(t, p.ctrl[0], self.names, held=bool(p.held[0]), unit=self.unit)
+        phase = phase_at(self.run.solution.problem.phases, t)
+        left, right = status_text(
+            t, p.ctrl[0], self.names, held=bool(p.held[0]), unit=self.unit, phase=phase
+        )
         labels = [left, "speed", "loop"]
         values = [right, f"{state.speed:g}x", "on" if state.loop else "off"]
         if not state.playing:
