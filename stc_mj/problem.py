@@ -91,6 +91,11 @@ class Problem:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "model", load_model(self.model))
+        if self.model.mj.nq == 0:
+            raise ValueError(
+                f"model '{self.model.source}' has no degrees of freedom (no joints): "
+                "nothing to move"
+            )
         for name in ("initial_qpos", "final_qpos", "ctrl_lower", "ctrl_upper"):
             object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
         _finite("duration", self.duration)
@@ -124,6 +129,22 @@ class Problem:
             x = getattr(self, name)
             if x is not None and (not math.isfinite(x) or x <= 0):
                 raise ValueError(f"{name} must be > 0 or None (got {x})")
+
+    def _check_path_point_moves(self) -> None:
+        """site_path's point must be on a body some joint moves (the world's never follows)."""
+        kin, name = self.model.kinematics, str(self.path_point)
+        kin.point(name)  # refuses an unknown name, listing the sites and bodies
+        if name in kin.site_names:
+            moves = kin.site_names.index(name) in kin.moving_sites
+        else:
+            from .dynamics.kinematics import moving_bodies
+
+            moves = kin.body_names.index(name) in moving_bodies(self.model.mj)
+        if not moves:
+            raise ValueError(
+                f"path_point '{name}' is on a body no joint moves (the world or a fixed body): "
+                "it cannot follow a path"
+            )
 
     def _check_contact_sites(self) -> None:
         if self.contact is None:
@@ -165,6 +186,7 @@ class Problem:
         if any(name == "site_path" for _, name in objective_terms(self.objective)):
             if not self.path_point:
                 raise ValueError("objective site_path needs path_point (a site or body name)")
+            self._check_path_point_moves()
             if not self.path_samples and any(len(b) != 3 for b in self.bezier):
                 raise ValueError("site_path: give path_samples, or bezier P1, P2 as (x, y, z) m")
         times = [row[0] for row in self.path_samples]

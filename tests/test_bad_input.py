@@ -224,3 +224,30 @@ def test_interrupt_mid_solve_writes_nothing(tmp_path, earlier):
     assert not out.exists()
     assert [x for x in os.listdir(tmp_path) if x.startswith(".")] == []  # no temporary folder
     assert fingerprint(earlier) == before
+
+
+def test_no_degrees_of_freedom_and_a_path_point_that_cannot_move_are_refused():
+    """Issue 17, item 7: a model without joints gave a raw numpy error, and site_path on a
+    site of the world body was accepted silently (it can never follow the path)."""
+    from stc_mj.problem import Problem
+
+    still = '<mujoco><worldbody><body><geom size="0.1"/></body></worldbody></mujoco>'
+    with pytest.raises(ValueError, match="no degrees of freedom") as err:
+        Problem(
+            model=still, duration=1.0, initial_qpos=(), final_qpos=(), ctrl_lower=(), ctrl_upper=()
+        )
+    assert "\n" not in str(err.value)
+    slider = """<mujoco><worldbody><site name="anchor" pos="0 0 1"/>
+      <body name="cart"><joint name="x" type="slide" axis="1 0 0"/><geom size="0.1"/>
+      <site name="tip"/></body></worldbody>
+      <actuator><motor joint="x" ctrlrange="-1 1"/></actuator></mujoco>"""
+    samples = ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 0.0, 0.0))
+    common = dict(
+        model=slider, duration=1.0, initial_qpos=(0.0,), final_qpos=(1.0,), ctrl_lower=(-1.0,),
+        ctrl_upper=(1.0,), objective="site_path", path_samples=samples,
+    )  # fmt: skip
+    Problem(**common, path_point="tip")  # a site on the moving cart: accepted
+    with pytest.raises(ValueError, match="path_point 'anchor' is on a body no joint moves"):
+        Problem(**common, path_point="anchor")
+    with pytest.raises(ValueError, match="no site or body named 'nose'"):
+        Problem(**common, path_point="nose")

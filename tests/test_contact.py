@@ -233,6 +233,7 @@ def test_standing_still_stabilised_with_contacts_on_within_a_centimetre(standing
     assert v.verdict.value == "realisable", v.reasons
     d = v.to_dict()
     assert d["replay_kind"].startswith("stabilised")
+    assert d["invariant_drift"] is None  # the floor's impulses change the momentum: not reported
     assert d["contact"]["settings"]["timeconst_s"] == pytest.approx(standing.h / 5)
     assert d["contact"]["resting_offset_m"] > 0
 

@@ -177,8 +177,12 @@ class Validation:
                 "final_pose_error": self.final_pose_error,
                 "max_interval_error": self.max_interval_error,
                 "amplification": self.amplification,
-                "invariant_drift": self.invariants.drift,
-                "replay_invariant_drift": self.replay_invariants.drift,
+                # momentum is conserved in a free flight only: with contact phases the floor's
+                # impulses change it, and a drift would mean nothing
+                "invariant_drift": self.invariants.drift if self.contact is None else None,
+                "replay_invariant_drift": self.replay_invariants.drift
+                if self.contact is None
+                else None,
                 "max_omega_h": {
                     n: float(self.resolution.omega_h[:, j].max(initial=0))
                     for j, n in enumerate(self.resolution.actuator_names)
