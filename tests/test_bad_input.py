@@ -251,3 +251,16 @@ def test_no_degrees_of_freedom_and_a_path_point_that_cannot_move_are_refused():
         Problem(**common, path_point="anchor")
     with pytest.raises(ValueError, match="no site or body named 'nose'"):
         Problem(**common, path_point="nose")
+
+
+def test_missing_final_pose_is_described_in_the_models_own_coordinates(tmp_path):
+    """Issue 17, item 7: a missing [final] was described in the lamp's names (x0, y0, q1..)
+    for any model; now in the model's coordinates and units."""
+    hopper = Path(__file__).resolve().parent.parent / "examples" / "models" / "hopper.xml"
+    path = tmp_path / "s.toml"
+    path.write_text(f'model = "{hopper}"\nduration = 1.0\n[initial]\nqpos = [0, 0, 0, 0, 0, 0]\n')
+    from stc_mj import load_scenario
+
+    words = r"missing \[final\] pose \(rootx \(m\), rootz \(m\), rooty \(deg\), thigh_joint"
+    with pytest.raises(ValueError, match=words):
+        load_scenario(path)

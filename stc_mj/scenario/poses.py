@@ -81,8 +81,11 @@ def poses_and_keyframes(
     """The initial and final qpos, and every keyframe: the end poses' velocities first, then
     [[keyframes]] in file order."""
     for key in ("initial", "final"):
-        if key not in data:
-            raise ScenarioError(f"{r.source}: missing [{key}] pose (x0, y0, q1.. or qpos)")
+        if key not in data:  # named in the model's own coordinates, with their units
+            names = ", ".join(
+                f"{n} ({'deg' if a else 'm'})" for n, a in zip(cs.names, cs.is_angle, strict=True)
+            )
+            raise ScenarioError(f"{r.source}: missing [{key}] pose ({names}; or qpos = [...])")
     poses = []
     keyframes = []
     for key, t in (("initial", 0.0), ("final", duration)):
