@@ -1,9 +1,31 @@
-"""Contact pairs: the geom pairs MuJoCo could put in contact in a compiled model."""
+"""Contact facts of a compiled model: the geom pairs MuJoCo could put in contact, whether the
+model switches contacts off, and its floating base's vertical coordinate."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
+
+
+def contacts_disabled(m: mujoco.MjModel) -> bool:
+    """The model's options switch MuJoCo's contacts off (the contact or the constraint flag)."""
+    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    return bool(m.opt.disableflags & off)
+
+
+def vertical_base_dof(m: mujoco.MjModel) -> tuple[int, int]:
+    """(qpos address, dof address) of the floating base's vertical coordinate: a free joint's
+    z, or a slide joint along +z whose body hangs from the world."""
+    for j in range(m.njnt):
+        if m.body_parentid[m.jnt_bodyid[j]] != 0:
+            continue
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            return int(m.jnt_qposadr[j]) + 2, int(m.jnt_dofadr[j]) + 2
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and np.allclose(
+            m.jnt_axis[j], (0.0, 0.0, 1.0)
+        ):
+            return int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+    raise ValueError("the model has no floating base with a vertical coordinate (free or z slide)")
 
 
 def contact_pairs(m: mujoco.MjModel) -> list[tuple[str, str]]:
@@ -16,8 +38,7 @@ def contact_pairs(m: mujoco.MjModel) -> list[tuple[str, str]]:
     by those three and the groups compared (NumPy, blocks of rows): time grows with the number
     of groups squared plus the pairs found, not with the geoms squared.
     """
-    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-    if m.opt.disableflags & off:
+    if contacts_disabled(m):
         return []
     geom = mujoco.mjtObj.mjOBJ_GEOM
     names = [mujoco.mj_id2name(m, geom, g) or f"geom{g}" for g in range(m.ngeom)]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .contacts import vertical_base_dof
 from .dynamics.kinematics import Kinematics
 from .objectives import path_targets
 from .options import GUESSES, SolveOptions
@@ -61,33 +62,17 @@ def _phased_q(problem: Problem, t: np.ndarray) -> np.ndarray:
     s = np.clip((t - t0) / max(t1 - t0, 1e-12), 0.0, 1.0)
     q0, q1 = np.array(problem.initial_qpos), np.array(problem.final_qpos)
     q = q0[:, None] + (q1 - q0)[:, None] * s[None, :]
-    z = vertical_slide(problem.model.mj)
-    if z is not None:  # flights follow the free-fall parabola of their duration
-        g = float(-problem.model.mj.opt.gravity[2])
-        for i, ph in enumerate(problem.phases):
-            if ph.kind == "flight":
-                a, e = b[i], b[i + 1]
-                inside = (t > a) & (t < e)
-                q[z, inside] += 0.5 * g * (t[inside] - a) * (e - t[inside])
+    try:
+        z = vertical_base_dof(problem.model.mj)[0]
+    except ValueError:  # no floating base: nothing to lift
+        return q
+    g = float(-problem.model.mj.opt.gravity[2])
+    for i, ph in enumerate(problem.phases):  # flights follow the free-fall parabola
+        if ph.kind == "flight":
+            a, e = b[i], b[i + 1]
+            inside = (t > a) & (t < e)
+            q[z, inside] += 0.5 * g * (t[inside] - a) * (e - t[inside])
     return q
-
-
-def vertical_slide(m) -> int | None:
-    """qpos index of a slide along world z on the first moving body (a floating base's
-    height), None if there is none."""
-    import mujoco
-
-    for j in range(m.njnt):
-        if int(m.jnt_bodyid[j]) != int(m.jnt_bodyid[0]):
-            break
-        if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_SLIDE):
-            axis = np.asarray(m.jnt_axis[j], float)
-            body_rot = np.zeros(9)
-            mujoco.mju_quat2Mat(body_rot, m.body_quat[int(m.jnt_bodyid[j])])
-            world = body_rot.reshape(3, 3) @ axis
-            if abs(world[2]) > 1 - 1e-9 and abs(world[2]) == np.abs(world).max():
-                return int(m.jnt_qposadr[j])
-    return None
 
 
 def _with_derivatives(q: np.ndarray, t: np.ndarray, ctrl: np.ndarray) -> Points:

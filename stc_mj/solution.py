@@ -40,6 +40,14 @@ class Trajectory:
         """Column-per-point view, as the transcriptions use."""
         return Points(self.qpos.T, self.qvel.T, self.qacc.T, self.ctrl.T)
 
+    def contact_force_at(self, times: np.ndarray) -> np.ndarray:
+        """contact_force (N, world axes) at other times (s), linear between the points,
+        (len(times), nsite, 3); requires contact_force."""
+        assert self.contact_force is not None
+        f = self.contact_force.reshape(self.t.size, -1)
+        out = np.column_stack([np.interp(times, self.t, f[:, k]) for k in range(f.shape[1])])
+        return out.reshape(len(times), *self.contact_force.shape[1:])
+
     def node_table(self, coords: Coordinates) -> np.ndarray:
         """(nodes, 1 + nq + nu): t, the coordinates (m, deg; the lamp's: x0, y0, absolute
         angles), controls, at the nodes."""

@@ -145,7 +145,8 @@ def build_nlp(
 # Two sites on one rigid foot can push against each other along it without moving anything:
 # the split of the stance force between them is not decided by the motion. A small quadratic
 # cost on the forces (relative to the weight, integrated over time) picks the least-norm split;
-# at 1e-6 it is far below the objectives' own size and is reported apart (objective_contact).
+# at 1e-6 it is far below the objectives' own size; it is reported apart, in
+# Solution.objective_regulariser with the rate cost below.
 FORCE_REGULARISATION = 1e-6
 
 
@@ -190,10 +191,7 @@ def force_start(cv: ContactVariables, warm: Solution | None, t: np.ndarray) -> n
     previous = None if warm is None else warm.trajectory
     if previous is not None and previous.contact_force is not None:
         if previous.contact_force.shape[1] == nsite:
-            for j in range(nsite):
-                for a in range(3):
-                    got = previous.contact_force[:, j, a]
-                    f[:, j, a] = np.interp(t, previous.t, got) / cv.weight
+            f = previous.contact_force_at(t) / cv.weight
             return f.reshape(t.size, 3 * nsite).ravel()
     share = active.sum(axis=1, keepdims=True)
     f[:, :, 2] = np.where(active, 1.0 / np.maximum(share, 1), 0.0)

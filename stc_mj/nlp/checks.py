@@ -8,6 +8,7 @@ import os
 import mujoco
 import numpy as np
 
+from ..contacts import contacts_disabled
 from ..dynamics.kinematics import Kinematics, check_joints
 from ..dynamics.planar import planar_chain
 from ..dynamics.symbolic import SymbolicModel, symbolic_model
@@ -97,8 +98,7 @@ def check_problem(problem: Problem, options: SolveOptions) -> None:
 def _check_contact_judgeable(problem: Problem) -> None:
     """A contact plan is judged with MuJoCo's contacts on: refuse, before solving, a model
     whose MJCF switches them off (it could be planned but never judged)."""
-    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-    if problem.model.written.opt.disableflags & off:
+    if contacts_disabled(problem.model.written):
         raise ValueError(
             'contact: the model disables MuJoCo\'s contacts (<option><flag contact="disable"/> '
             'or constraint="disable"), so a plan with contact phases could not be judged; '

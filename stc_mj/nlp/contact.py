@@ -56,17 +56,26 @@ def planar_axes(model: Model, site_ids: tuple[int, ...]) -> tuple[int, ...]:
     """World axes along which the contact sites can move: (0, 2) when no site ever moves along
     y (the model lives in the x-z plane), else (0, 1, 2). Judged at two generic poses."""
     m = model.mj
-    d = mujoco.MjData(m)
-    jac = np.zeros((3, m.nv))
-    moves_y = 0.0
-    for q in generic_poses(m, 2):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        for s in site_ids:
-            mujoco.mj_jacSite(m, d, jac, None, s)
-            moves_y = max(moves_y, float(np.abs(jac[1]).max(initial=0.0)))
+    moves_y = max(
+        float(np.abs(jac[1]).max(initial=0.0))
+        for q in generic_poses(m, 2)
+        for jac in site_jacobians(m, q, site_ids)
+    )
     return (0, 2) if moves_y < 1e-12 else (0, 1, 2)
+
+
+def site_jacobians(m: mujoco.MjModel, q: np.ndarray, site_ids) -> list[np.ndarray]:
+    """MuJoCo's translational Jacobian (3, nv) of every site at the pose q, world axes."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    out = []
+    for s in site_ids:
+        jac = np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jac, None, s)
+        out.append(jac)
+    return out
 
 
 def generic_poses(m: mujoco.MjModel, n: int) -> list[np.ndarray]:
@@ -86,15 +95,7 @@ def pin_rows(model: Model, site_ids: list[int], axes: tuple[int, ...]) -> list[t
     """(index into site_ids, world axis) of a maximal independent set of position rows, z of
     every site first, then the horizontal axes."""
     m = model.mj
-    d = mujoco.MjData(m)
-    d.qpos[:] = generic_poses(m, 1)[0]
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    jacs = []
-    for s in site_ids:
-        jac = np.zeros((3, m.nv))
-        mujoco.mj_jacSite(m, d, jac, None, s)
-        jacs.append(jac)
+    jacs = site_jacobians(m, generic_poses(m, 1)[0], site_ids)
     order = [(i, 2) for i in range(len(site_ids))]
     order += [(i, a) for a in axes if a != 2 for i in range(len(site_ids))]
     kept: list[tuple[int, int]] = []

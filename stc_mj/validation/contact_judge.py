@@ -27,14 +27,23 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from ..contacts import vertical_base_dof
 from ..outcome import Status, Verdict
 from ..phases import boundaries
 from ..solution import Solution
 from ..transcription import get_transcription
-from .contact_model import contact_model, lowered, resting_offset, vertical_base_dof
+from .contact_model import contact_model, lowered, resting_offset
 from .contact_replay import ContactReference, ContactTracking, track_contact
 from .contact_sites import ContactReport, contact_report
-from .replay import IntervalErrors, Replay, collected_warnings, position_angle
+from .replay import (
+    IntervalErrors,
+    Replay,
+    collected_warnings,
+    initial_state,
+    position_angle,
+    simulate,
+    split_state,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,11 +101,7 @@ def reference(sol: Solution, m: mujoco.MjModel) -> tuple[ContactReference, float
     pts = sol.trajectory.points()
     q, v, _ = tr.sample(lay, pts, t)
     ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
-    f_plan = sol.trajectory.contact_force
-    force = np.empty((t.size, *f_plan.shape[1:]))
-    for j in range(f_plan.shape[1]):
-        for a in range(3):
-            force[:, j, a] = np.interp(t, sol.trajectory.t, f_plan[:, j, a])
+    force = sol.trajectory.contact_force_at(t)
     offset = 0.0
     starts_on_floor = p.phases[0].kind == "stance"
     if starts_on_floor and _has_vertical_base(m):
@@ -171,20 +176,13 @@ def interval_errors(sol: Solution, j: ContactJudgement) -> IntervalErrors:
     m, ref = j.model, j.reference
     n = int(j.settings["steps_per_interval"])
     parts = sol.options.partitions
-    d = mujoco.MjData(m)
     cs = sol.model.coordinates
-    end = np.full((parts, m.nq), np.nan)
-    diverged = False
+    starts = np.array([initial_state(m, ref.qpos[i * n], ref.qvel[i * n]) for i in range(parts)])
+    ctrl = ref.ctrl[: parts * n].reshape(parts, n, -1)
     with np.errstate(all="ignore"), collected_warnings() as messages:
-        for i in range(parts):
-            k = i * n
-            mujoco.mj_resetData(m, d)
-            d.qpos[:], d.qvel[:] = ref.qpos[k], ref.qvel[k]
-            for step in range(n):
-                d.ctrl[:] = ref.ctrl[k + step]
-                mujoco.mj_step(m, d)
-            end[i] = d.qpos
-        diverged = bool(messages)
+        states = simulate(m, starts, ctrl)  # mujoco.rollout, every interval at once
+    end = split_state(m, states[:, -1, :])[1]
+    diverged = bool(messages)
     err = cs.from_qpos(end) - cs.from_qpos(ref.qpos[n::n][:parts])
     diverged = diverged or not np.isfinite(err).all()
     base, angle = position_angle(cs, err)

@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import root_scalar
 
-from ..contacts import contact_pairs
+from ..contacts import contact_pairs, contacts_disabled, vertical_base_dof
 from ..model import Model
 from .contact_sites import SiteContacts, floor_geom, site_ids
 
@@ -88,8 +88,7 @@ def contact_model(
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"the mesh step h must be > 0 s (got {h})")
     written = model.written
-    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-    if written.opt.disableflags & off:
+    if contacts_disabled(written):
         raise ValueError("the model disables contacts itself: a contact replay would ignore them")
     unknown = [s for s in sites if mujoco.mj_name2id(written, mujoco.mjtObj.mjOBJ_SITE, s) < 0]
     if unknown or not sites:
@@ -215,21 +214,6 @@ def stance_statics(
     """Controls and contact forces holding qpos at rest: `stance_inverse` at qvel = qacc = 0."""
     zero = np.zeros(m.nv)
     return stance_inverse(m, qpos, zero, zero, sites)
-
-
-def vertical_base_dof(m: mujoco.MjModel) -> tuple[int, int]:
-    """(qpos address, dof address) of the floating base's vertical coordinate: a free joint's
-    z, or a slide joint along +z whose body hangs from the world."""
-    for j in range(m.njnt):
-        if m.body_parentid[m.jnt_bodyid[j]] != 0:
-            continue
-        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-            return int(m.jnt_qposadr[j]) + 2, int(m.jnt_dofadr[j]) + 2
-        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and np.allclose(
-            m.jnt_axis[j], (0.0, 0.0, 1.0)
-        ):
-            return int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
-    raise ValueError("the model has no floating base with a vertical coordinate (free or z slide)")
 
 
 @dataclass(frozen=True, eq=False)

@@ -365,13 +365,9 @@ def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Valid
     cs = sol.model.coordinates
     base, angle = position_angle(cs, rep.deviation)
     measured: dict[str, Any] = {"replay": rep, "intervals": loc}
-    measured["resolution"] = _resolution(c, measured)
-    measured["invariants"] = invariants(m := sol.model.mj, *_plan(sol))
-    stride = max(1, len(rep.t) // MAX_INVARIANT_SAMPLES)
-    with np.errstate(all="ignore"):
-        measured["replay_invariants"] = invariants(
-            m, rep.t[::stride], rep.simulated_qpos[::stride], rep.simulated_qvel[::stride]
-        )
+    for name, check in CHECKS:  # the contact-free checks of the plan and of this replay
+        if name not in measured:
+            measured[name] = check(c, measured)
     evidence = Evidence(
         replay=rep,
         intervals=loc,
