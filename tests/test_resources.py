@@ -433,6 +433,56 @@ def test_a_process_that_ignores_sigint_keeps_ignoring_it_during_a_solve():
     assert signal.getsignal(signal.SIGINT) is previous
 
 
+class _SignalsItself(ca.Callback):
+    """A CasADi function whose Python body sends this process a signal: the handler then runs
+    beneath CasADi's C++, as it did when a sweep's worker was stopped during a solve."""
+
+    def __init__(self, sig: signal.Signals):
+        ca.Callback.__init__(self)
+        self.sig, self.returned = sig, False
+        self.construct("signals_itself", {})
+
+    def eval(self, arg):
+        os.kill(os.getpid(), self.sig)
+        for _ in range(1000):  # the handler runs between these bytecodes
+            pass
+        self.returned = True
+        return [arg[0] * 2]
+
+
+class _Stopped(BaseException):
+    """What a program's own SIGTERM handler raises (a pool worker's _Terminated)."""
+
+
+@pytest.mark.parametrize("sigint", ["handled", "ignored"])
+def test_a_sigterm_inside_a_casadi_callback_reaches_the_programs_handler_after_the_solve(sigint):
+    """A pool worker (SIGINT ignored, SIGTERM raising its own exception) stopped while CasADi ran
+    Python: raised there, the exception became CasADi's error and a traceback on stderr (seen
+    in CI: a sweep interrupted by Ctrl-C). Held, CasADi's call returns normally, and leaving
+    the solve hands the signal to the program's handler, once."""
+    calls = []
+
+    def on_term(signum, frame):
+        calls.append(signum)
+        raise _Stopped
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    previous_int = signal.signal(
+        signal.SIGINT, signal.SIG_IGN if sigint == "ignored" else signal.default_int_handler
+    )
+    try:
+        f = _SignalsItself(signal.SIGTERM)
+        stop = threading.Event()
+        with pytest.raises(_Stopped):
+            with interruptible(stop):
+                assert float(f(3.0)) == 6.0  # CasADi's call was not cut short
+        assert f.returned and stop.is_set() and calls == [signal.SIGTERM]
+        assert signal.getsignal(signal.SIGTERM) is on_term  # restored
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
+
+
 @pytest.mark.slow
 def test_sigint_at_any_moment_of_a_solve_exits_130_and_writes_nothing(tmp_path):
     """`python -m stc_mj.cli solve` hit by SIGINT 0.05..0.6 s after its imports are done (the

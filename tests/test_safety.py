@@ -422,25 +422,31 @@ def test_fault_injection_50_solves_killed_at_random_moments(tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_during_start_up_is_an_ordinary_interrupt(tmp_path):
-    """The command line imports MuJoCo and CasADi inside main(): a Ctrl-C while they load
-    (the first ~0.4 s) exits 130 with one line, never a traceback, and writes nothing.
+@pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_during_start_up_is_an_ordinary_interrupt(tmp_path, name):
+    """The command line imports MuJoCo and CasADi inside main(): a Ctrl-C or a SIGTERM while
+    they load (the first ~0.4 s) exits 130 with one line, never a traceback, and writes nothing.
 
     The signal is sent a delay after numpy's library is mapped into the child (the first heavy
     import, made by main()): a fixed delay after the start could land in Python's own start-up,
-    before any stc-mj code runs (CI once took more than 50 ms to get there)."""
+    before any stc-mj code runs (CI once took more than 50 ms to get there). Three more land
+    just after MuJoCo's library is mapped, in its extension modules' initialisation: a SIGTERM
+    there was raised inside `import mujoco._specs` and surfaced as an ImportError (seen in CI)."""
     import signal
     import time
 
-    for delay in (0.0, 0.05, 0.1, 0.15, 0.2, 0.3):
-        out = tmp_path / f"r{delay}"
+    sig = signal.Signals[name]
+    moments = [("numpy", d) for d in (0.0, 0.05, 0.1, 0.15, 0.2, 0.3)]
+    moments += [("libmujoco", d) for d in (0.0, 0.005, 0.015)]
+    for library, delay in moments:
+        out = tmp_path / f"r-{library}-{delay}"
         p = _spawn(["solve", "--example", "MPA1c", "--out", out.name], tmp_path)
-        _wait_until_mapped(p, "numpy", timeout=60.0)
+        _wait_until_mapped(p, library, timeout=60.0)
         time.sleep(delay)
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         code = p.wait(timeout=120)
         err = p.stderr.read()  # type: ignore[union-attr]
-        assert code == 130, (delay, code, err)
+        assert code == 130, (library, delay, code, err)
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1, (delay, err)
         assert not out.exists()
 

@@ -74,20 +74,29 @@ def _handlers() -> dict:
 
 
 def _load_commands() -> tuple[argparse.ArgumentParser, dict]:
-    """The parser and the command handlers: the heavy imports (MuJoCo, CasADi). A SIGINT while
-    they load is held until they are done (an interrupt inside a C extension's initialisation
-    would surface as an ImportError), then raised as KeyboardInterrupt."""
+    """The parser and the command handlers: the heavy imports (MuJoCo, CasADi). A SIGINT, or a
+    SIGTERM that main() turns into an interrupt, while they load is held until they are done (an
+    interrupt inside a C extension's initialisation surfaces as an ImportError: measured, a
+    SIGTERM during `import mujoco._specs`), then raised as KeyboardInterrupt."""
     import signal
 
     hits: list[int] = []
+
+    def hold(signum, frame) -> None:
+        hits.append(signum)
+
+    held = [signal.SIGINT]
+    if callable(signal.getsignal(signal.SIGTERM)):
+        held.append(signal.SIGTERM)
     try:
-        previous = signal.signal(signal.SIGINT, lambda signum, frame: hits.append(signum))
+        previous = {sig: signal.signal(sig, hold) for sig in held}
     except ValueError:  # not the main thread: nothing to hold
         return _parser(), _handlers()
     try:
         loaded = _parser(), _handlers()
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if hits:
         raise KeyboardInterrupt
     return loaded

@@ -15,9 +15,10 @@ IPOPT's functions, IPOPT's run and the unpacking. Where the interrupt lands deci
 
 Once interrupted, what the abandoned solve still writes to stderr (CasADi's warnings about the
 evaluations it cut short) is dropped, so an interrupted command says one line, its own.
-A SIGTERM handled by Python (the command line turns it into an interrupt) is held alike.
-Off the main thread, or where SIGINT is ignored (a sweep's pool workers: Ctrl-C is their
-parent's), nothing is installed: only the solve's token (set by the caller) stops it.
+A SIGTERM handled by Python is held alike, and once the solve has unwound it is handed to that
+handler (the command line's turns it into an interrupt; a pool worker's ends the task). Where
+SIGINT is ignored (a sweep's pool workers: Ctrl-C is their parent's) only SIGTERM is held. Off
+the main thread nothing is installed: only the solve's token (set by the caller) stops it.
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ class Interrupts:
     def __init__(self, stop: threading.Event):
         self.stop = stop
         self.count = 0
+        self.terminated = False  # one of the signals was SIGTERM
         self.raise_in_callbacks = False  # True during IPOPT's run (see ipopt())
         self._stderr = None
 
@@ -93,6 +95,7 @@ class Interrupts:
 
     def _handler(self, signum, frame) -> None:
         self.count += 1
+        self.terminated |= signum == signal.SIGTERM
         self.stop.set()  # MuJoCo callbacks return NaN from now on
         if self._stderr is None:
             self._stderr = sys.stderr
@@ -111,36 +114,42 @@ def interruptible(stop: threading.Event) -> Iterator[Interrupts]:
     """Hold SIGINT for a solve (see the module docstring); raises KeyboardInterrupt on leaving
     when interrupted. Nested (run_ipopt inside solve), the outer hold is shared."""
     global _active
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # a process that ignores Ctrl-C
-    ):
+    if threading.current_thread() is not threading.main_thread():
         yield Interrupts(stop)
         return
     if _active is not None:
         yield _active
         return
+    # SIGINT unless the process ignores Ctrl-C; a SIGTERM with a Python handler (the command
+    # line's, a pool worker's) too: raised at once inside a CasADi callback it became a
+    # RuntimeError and a traceback (measured: 1 of 50 random kills of `stc-mj solve`, and a
+    # sweep worker stopped by Ctrl-C). SIG_DFL and SIG_IGN stay as they are.
+    held = {
+        sig: handler
+        for sig in (signal.SIGINT, signal.SIGTERM)
+        if callable(handler := signal.getsignal(sig))
+    }
+    if not held:
+        yield Interrupts(stop)
+        return
     state = _active = Interrupts(stop)
-    previous = signal.signal(signal.SIGINT, state._handler)
-    # A SIGTERM that the program turns into an interrupt (the command line does) is held the
-    # same way: raised at once inside a CasADi callback it became a RuntimeError and a traceback
-    # (measured: 1 of 50 random kills of `stc-mj solve`). SIG_DFL and SIG_IGN stay as they are.
-    term = signal.getsignal(signal.SIGTERM)
-    held_term = callable(term)
-    if held_term:
-        signal.signal(signal.SIGTERM, state._handler)
+    for sig in held:
+        signal.signal(sig, state._handler)
     try:
         yield state
     except Exception:
         # CasADi may turn an interrupt into its own error (a RuntimeError naming
-        # KeyboardInterrupt): after a SIGINT, any error is the interrupt's.
-        if state.count:
-            raise KeyboardInterrupt("solve interrupted") from None
-        raise
+        # KeyboardInterrupt): after a signal, any error is the interrupt's.
+        if not state.count:
+            raise
+    except KeyboardInterrupt:
+        if not state.count:
+            raise
     finally:
-        signal.signal(signal.SIGINT, previous)
-        if held_term:
-            signal.signal(signal.SIGTERM, term)
+        for sig, handler in held.items():
+            signal.signal(sig, handler)
         state._restore()
         _active = None
+    if state.terminated and signal.SIGTERM in held:
+        held[signal.SIGTERM](signal.SIGTERM, None)  # the program's own answer to SIGTERM
     state.check()
