@@ -30,3 +30,14 @@ def solved(name: str, transcription: str, backend: str, mode: str = "default", p
             name, transcription=transcription, backend=backend, mode=mode, partitions=partitions
         )
     )
+
+
+def slow_after(values, keep: int = 1) -> list:
+    """Parametrize values whose first `keep` run in the quick subset (`-m "not slow"`) and the
+    rest only in the whole suite: one case of a family is enough to catch a break while
+    editing; every case still runs in CI. A tuple is one case of several arguments."""
+
+    def slow(v):
+        return pytest.param(*(v if isinstance(v, tuple) else (v,)), marks=pytest.mark.slow)
+
+    return [v if i < keep else slow(v) for i, v in enumerate(values)]

@@ -9,7 +9,7 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
-from conftest import solved
+from conftest import slow_after, solved
 from scipy.integrate import quad
 
 from stc_mj import example_problem, examples, solve
@@ -29,7 +29,7 @@ def test_all_27_examples_build_in_both_modes():
             assert p.objective == {"MPA": "power", "MTB": "base_path", "MTC": "com_path"}[name[:3]]
 
 
-@pytest.mark.parametrize("name", EIGHT)
+@pytest.mark.parametrize("name", slow_after(EIGHT, keep=2))
 def test_eight_partition_examples_solve_and_validate(tmp_path, name):
     row = run_task(Task(name, "default", str(tmp_path)))
     assert row["status"] == "converged", row
@@ -44,6 +44,7 @@ def _bezier_de_casteljau(p, u):
     return pts[0]
 
 
+@pytest.mark.slow
 def test_bezier_timing_is_uniform_in_arc_length():
     p = example_problem("MTB1a")
     control = [p.initial_qpos[:2], *p.bezier, p.final_qpos[:2]]
@@ -76,7 +77,7 @@ def _simpson_weights(n_points: int, h: float) -> np.ndarray:
     return w
 
 
-@pytest.mark.parametrize("name", ["MPA2b", "MTB2b", "MTC2b"])
+@pytest.mark.parametrize("name", slow_after(["MTC2b", "MPA2b", "MTB2b"]))
 def test_objective_matches_independent_evaluation(model, name):
     sol = solved(name, "hermite_simpson", "symbolic")
     p, tr = sol.problem, sol.trajectory

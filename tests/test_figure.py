@@ -9,6 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import slow_after
 
 from stc_mj import load_model, solve
 from stc_mj.cli import main
@@ -92,7 +93,7 @@ def test_masses_give_the_same_model_as_densities():
     np.testing.assert_allclose(a.body_mass, b.body_mass, rtol=1e-12)
 
 
-@pytest.mark.parametrize("links", [2, 4])
+@pytest.mark.parametrize("links", slow_after([2, 4]))
 def test_built_figures_jump_and_validate(links):
     if links == 4:
         problem = load_scenario(REPO / "examples" / "four_link_jump.toml")

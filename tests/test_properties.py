@@ -6,6 +6,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from conftest import slow_after
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
@@ -90,7 +91,7 @@ def test_random_problems_converge_or_say_why(problem):
         assert d.site_xpos[:, 2].min() > -1e-6
 
 
-@pytest.mark.parametrize("backend", ["symbolic", "mujoco"])
+@pytest.mark.parametrize("backend", slow_after(["mujoco", "symbolic"]))
 def test_same_problem_gives_bit_identical_arrays(tmp_path, backend):
     from stc_mj import example_problem
 

@@ -3,6 +3,7 @@ races and a careless --overwrite. Real processes and real files throughout."""
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import subprocess
@@ -16,10 +17,16 @@ from stc_mj.cli import main
 STC_MJ = [sys.executable, "-m", "stc_mj.cli"]
 
 
-def _scenario(folder: Path, extra: str = "", name: str = "safe") -> Path:
-    text = subprocess.run(
+@functools.cache
+def _exported_mpa1a() -> str:
+    """`stc-mj examples --export MPA1a`, run once per session (a process costs ~0.8 s)."""
+    return subprocess.run(
         [*STC_MJ, "examples", "--export", "MPA1a"], capture_output=True, text=True, check=True
     ).stdout
+
+
+def _scenario(folder: Path, extra: str = "", name: str = "safe") -> Path:
+    text = _exported_mpa1a()
     text = text.replace('name = "MPA1a"', f"name = {json.dumps(name)}", 1) + extra
     path = folder / "s.toml"
     path.write_text(text)

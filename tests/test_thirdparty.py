@@ -56,6 +56,7 @@ def test_scenario_solves_and_replays_realisably(scenario, sizes, integrator, tmp
     assert np.abs(ctrl).max() <= 1.0 + 1e-6
 
 
+@pytest.mark.slow
 @needs_dm_control
 def test_rk4_models_say_what_the_derivatives_use(tmp_path, capsys):
     problem = load_scenario(EXAMPLES / "cartpole_swingup.toml")

@@ -8,7 +8,7 @@ import json
 import mujoco
 import numpy as np
 import pytest
-from conftest import solved
+from conftest import slow_after, solved
 
 from stc_mj import Problem, Scenario, SolveOptions, load_model, solve
 from stc_mj.cli import main
@@ -29,7 +29,7 @@ from stc_mj.validation.replay import (
 POWER_EXAMPLES = [f"MPA{p}{c}" for p in (1, 2, 3) for c in "abc"]
 
 
-@pytest.mark.parametrize("name", POWER_EXAMPLES)
+@pytest.mark.parametrize("name", slow_after(POWER_EXAMPLES, keep=2))
 def test_default_mode_power_examples_are_realisable(name):
     sol = solved(name, "hermite_simpson", "mujoco")
     assert sol.status == "converged", sol.message
@@ -68,7 +68,9 @@ def _constant_stiffness_flight(model, k, duration):
     return q0, d.qpos.copy()
 
 
-@pytest.mark.parametrize(("transcription", "order"), [("trapezoidal", 2), ("hermite_simpson", 4)])
+@pytest.mark.parametrize(
+    ("transcription", "order"), slow_after([("trapezoidal", 2), ("hermite_simpson", 4)])
+)
 def test_replay_error_falls_at_the_transcription_order(model, transcription, order):
     """Stiffness held at a known constant; end poses from a MuJoCo flight with it."""
     k, duration = (0.4, 0.03), 1.0
@@ -203,6 +205,7 @@ def test_validate_cli_writes_report(tmp_path, capsys):
         assert (run / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_validate_thesis_table_cli(tmp_path, capsys):
     out = tmp_path / "t"
     code = main(["validate", "--thesis-table", "MPA1a", "--out", str(out), "--no-reference"])

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 import stc_mj
 from stc_mj.validation.rules import RULES
@@ -31,6 +32,7 @@ def test_an_infeasible_plan_says_so_first_and_is_not_realisable():
     assert "0.123 (initial pose[joint3] at t=0)" in v.reasons[0]
 
 
+@pytest.mark.slow
 def test_bounds_are_compared_with_the_solver_tolerance():
     """A spring at -3.5e-9 N.m/rad is IPOPT's rounding (tolerance 1e-6), not a negative spring;
     one at -1e-3 is reported, with the warning that a negative spring is unstable."""
