@@ -274,7 +274,7 @@ def track_contact(
             f"the reference's step {ref.timestep:.9g} s is not the contact model's timestep "
             f"{m.opt.timestep:.9g} s"
         )
-    nq, nv, nu, n = m.nq, m.nv, m.nu, len(ref.ctrl)
+    nv, nu, n = m.nv, m.nu, len(ref.ctrl)
     angle = position_angle_dofs(m)
     lo, hi = ref.ctrl_lower, ref.ctrl_upper
     own = np.ptp(ref.ctrl, axis=0)
@@ -293,43 +293,9 @@ def track_contact(
         meter = SiteContacts(m, ref.sites)
         unsupported = _unsupported(m, ref, meter)
         linearised = time.perf_counter()
-        ns = len(ref.sites)
-        d = mujoco.MjData(m)
-        d.qpos[:] = ref.qpos[0] if qpos0 is None else qpos0
-        d.qvel[:] = ref.qvel[0] if qvel0 is None else qvel0
-        qpos, qvel = np.full((n + 1, nq), np.nan), np.full((n + 1, nv), np.nan)
-        force, pos = np.full((n + 1, ns, 3), np.nan), np.full((n + 1, ns, 3), np.nan)
-        depth, unplanned = np.full((n + 1, ns), np.nan), np.full(n + 1, np.nan)
-        touching = np.zeros((n + 1, ns), bool)
-        applied = np.array(ref.ctrl, float, copy=True)
-        err = np.zeros(2 * nv)
-        saturated, why = 0, ""
-        with np.errstate(all="ignore"):
-            for k in range(n + 1):
-                qpos[k], qvel[k] = d.qpos, d.qvel
-                _tangent(m, ref.qpos[k], d.qpos, err[:nv])
-                err[nv:] = d.qvel - ref.qvel[k]
-                j = min(k, n - 1)  # the last state is measured with the last control
-                u = ref.ctrl[j] - gains[j] @ err - ff[j]
-                if not np.all(np.isfinite(u)):
-                    why = f"non-finite state at t = {ref.t[k]:.6g} s"
-                    break
-                clipped = np.clip(u, lo, hi)
-                d.ctrl[:] = clipped
-                mujoco.mj_forward(m, d)
-                got = meter.measure(d)
-                force[k], depth[k], touching[k] = got.force, got.penetration, got.in_contact
-                pos[k], unplanned[k] = got.pos, got.unplanned_n
-                if k == n:
-                    break
-                saturated += bool(np.any(np.abs(clipped - u) > 1e-12))
-                applied[k] = clipped
-                before = d.time
-                mujoco.mj_step(m, d)
-                if messages or abs(d.time - before - m.opt.timestep) > 1e-9:
-                    why = f"MuJoCo reset or warned at t = {ref.t[k]:.6g} s: {messages[:1]}"
-                    break
+        roll = _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages)
     done = time.perf_counter()
+    qpos, applied, why = roll.qpos, roll.ctrl, roll.why
     dev = np.full((n + 1, nv), np.nan)
     for k in range(n + 1):
         if np.isfinite(qpos[k]).all():
@@ -342,17 +308,17 @@ def track_contact(
         feedback=feedback,
         t=np.array(ref.t),
         qpos=qpos,
-        qvel=qvel,
+        qvel=roll.qvel,
         ctrl=applied,
         deviation=dev,
         max_deviation=max_dev,
-        site_force=force,
-        penetration=depth,
-        in_contact=touching,
-        site_pos=pos,
-        unplanned_n=unplanned,
+        site_force=roll.force,
+        penetration=roll.depth,
+        in_contact=roll.touching,
+        site_pos=roll.pos,
+        unplanned_n=roll.unplanned,
         max_correction=correction,
-        saturated_fraction=saturated / max(n, 1),
+        saturated_fraction=roll.saturated / max(n, 1),
         diverged=not finite,
         divergence=why,
         warnings=tuple(messages),
@@ -360,3 +326,63 @@ def track_contact(
         seconds=(linearised - start, done - linearised),
         is_angle=angle,
     )
+
+
+@dataclass
+class _Roll:
+    """What one closed-loop (or open-loop) roll-out of the contact model recorded, per step."""
+
+    qpos: np.ndarray  # (n + 1, nq)
+    qvel: np.ndarray  # (n + 1, nv)
+    ctrl: np.ndarray  # (n, nu) the controls applied, after clipping
+    force: np.ndarray  # (n + 1, nsite, 3) N, world axes
+    pos: np.ndarray  # (n + 1, nsite, 3) m
+    depth: np.ndarray  # (n + 1, nsite) m
+    touching: np.ndarray  # (n + 1, nsite) bool
+    unplanned: np.ndarray  # (n + 1,) N
+    saturated: int  # steps with a clipped control
+    why: str  # why the roll-out stopped early ("" if it ran to the end)
+
+
+def _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages) -> _Roll:
+    """Step m from ref's first state (or qpos0, qvel0) with u = ctrl - K err - ff, clipped to
+    the control bounds; measure the sites' contacts at every step; stop at a non-finite control
+    or at MuJoCo's warning or reset (collected in messages)."""
+    nq, nv, n, ns = m.nq, m.nv, len(ref.ctrl), len(ref.sites)
+    lo, hi = ref.ctrl_lower, ref.ctrl_upper
+    d = mujoco.MjData(m)
+    d.qpos[:] = ref.qpos[0] if qpos0 is None else qpos0
+    d.qvel[:] = ref.qvel[0] if qvel0 is None else qvel0
+    qpos, qvel = np.full((n + 1, nq), np.nan), np.full((n + 1, nv), np.nan)
+    force, pos = np.full((n + 1, ns, 3), np.nan), np.full((n + 1, ns, 3), np.nan)
+    depth, unplanned = np.full((n + 1, ns), np.nan), np.full(n + 1, np.nan)
+    touching = np.zeros((n + 1, ns), bool)
+    applied = np.array(ref.ctrl, float, copy=True)
+    err = np.zeros(2 * nv)
+    saturated, why = 0, ""
+    with np.errstate(all="ignore"):
+        for k in range(n + 1):
+            qpos[k], qvel[k] = d.qpos, d.qvel
+            _tangent(m, ref.qpos[k], d.qpos, err[:nv])
+            err[nv:] = d.qvel - ref.qvel[k]
+            j = min(k, n - 1)  # the last state is measured with the last control
+            u = ref.ctrl[j] - gains[j] @ err - ff[j]
+            if not np.all(np.isfinite(u)):
+                why = f"non-finite state at t = {ref.t[k]:.6g} s"
+                break
+            clipped = np.clip(u, lo, hi)
+            d.ctrl[:] = clipped
+            mujoco.mj_forward(m, d)
+            got = meter.measure(d)
+            force[k], depth[k], touching[k] = got.force, got.penetration, got.in_contact
+            pos[k], unplanned[k] = got.pos, got.unplanned_n
+            if k == n:
+                break
+            saturated += bool(np.any(np.abs(clipped - u) > 1e-12))
+            applied[k] = clipped
+            before = d.time
+            mujoco.mj_step(m, d)
+            if messages or abs(d.time - before - m.opt.timestep) > 1e-9:
+                why = f"MuJoCo reset or warned at t = {ref.t[k]:.6g} s: {messages[:1]}"
+                break
+    return _Roll(qpos, qvel, applied, force, pos, depth, touching, unplanned, saturated, why)
