@@ -23,6 +23,7 @@ if TYPE_CHECKING:
 MAX_PARTITIONS = 4096
 BACKENDS = ("mujoco", "symbolic")  # dynamics/: MuJoCo's inverse dynamics, or the Lagrangian
 HESSIANS = ("auto", "exact", "limited-memory")
+MIDPOINT_CTRLS = ("free", "linear")  # Hermite-Simpson's midpoint controls: own variables or means
 GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")  # guesses.py
 TRANSCRIPTIONS = tuple(_TRANSCRIPTIONS)  # the registry in transcription/
 
@@ -41,6 +42,11 @@ class SolveOptions:
     ipopt: further IPOPT options, name -> value, from the allow-list of ipopt_options.py
     (numerical and algorithmic options only: nothing that loads a library or writes a file);
     stored as sorted pairs, `ipopt_options` gives a dict.
+    midpoint_ctrl: Hermite-Simpson's interval-midpoint controls, "free" (own variables) or
+    "linear" (the mean of the interval's end controls, as OpenSim Moco does by default).
+    ctrl_rate_weight: weight of integral |du/dt / span|^2 dt (s^-1, span = ctrl_upper -
+    ctrl_lower) added to the objective and reported apart (Solution.objective_regulariser);
+    0 adds nothing. Contact problems carry their own rate cost (nlp/build.py).
     """
 
     partitions: int = 32
@@ -52,6 +58,8 @@ class SolveOptions:
     max_iter: int = 1000
     tol: float = 1e-6
     ipopt: tuple[tuple[str, Any], ...] = ()
+    midpoint_ctrl: str = "free"
+    ctrl_rate_weight: float = 0.0
 
     def __post_init__(self) -> None:
         pairs = self.ipopt.items() if isinstance(self.ipopt, Mapping) else self.ipopt
@@ -70,12 +78,16 @@ class SolveOptions:
             ("backend", BACKENDS),
             ("hessian", HESSIANS),
             ("guess", GUESSES),
+            ("midpoint_ctrl", MIDPOINT_CTRLS),
         ):
             value = getattr(self, name)
             if value not in accepted:
                 raise ValueError(f"unknown {name} '{value}'; accepted: {', '.join(accepted)}")
         if not isinstance(self.max_iter, int) or not 1 <= self.max_iter <= 100000:
             raise ValueError(f"max_iter must be an integer in [1, 100000] (got {self.max_iter!r})")
+        rw = self.ctrl_rate_weight
+        if not (isinstance(rw, (int, float)) and math.isfinite(rw) and 0 <= rw <= 1e6):
+            raise ValueError(f"ctrl_rate_weight must be in [0, 1e6] (got {rw!r})")
         tol = self.tol
         if not (isinstance(tol, (int, float)) and math.isfinite(tol) and 1e-14 <= tol <= 1.0):
             raise ValueError(f"tol must be in [1e-14, 1] (got {tol})")
@@ -119,6 +131,8 @@ FLAGS = {
     "max_iter": "--max-iter",
     "tol": "--tol",
     "ipopt": "--ipopt",
+    "midpoint_ctrl": "--midpoint-ctrl",
+    "ctrl_rate_weight": "--ctrl-rate-weight",
 }
 
 

@@ -148,6 +148,8 @@ FLAG_VALUES = {
     "--warm-start": None,
     "--ctrl-guess": "0.001",
     "--ipopt": "mu_init=1e-5",
+    "--midpoint-ctrl": "linear",
+    "--ctrl-rate-weight": "1e-6",
 }
 
 
@@ -182,6 +184,8 @@ def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
         "max_iter": 400,
         "tol": 1e-7,
         "ipopt": {"mu_init": 1e-5},
+        "midpoint_ctrl": "linear",
+        "ctrl_rate_weight": 1e-6,
     }
 
 

@@ -207,3 +207,43 @@ def test_results_get_the_umasks_permissions(tmp_path):
     assert run.stat().st_mode & 0o777 == 0o755
     for name in ("solution.npz", "summary.json", "validation.json", "replay.npz"):
         assert (run / name).stat().st_mode & 0o777 == 0o644, name
+
+
+def test_linear_midpoint_controls_and_the_rate_cost_are_what_they_say(tmp_path):
+    """midpoint_ctrl = "linear" makes every Hermite-Simpson midpoint control the mean of its
+    interval's ends (an equality IPOPT meets to its tolerance); ctrl_rate_weight adds
+    w * integral |du/dt / span|^2 dt, reported apart: the objective is the user's alone. Measured
+    on MPA1c at 32 partitions: the node/midpoint saw-tooth (largest jump between neighbouring
+    points / the schedule's range) 0.67 free, 0.25 linear, 0.04 linear with w = 1e-4."""
+    import dataclasses
+
+    from stc_mj import get_example, load_scenario, solve
+    from stc_mj.nlp.resolution import resolution_ctrl_bounds
+
+    sc = get_example("MPA1a")
+    linear = dataclasses.replace(sc.options, midpoint_ctrl="linear", ctrl_rate_weight=1e-4)
+    sol = solve(sc.problem, linear)
+    assert sol.status == "converged", sol.message
+    u = sol.trajectory.ctrl  # (npts, nu): nodes at even rows
+    assert np.abs(u[1::2] - (u[:-1:2] + u[2::2]) / 2).max() <= 1e-8  # IPOPT's tolerance 1e-6 on
+    # the scaled rows, met to ~1e-10 here
+    p = sc.problem
+    hi = resolution_ctrl_bounds(p.model, p.ctrl_upper, p.max_stiffness_omega_h, p.duration / 8)
+    span = np.asarray(hi, float) - np.array(p.ctrl_lower)  # the NLP's bounds: the resolution's
+    rate = float(np.sum(np.diff(u / span, axis=0) ** 2 / np.diff(sol.trajectory.t)[:, None]))
+    # the same formula on the returned controls: equal to rounding
+    assert sol.objective_regulariser == pytest.approx(1e-4 * rate, rel=1e-9, abs=1e-300)
+    assert sol.objective_regulariser > 0
+    # the scenario keys and their refusals
+    text = (
+        'name = "x"\nduration = 1.0\n[initial]\nqpos = [0, 0.5, 1.5708, -0.5236, -0.2618]\n'
+        "[final]\nqpos = [1, 0.5, 1.5708, -0.5236, -0.2618]\n"
+    )
+    for bad, message in (
+        ('midpoint_ctrl = "cubic"', "solver.midpoint_ctrl"),
+        ("ctrl_rate_weight = -1", "solver.ctrl_rate_weight"),
+    ):
+        path = tmp_path / "bad.toml"
+        path.write_text(text + f"[solver]\n{bad}\n")
+        with pytest.raises(ValueError, match=message):
+            load_scenario(path)

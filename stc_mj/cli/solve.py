@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..folders import output_lock
-from ..options import BACKENDS, GUESSES, HESSIANS, TRANSCRIPTIONS
+from ..options import BACKENDS, GUESSES, HESSIANS, MIDPOINT_CTRLS, TRANSCRIPTIONS
 from ..outcome import EXIT_NOT_REALISABLE, Status, Verdict
 from ..runs import check_writable, save_run, update_run
 from ..thesis.examples import MODES, get_example
@@ -46,6 +46,17 @@ def add_solve_parser(sub: argparse._SubParsersAction) -> None:
         type=number_list,
         metavar="U[,U...]",
         help="the controls' starting values, one per actuator or one for all (default 0)",
+    )
+    s.add_argument(
+        "--midpoint-ctrl",
+        choices=list(MIDPOINT_CTRLS),
+        help="Hermite-Simpson's midpoint controls: free (default) or linear (the mean of the ends)",
+    )
+    s.add_argument(
+        "--ctrl-rate-weight",
+        type=float,
+        metavar="W",
+        help="weight of the control-rate cost, reported apart from the objective (default 0)",
     )
     s.add_argument(
         "--ipopt",

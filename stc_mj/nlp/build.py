@@ -118,6 +118,11 @@ def build_nlp(
             cv, lay, dec.points, problem.ctrl_lower, ctrl_upper
         )
         f = f + regulariser
+    elif options.ctrl_rate_weight > 0:
+        regulariser = options.ctrl_rate_weight * ctrl_rate_cost(
+            lay, dec.points, problem.ctrl_lower, ctrl_upper
+        )
+        f = f + regulariser
     x0 = np.clip(x0, lbx, ubx)
     return Nlp(
         w,
@@ -167,14 +172,21 @@ def force_regulariser(cv: ContactVariables, lay) -> ca.MX:
 RATE_REGULARISATION = 1e-5
 
 
-def rate_regulariser(cv: ContactVariables, lay, p, lower, upper) -> ca.MX:
-    """Sum over neighbouring points of |du / span|^2 / dt and, where a site is in contact at
-    both, |df / (m g)|^2 / dt: the integral of the squared rates, s^-1."""
+def ctrl_rate_cost(lay, p, lower, upper) -> ca.MX:
+    """Sum over neighbouring points of |du / span|^2 / dt: the integral of the squared control
+    rate relative to each control's span (1 where unbounded), s^-1."""
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     dt = np.diff(lay.t)
     du = (p.ctrl[:, 1:] - p.ctrl[:, :-1]) / ca.DM(span)
-    cost = ca.sum2(ca.sum1(du**2) / ca.DM(dt).T)
+    return ca.sum2(ca.sum1(du**2) / ca.DM(dt).T)
+
+
+def rate_regulariser(cv: ContactVariables, lay, p, lower, upper) -> ca.MX:
+    """ctrl_rate_cost and, where a site is in contact at both neighbouring points,
+    |df / (m g)|^2 / dt: the integral of the squared rates, s^-1."""
+    dt = np.diff(lay.t)
+    cost = ctrl_rate_cost(lay, p, lower, upper)
     on = cv.schedule.stance  # the fall to 0 at take-off counts too
     both = on[1:] | on[:-1]  # (npts - 1, nsite)
     df = cv.force[:, 1:] - cv.force[:, :-1]

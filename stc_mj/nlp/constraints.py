@@ -235,6 +235,18 @@ def control_hull(c: Context) -> list[Block]:
     ]
 
 
+def control_midpoints(c: Context) -> list[Block]:
+    """With midpoint_ctrl "linear": each interval's midpoint control is the mean of its end
+    controls (Hermite-Simpson; nothing for the other schemes)."""
+    if c.options.midpoint_ctrl != "linear":
+        return []
+    names = list(c.model.actuator_names)
+    return [
+        Block("ctrl midpoint", e, 0.0, 0.0, names, c.interval_labels)
+        for e in c.transcription.ctrl_midpoint_ties(c.layout, c.points)
+    ]
+
+
 def angular_speed(c: Context) -> list[Block]:
     """Resolution bound on motion: every absolute angle (a generic model's hinges) changes by
     at most max_angle_step rad per mesh step."""
@@ -349,6 +361,7 @@ FAMILIES: tuple[Callable[[Context], list[Block]], ...] = (
     floor,
     joint_ranges,
     control_hull,
+    control_midpoints,
     angular_speed,
     friction_cone,
     stance_pins,

@@ -14,6 +14,7 @@ from ..options import (
     GUESSES,
     HESSIANS,
     MAX_PARTITIONS,
+    MIDPOINT_CTRLS,
     TRANSCRIPTIONS,
     Scenario,
     SolveOptions,
@@ -62,7 +63,7 @@ TABLES = {
     "controls": ("lower", "upper", "guess"),
     "resolution": ("omega_h", "angle_step"),
     "path": ("p1", "p2", "timing", "point", "samples"),
-    "solver": ("max_iter", "tol", "hessian", "ipopt"),
+    "solver": ("max_iter", "tol", "hessian", "ipopt", "midpoint_ctrl", "ctrl_rate_weight"),
     "figure": (
         "lengths",
         "radii",
@@ -139,7 +140,8 @@ def _partitions(r: _Reader, data: dict) -> int:
 
 
 def _solver(r: _Reader, solver: dict) -> dict[str, Any]:
-    """SolveOptions fields max_iter, tol and ipopt of the [solver] table (hessian: later)."""
+    """SolveOptions fields max_iter, tol, ipopt, midpoint_ctrl and ctrl_rate_weight of the
+    [solver] table (hessian: later)."""
     max_iter = solver.get("max_iter", 1000)
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or not 1 <= max_iter <= 100000:
         r.fail("solver.max_iter", "an integer in [1, 100000]", max_iter)
@@ -151,7 +153,17 @@ def _solver(r: _Reader, solver: dict) -> dict[str, Any]:
         checked = [(k, check_ipopt_option(k, v, field="solver.ipopt")) for k, v in ipopt.items()]
     except ValueError as exc:
         raise ScenarioError(f"{r.source}: {exc}") from None
-    return {"max_iter": max_iter, "tol": tol, "ipopt": tuple(checked)}
+    midpoint = r.choice(solver.get("midpoint_ctrl", "free"), "solver.midpoint_ctrl", MIDPOINT_CTRLS)
+    rate = r.number(solver.get("ctrl_rate_weight", 0.0), "solver.ctrl_rate_weight")
+    if not 0 <= rate <= 1e6:
+        r.fail("solver.ctrl_rate_weight", "a number in [0, 1e6]", rate)
+    return {
+        "max_iter": max_iter,
+        "tol": tol,
+        "ipopt": tuple(checked),
+        "midpoint_ctrl": midpoint,
+        "ctrl_rate_weight": rate,
+    }
 
 
 def _floor_and_name(r: _Reader, data: dict, default: bool) -> tuple[bool, str]:

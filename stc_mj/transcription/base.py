@@ -100,6 +100,11 @@ class Transcription(ABC):
         interpolant cannot leave the range of its points (piecewise linear or constant)."""
         return []
 
+    def ctrl_midpoint_ties(self, layout: Layout, p: Points) -> list:
+        """Expressions (nu, k) that vanish when every interior point's control is the linear
+        interpolant of its interval's end controls; [] for schemes with controls at nodes only."""
+        return []
+
     @abstractmethod
     def segment(self, layout: Layout, p: Points, i: int, tau: Any) -> tuple[Any, Any, Any]:
         """(q, v, ctrl) at t_i + tau on interval i, as the scheme assumes between points.

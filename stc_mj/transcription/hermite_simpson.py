@@ -51,6 +51,11 @@ class HermiteSimpson(Transcription):
         u0, uc, u1 = p.ctrl[:, 0:-1:2], p.ctrl[:, 1::2], p.ctrl[:, 2::2]
         return [2 * uc - (u0 + u1) / 2]
 
+    def ctrl_midpoint_ties(self, layout: Layout, p: Points) -> list:
+        """u_c - (u_i + u_{i+1}) / 2 per interval: the quadratic becomes the line."""
+        u0, uc, u1 = p.ctrl[:, 0:-1:2], p.ctrl[:, 1::2], p.ctrl[:, 2::2]
+        return [uc - (u0 + u1) / 2]
+
     def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
         """(q, v, ctrl): cubic Hermite-Simpson q and v, quadratic ctrl through 3 values."""
         s = tau / layout.h
