@@ -23,6 +23,7 @@ if TYPE_CHECKING:
 MAX_PARTITIONS = 4096
 BACKENDS = ("mujoco", "symbolic")  # dynamics/: MuJoCo's inverse dynamics, or the Lagrangian
 HESSIANS = ("auto", "exact", "limited-memory")
+LOWER_BOUNDS = ("try", "off")  # nlp/lower_bound.py
 MIDPOINT_CTRLS = ("free", "linear")  # Hermite-Simpson's midpoint controls: own variables or means
 GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")  # guesses.py
 TRANSCRIPTIONS = tuple(_TRANSCRIPTIONS)  # the registry in transcription/
@@ -47,6 +48,9 @@ class SolveOptions:
     ctrl_rate_weight: weight of integral |du/dt / span|^2 dt (s^-1, span = ctrl_upper -
     ctrl_lower) added to the objective and reported apart (Solution.objective_regulariser);
     0 adds nothing. Contact problems carry their own rate cost (nlp/build.py).
+    lower_bound: "try" first looks for a motion with every control at 0 where that would be
+    the objective's exact optimum (power, force, effort: objective 0; nlp/lower_bound.py);
+    "off" solves the NLP as stated.
     """
 
     partitions: int = 32
@@ -60,6 +64,7 @@ class SolveOptions:
     ipopt: tuple[tuple[str, Any], ...] = ()
     midpoint_ctrl: str = "free"
     ctrl_rate_weight: float = 0.0
+    lower_bound: str = "try"
 
     def __post_init__(self) -> None:
         pairs = self.ipopt.items() if isinstance(self.ipopt, Mapping) else self.ipopt
@@ -79,6 +84,7 @@ class SolveOptions:
             ("hessian", HESSIANS),
             ("guess", GUESSES),
             ("midpoint_ctrl", MIDPOINT_CTRLS),
+            ("lower_bound", LOWER_BOUNDS),
         ):
             value = getattr(self, name)
             if value not in accepted:
@@ -133,6 +139,7 @@ FLAGS = {
     "ipopt": "--ipopt",
     "midpoint_ctrl": "--midpoint-ctrl",
     "ctrl_rate_weight": "--ctrl-rate-weight",
+    "lower_bound": "--lower-bound",
 }
 
 

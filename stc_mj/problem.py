@@ -59,8 +59,12 @@ class Problem:
     ctrl_lower/upper bound every control at every point (the actuators' units).
     floor: no moving site of the model below z = 0 m at any point but the two pose instants.
     max_stiffness_omega_h / max_angle_step are the mesh-resolution bounds (None: off): each
-    spring's natural frequency times the mesh step (rad), and the change of any absolute angle
-    per step (rad); they scale with the step the solve options choose.
+    spring's natural frequency times a step (rad), and the change of any absolute angle per
+    step (rad). resolution_step: that step, s: the bounds are then physical (a natural
+    frequency of at most max_stiffness_omega_h / resolution_step rad/s, an angular speed of
+    at most max_angle_step / resolution_step rad/s) and the same on every mesh; None: the
+    solve's own mesh step (the bounds then grow with the mesh, and so does the schedule that
+    sits on them: measured on MTB1c, 100% of its range between 64 and 128 partitions).
     mode: "default" or "thesis", the formulation the bounds came from (a label).
     bound_ctrl_interpolant: the controls between points stay within the bounds too.
     contact, phases: the sites that may touch the floor and the schedule of stance and flight
@@ -81,6 +85,7 @@ class Problem:
     floor: bool = True
     max_stiffness_omega_h: float | None = None
     max_angle_step: float | None = None
+    resolution_step: float | None = None
     bezier: tuple[tuple[float, ...], tuple[float, ...]] = ((1.0, 1.0), (3.0, 1.5))
     path_point: str | None = None  # site_path: the site (or body centre of mass) that follows
     path_samples: tuple[tuple[float, float, float, float], ...] = ()  # (t s, x, y, z m)
@@ -125,7 +130,7 @@ class Problem:
         self._check_contact_sites()
         _choice("path_timing", self.path_timing, PATH_TIMINGS)
         self._check_path()
-        for name in ("max_stiffness_omega_h", "max_angle_step"):
+        for name in ("max_stiffness_omega_h", "max_angle_step", "resolution_step"):
             x = getattr(self, name)
             if x is not None and (not math.isfinite(x) or x <= 0):
                 raise ValueError(f"{name} must be > 0 or None (got {x})")

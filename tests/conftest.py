@@ -23,13 +23,23 @@ def sym(model):
 
 
 @functools.cache
-def solved(name: str, transcription: str, backend: str, mode: str = "default", partitions=None):
-    """One solve per configuration per test session (solves are deterministic)."""
-    return solve(
-        example_problem(
-            name, transcription=transcription, backend=backend, mode=mode, partitions=partitions
-        )
+def solved(
+    name: str,
+    transcription: str,
+    backend: str,
+    mode: str = "default",
+    partitions=None,
+    lower_bound: str | None = None,
+):
+    """One solve per configuration per test session (solves are deterministic). lower_bound
+    "off" keeps an MPA example's powered local optimum (with "try" it is the unpowered flight,
+    whose replay has no controls to sample)."""
+    scenario = example_problem(
+        name, transcription=transcription, backend=backend, mode=mode, partitions=partitions
     )
+    if lower_bound is not None:
+        scenario = scenario.replace(lower_bound=lower_bound)
+    return solve(scenario)
 
 
 def slow_after(values, keep: int = 1) -> list:

@@ -150,6 +150,7 @@ FLAG_VALUES = {
     "--ipopt": "mu_init=1e-5",
     "--midpoint-ctrl": "linear",
     "--ctrl-rate-weight": "1e-6",
+    "--lower-bound": "off",
 }
 
 
@@ -186,6 +187,7 @@ def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
         "ipopt": {"mu_init": 1e-5},
         "midpoint_ctrl": "linear",
         "ctrl_rate_weight": 1e-6,
+        "lower_bound": "off",
     }
 
 

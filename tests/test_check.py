@@ -23,11 +23,17 @@ from stc_mj.scenario import ScenarioError, example_scenario
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _scenario(name: str, expect: str = "", transcription: str = "hermite_simpson") -> str:
-    """MPA1a (8 partitions: a ~0.2 s solve) as a scenario file named name, with an [expect]."""
+def _scenario(
+    name: str, expect: str = "", transcription: str = "hermite_simpson", powered: bool = False
+) -> str:
+    """MPA1a (8 partitions: a ~0.2 s solve) as a scenario file named name, with an [expect];
+    powered: its powered local optimum (lower_bound "off"), not the unpowered flight."""
     text = example_scenario("MPA1a", transcription=transcription)
     assert 'name = "MPA1a"' in text
     text = text.replace('name = "MPA1a"', f'name = "{name}"')
+    if powered:
+        assert "[solver]\n" in text
+        text = text.replace("[solver]\n", '[solver]\nlower_bound = "off"\n', 1)
     return text + (f"\n[expect]\n{expect}\n" if expect else "")
 
 
@@ -198,8 +204,8 @@ def test_baseline_same_commit_is_zero_and_another_transcription_is_reported(tmp_
     hs, trap = tmp_path / "hs", tmp_path / "trap"
     hs.mkdir()
     trap.mkdir()
-    (hs / "jump.toml").write_text(_scenario("jump", "max_solve_time_ratio = 100.0"))
-    (trap / "jump.toml").write_text(_scenario("jump", transcription="trapezoidal"))
+    (hs / "jump.toml").write_text(_scenario("jump", "max_solve_time_ratio = 100.0", powered=True))
+    (trap / "jump.toml").write_text(_scenario("jump", transcription="trapezoidal", powered=True))
     assert main(["check", str(hs), "--workers", "1", "--out", str(tmp_path / "base")]) == 0
     assert main(["check", str(trap), "--workers", "1", "--out", str(tmp_path / "base_trap")]) == 0
     capsys.readouterr()

@@ -81,9 +81,11 @@ def test_two_link_arm_power_deviation_agrees_with_a_continuous_control_reference
 
 
 def test_a_coarse_given_step_is_flagged_not_hidden():
-    """A --replay-timestep of 2^-6 s on MPA1c: the judge's own error (about 0.17 deg) is as large
-    as the deviation it reports; the error bar and the reason say so."""
-    sol = stc_mj.solve(stc_mj.get_example("MPA1c"))
+    """A --replay-timestep of 2^-6 s on MPA1c's powered plan: the judge's own error (about
+    0.17 deg) is as large as the deviation it reports; the error bar and the reason say so.
+    (MPA1c's optimum, the unpowered flight, has no controls to sample: its judge error is
+    1e-9 deg at that step.)"""
+    sol = stc_mj.solve(stc_mj.get_example("MPA1c").replace(lower_bound="off"))
     fine = stc_mj.validate(sol)
     assert fine.judge_error is not None and fine.judge_error.share <= JUDGE_SHARE
     coarse = stc_mj.validate(sol, timestep=2.0**-6)

@@ -26,12 +26,12 @@ REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
 
 
-def _hs():  # MPA1a: 8 partitions; the same solve as other modules' (conftest.solved)
-    return solved("MPA1a", "hermite_simpson", "mujoco")
+def _hs():  # MPA1a, 8 partitions, its powered local optimum: a plan with controls to compare
+    return solved("MPA1a", "hermite_simpson", "mujoco", lower_bound="off")
 
 
 def _trap():
-    return solved("MPA1a", "trapezoidal", "mujoco")
+    return solved("MPA1a", "trapezoidal", "mujoco", lower_bound="off")
 
 
 def test_assert_realisable_passes_and_its_failure_says_where():

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..folders import output_lock
-from ..options import BACKENDS, GUESSES, HESSIANS, MIDPOINT_CTRLS, TRANSCRIPTIONS
+from ..options import BACKENDS, GUESSES, HESSIANS, LOWER_BOUNDS, MIDPOINT_CTRLS, TRANSCRIPTIONS
 from ..outcome import EXIT_NOT_REALISABLE, Status, Verdict
 from ..runs import check_writable, save_run, update_run
 from ..thesis.examples import MODES, get_example
@@ -57,6 +57,12 @@ def add_solve_parser(sub: argparse._SubParsersAction) -> None:
         type=float,
         metavar="W",
         help="weight of the control-rate cost, reported apart from the objective (default 0)",
+    )
+    s.add_argument(
+        "--lower-bound",
+        choices=list(LOWER_BOUNDS),
+        help="try (default): first look for a motion with every control at 0 where that is the "
+        "exact optimum (power, force, effort); off: solve as stated",
     )
     s.add_argument(
         "--ipopt",

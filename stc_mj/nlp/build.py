@@ -95,7 +95,10 @@ def build_nlp(
     lay = tr.layout(problem.duration, options.partitions)
     dec = tr.decision(lay, m.nq, m.nu)
     h = problem.duration / options.partitions
-    ctrl_upper = resolution_ctrl_bounds(model, problem.ctrl_upper, problem.max_stiffness_omega_h, h)
+    h_res = problem.resolution_step or h  # the step the resolution bounds are stated for
+    ctrl_upper = resolution_ctrl_bounds(
+        model, problem.ctrl_upper, problem.max_stiffness_omega_h, h_res
+    )
     cv = contact_variables(problem, lay)
     ctx = constraints.Context(
         problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv

@@ -9,6 +9,7 @@ mesh-resolution bounds. The optimisation is contact-free (`Model.mj` has contact
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from typing import Any
@@ -21,6 +22,7 @@ from ..options import Scenario, SolveOptions
 from ..outcome import Status
 from ..problem import Problem
 from ..solution import Solution, Trajectory
+from . import lower_bound
 from .build import Nlp, build_nlp
 from .interrupt import interruptible
 from .ipopt import classify, ipopt_options, run_ipopt, warm_duals
@@ -117,10 +119,34 @@ def solve(
         nlp = build_nlp(problem, options, warm=warm, stop=stop)
         try:
             interrupts.check()
+            spent, tried = 0.0, 0
+            if lower_bound.applies(problem, options.lower_bound):
+                at_zero = _at_lower_bound(nlp, verbose)
+                if at_zero.status is Status.CONVERGED:
+                    return at_zero
+                spent, tried = at_zero.solve_seconds, at_zero.iterations
             x0, duals = warm_duals(nlp, warm)
             opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
             res, stats, seconds = run_ipopt(nlp, x0, duals, opts)
-            solution = _unpack(nlp, res, stats, seconds)
+            solution = _unpack(nlp, res, stats, seconds + spent)
+            if tried:  # the search for the bound's motion is part of this solve's work
+                solution = dataclasses.replace(
+                    solution,
+                    message=f"{solution.message} (after {tried} iterations looking for a "
+                    "motion with every control at 0: none found)",
+                )
         finally:
             nlp.release()  # memory stays flat over many solves in one process (tested)
     return solution
+
+
+def _at_lower_bound(nlp: Nlp, verbose: bool) -> Solution:
+    """Solve nlp with every control fixed at 0 (see lower_bound.py): converged means that the
+    objective's lower bound 0 is reached, said in the message."""
+    fixed, x0 = lower_bound.fixed_at_zero(nlp)
+    opts = ipopt_options(fixed, verbose=verbose, warm_started=False)
+    res, stats, seconds = run_ipopt(fixed, x0, {}, opts)
+    sol = _unpack(fixed, res, stats, seconds)
+    if sol.status is Status.CONVERGED:
+        return dataclasses.replace(sol, message=f"{sol.message}; {lower_bound.LOWER_BOUND_NOTE}")
+    return sol

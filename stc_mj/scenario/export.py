@@ -40,6 +40,7 @@ def example_scenario(
         "resolution": {
             "omega_h": settings["max_stiffness_omega_h"] or False,
             "angle_step": settings["max_angle_step"] or False,
+            "step": DURATION / ex.partitions,
         },
         "solver": {"max_iter": 1000, "tol": 1e-6},
     }

@@ -13,6 +13,7 @@ from ..options import (
     BACKENDS,
     GUESSES,
     HESSIANS,
+    LOWER_BOUNDS,
     MAX_PARTITIONS,
     MIDPOINT_CTRLS,
     TRANSCRIPTIONS,
@@ -61,9 +62,17 @@ TOP = (
 TABLES = {
     "stiffness": ("lower", "upper", "guess"),
     "controls": ("lower", "upper", "guess"),
-    "resolution": ("omega_h", "angle_step"),
+    "resolution": ("omega_h", "angle_step", "step"),
     "path": ("p1", "p2", "timing", "point", "samples"),
-    "solver": ("max_iter", "tol", "hessian", "ipopt", "midpoint_ctrl", "ctrl_rate_weight"),
+    "solver": (
+        "max_iter",
+        "tol",
+        "hessian",
+        "ipopt",
+        "midpoint_ctrl",
+        "ctrl_rate_weight",
+        "lower_bound",
+    ),
     "figure": (
         "lengths",
         "radii",
@@ -153,6 +162,7 @@ def _solver(r: _Reader, solver: dict) -> dict[str, Any]:
         checked = [(k, check_ipopt_option(k, v, field="solver.ipopt")) for k, v in ipopt.items()]
     except ValueError as exc:
         raise ScenarioError(f"{r.source}: {exc}") from None
+    bound = r.choice(solver.get("lower_bound", "try"), "solver.lower_bound", LOWER_BOUNDS)
     midpoint = r.choice(solver.get("midpoint_ctrl", "free"), "solver.midpoint_ctrl", MIDPOINT_CTRLS)
     rate = r.number(solver.get("ctrl_rate_weight", 0.0), "solver.ctrl_rate_weight")
     if not 0 <= rate <= 1e6:
@@ -163,7 +173,18 @@ def _solver(r: _Reader, solver: dict) -> dict[str, Any]:
         "ipopt": tuple(checked),
         "midpoint_ctrl": midpoint,
         "ctrl_rate_weight": rate,
+        "lower_bound": bound,
     }
+
+
+def _resolution_step(r: _Reader, data: dict, fields: dict, h: float) -> float | None:
+    """[resolution] step (s), the step omega_h and angle_step are stated for; by default the
+    scenario's own mesh step (duration / partitions), kept when --partitions solves it on
+    another mesh. None without resolution bounds."""
+    if fields["max_stiffness_omega_h"] is None and fields["max_angle_step"] is None:
+        return None
+    step = data.get("resolution", {}).get("step")
+    return h if step is None else r.number(step, "resolution.step", positive=True)
 
 
 def _floor_and_name(r: _Reader, data: dict, default: bool) -> tuple[bool, str]:
@@ -187,6 +208,7 @@ def scenario_problem(
     fields = control_fields(r, data, model, mode)
     duration = r.number(data.get("duration", DURATION), "duration", positive=True)
     partitions = _partitions(r, data)
+    fields["resolution_step"] = _resolution_step(r, data, fields, duration / partitions)
     poses, keyframes = poses_and_keyframes(r, data, model.coordinates, duration)
     path = data.get("path", {})
     path_kw = path_fields(r, path)

@@ -129,6 +129,8 @@ def get_example(
         name=name,
         objective=ex.objective,
         mode=mode,
+        # the bounds belong to the example's own mesh, whatever mesh it is solved on
+        resolution_step=DURATION / ex.partitions if settings["max_stiffness_omega_h"] else None,
         **settings,
     )
     options = SolveOptions(
@@ -138,6 +140,7 @@ def get_example(
         ctrl_guess=ctrl_guess,
         max_iter=max_iter,
         tol=tol,
+        lower_bound="off" if mode == "thesis" else "try",  # the thesis's NLP as published
     )
     return Scenario(problem, options)
 

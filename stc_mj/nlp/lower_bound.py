@@ -1,0 +1,67 @@
+"""The objective's lower bound, reached exactly: a motion with no actuator force at all.
+
+power (integral of P^2), force (integral of sum F_j^2) and effort (integral of sum ctrl_j^2) are
+non-negative, and 0 when every control is 0 and a control of 0 gives no actuator force (a
+spring of stiffness 0, a motor at 0). When such a motion meets every constraint (for the
+lamp: the unpowered flight between the two poses, which exists in all nine MPA examples) it is
+the global optimum, objective 0. Left to the interior point, the solve stops near it instead,
+with barrier noise for stiffness (measured on MPA1c: objective 4.3e-7, 1.9e-6, 6.5e-6, 1.3e-5
+at 16, 32, 64, 128 partitions, a saw-tooth schedule decided by the mesh).
+
+So, where this applies (`applies`), the solve first looks for that motion: the same NLP with
+every control fixed at 0, a feasibility problem. If IPOPT converges there, that is the answer,
+and its message says so; otherwise the usual solve runs from the same start, and the time spent
+is counted in its solve time. Off with SolveOptions.lower_bound = "off" (the thesis mode: its
+formulation as published).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+
+from ..objectives import objective_terms
+from ..problem import Problem
+from .build import Nlp
+
+ZERO_AT_ZERO_CTRL = ("power", "force", "effort")  # integrands that vanish with the controls
+
+LOWER_BOUND_NOTE = (
+    "the objective's lower bound 0 is reached: a motion with every control at 0 (no actuator "
+    "force) meets every constraint, so it is the exact optimum"
+)
+
+
+def applies(problem: Problem, lower_bound: str) -> bool:
+    """Whether a motion with all controls at 0 would have objective 0 and be admissible:
+    objective terms among power/force/effort, 0 within every control's bounds, actuators with
+    no bias (force proportional to the control), no contact phases."""
+    if lower_bound != "try" or problem.contact is not None:
+        return False
+    if any(name not in ZERO_AT_ZERO_CTRL for _, name in objective_terms(problem.objective)):
+        return False
+    bounds = zip(problem.ctrl_lower, problem.ctrl_upper, strict=True)
+    if not all(lo <= 0.0 <= hi for lo, hi in bounds):
+        return False
+    m = problem.model.mj
+    no_bias = (m.actuator_biastype == 0) | np.all(m.actuator_biasprm == 0, axis=1)
+    return m.nu > 0 and bool(np.all(no_bias))
+
+
+def ctrl_index(nlp: Nlp) -> np.ndarray:
+    """Positions of the controls in the decision vector w (they are plain entries of w)."""
+    jac = ca.jacobian(ca.vec(nlp.points.ctrl), nlp.w)
+    cols = np.array(jac.sparsity().get_col(), dtype=int)
+    if cols.size != nlp.points.ctrl.numel():  # not one plain entry per control
+        raise AssertionError("the controls are not entries of w")
+    return cols
+
+
+def fixed_at_zero(nlp: Nlp) -> tuple[Nlp, np.ndarray]:
+    """The same NLP with every control fixed at 0 (lbx = ubx = 0), and its start."""
+    i = ctrl_index(nlp)
+    lbx, ubx, x0 = nlp.lbx.copy(), nlp.ubx.copy(), nlp.x0.copy()
+    lbx[i] = ubx[i] = x0[i] = 0.0
+    return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0), x0
