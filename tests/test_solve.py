@@ -247,3 +247,42 @@ def test_linear_midpoint_controls_and_the_rate_cost_are_what_they_say(tmp_path):
         path.write_text(text + f"[solver]\n{bad}\n")
         with pytest.raises(ValueError, match=message):
             load_scenario(path)
+
+
+def test_refine_check_reports_the_schedule_and_motion_change(tmp_path, capsys):
+    """`solve --refine-check` solves again at twice the partitions, warm-started, and reports
+    the change in validation.json, summary.json and the summary line. MPA1a: both meshes end
+    at the exact unpowered flight (every spring 0), so the schedule change is exactly 0 and the
+    motion changes by the transcription's own error (measured 0.006 deg between 8 and 16
+    partitions; bound 0.05 deg, about the replay's deviation at 8). MTB1c at 64 partitions: its
+    spring2 moves by most of its range (62.7% RMS measured): reported as not mesh-converged."""
+    import json
+
+    from stc_mj.cli import main
+
+    out = tmp_path / "r"
+    assert main(["solve", "--example", "MPA1a", "--out", str(out), "--refine-check"]) == 0
+    said = capsys.readouterr().out
+    assert "refined from 8 to 16 partitions: schedule mesh-converged (difference 0% RMS" in said
+    record = json.loads((out / "validation.json").read_text())["refine_check"]
+    assert record == json.loads((out / "summary.json").read_text())["refine_check"]
+    assert record["partitions"] == [8, 16] and record["status"] == "converged"
+    assert record["schedule_rms"] == 0.0 and record["schedule_max"] == 0.0
+    assert record["converged"] is True
+    assert 0 < record["max_angle_deg"] < 0.05 and record["max_position_m"] < 1e-3
+    # refused before any solve: 4096 partitions cannot be refined
+    code = main(["solve", "--example", "MPA1a", "--partitions", "4096", "--refine-check",
+                 "--out", str(tmp_path / "big")])  # fmt: skip
+    assert code == 2
+    assert "4096 partitions refined 2x is 8192, above the maximum 4096" in capsys.readouterr().err
+    assert not (tmp_path / "big").exists()
+
+
+@pytest.mark.slow
+def test_refine_check_says_when_a_schedule_is_not_mesh_converged():
+    from stc_mj import get_example, solve
+    from stc_mj.validation.refine import refine_check
+
+    rc = refine_check(solve(get_example("MTB1c", partitions=64)))
+    assert rc.status == "converged" and not rc.converged
+    assert rc.schedule_rms > 0.1 and "NOT mesh-converged" in rc.summary

@@ -82,6 +82,12 @@ def add_solve_parser(sub: argparse._SubParsersAction) -> None:
     s.add_argument(
         "--no-reference", action="store_true", help="skip the unpowered-flight reference solve"
     )
+    s.add_argument(
+        "--refine-check",
+        action="store_true",
+        help="solve again at twice the partitions (warm-started) and report how much the "
+        "schedule and the motion change",
+    )
     add_threshold_args(s)
 
 
@@ -102,8 +108,9 @@ def add_validate_parser(sub: argparse._SubParsersAction) -> None:
     add_threshold_args(v)
 
 
-def _validate_into(sol, args, *, reference: bool):
-    """(validation, unpowered reference or None, a function writing both into a folder)."""
+def _validate_into(sol, args, *, reference: bool, refine=None):
+    """(validation, unpowered reference or None, a function writing them and the refinement
+    check, if any, into a folder)."""
     from ..validation import unpowered_reference, validate, write_validation
 
     th = thresholds(args)
@@ -111,7 +118,7 @@ def _validate_into(sol, args, *, reference: bool):
         sol, thresholds=th, timestep=args.replay_timestep, integrator=args.replay_integrator
     )
     ref = unpowered_reference(sol, th) if reference else None
-    return v, ref, lambda folder: write_validation(v, folder, reference=ref)
+    return v, ref, lambda folder: write_validation(v, folder, reference=ref, refine=refine)
 
 
 def _print_validation(v, ref=None) -> None:
@@ -230,20 +237,27 @@ def _solve_locked(args, scenario, out: Path) -> int:
     notes = list(problem.model.notes)
     for note in notes:
         print(f"stc-mj: note: {note}", file=sys.stderr)
+    if args.refine_check:
+        from ..validation.refine import check_refinable
+
+        check_refinable(scenario.options.partitions)  # before the solve, not after it
     sol = solve(scenario, verbose=args.verbose, warm=warm)
+    refine = None
+    if args.refine_check and sol.success:
+        from ..validation.refine import refine_check
+
+        refine = refine_check(sol)
     v = ref = extra = None
     if not args.no_validate:
-        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
-    save_run(
-        sol,
-        out,
-        overwrite=args.overwrite,
-        extra=extra,
-        summary_extra=(_verdict_keys(v, ref) if v else {}) | {"model_notes": notes},
-        lock=False,
-    )
+        v, ref, extra = _validate_into(sol, args, reference=not args.no_reference, refine=refine)
+    summary = (_verdict_keys(v, ref) if v else {}) | {"model_notes": notes}
+    if refine is not None:
+        summary["refine_check"] = refine.to_dict()
+    save_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=summary, lock=False)
     try:
         _print_solution(sol, out)
+        if refine is not None:
+            print(f"  {refine.summary}")
         if v is not None:
             _print_validation(v, ref)
     except KeyboardInterrupt:

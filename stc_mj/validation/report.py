@@ -9,12 +9,16 @@ from __future__ import annotations
 import io
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..runs import atomic_write
 from .reference import Reference
 from .verdict import Validation
+
+if TYPE_CHECKING:
+    from .refine import RefineCheck
 
 
 def replay_arrays(v: Validation) -> dict[str, np.ndarray]:
@@ -33,10 +37,14 @@ def replay_arrays(v: Validation) -> dict[str, np.ndarray]:
     }
 
 
-def validation_record(v: Validation, reference: Reference | None = None) -> dict:
-    """validation.json's content: the validation, and the unpowered reference when run."""
+def validation_record(
+    v: Validation, reference: Reference | None = None, refine: RefineCheck | None = None
+) -> dict:
+    """validation.json's content: the validation, the unpowered reference and the mesh
+    refinement check when run."""
     d = v.to_dict()
     d["unpowered_reference"] = None if reference is None else reference.to_dict()
+    d["refine_check"] = None if refine is None else refine.to_dict()
     return d
 
 
@@ -46,6 +54,7 @@ def write_validation(
     *,
     plots: bool = True,
     reference: Reference | None = None,
+    refine: RefineCheck | None = None,
 ) -> list[Path]:
     """Write validation.json (with the unpowered reference, if given), replay.npz (m, deg)
     and the plots."""
@@ -53,7 +62,7 @@ def write_validation(
     buf = io.BytesIO()
     np.savez(buf, **replay_arrays(v))  # pyright: ignore[reportArgumentType]  # stub reads **arrays as allow_pickle
     atomic_write(run_dir / "replay.npz", buf.getvalue())
-    record = json.dumps(validation_record(v, reference), indent=2) + "\n"
+    record = json.dumps(validation_record(v, reference, refine), indent=2) + "\n"
     atomic_write(run_dir / "validation.json", record.encode())
     written = [run_dir / "validation.json", run_dir / "replay.npz"]
     if plots:
