@@ -148,7 +148,7 @@ def _partitions(r: _Reader, data: dict) -> int:
     return partitions
 
 
-def _solver(r: _Reader, solver: dict) -> dict[str, Any]:
+def _solver(r: _Reader, solver: dict, mode: str) -> dict[str, Any]:
     """SolveOptions fields max_iter, tol, ipopt, midpoint_ctrl and ctrl_rate_weight of the
     [solver] table (hessian: later)."""
     max_iter = solver.get("max_iter", 1000)
@@ -162,7 +162,8 @@ def _solver(r: _Reader, solver: dict) -> dict[str, Any]:
         checked = [(k, check_ipopt_option(k, v, field="solver.ipopt")) for k, v in ipopt.items()]
     except ValueError as exc:
         raise ScenarioError(f"{r.source}: {exc}") from None
-    bound = r.choice(solver.get("lower_bound", "try"), "solver.lower_bound", LOWER_BOUNDS)
+    default = "off" if mode == "thesis" else "try"  # the thesis's NLP as published, as examples
+    bound = r.choice(solver.get("lower_bound", default), "solver.lower_bound", LOWER_BOUNDS)
     midpoint = r.choice(solver.get("midpoint_ctrl", "free"), "solver.midpoint_ctrl", MIDPOINT_CTRLS)
     rate = r.number(solver.get("ctrl_rate_weight", 0.0), "solver.ctrl_rate_weight")
     if not 0 <= rate <= 1e6:
@@ -213,7 +214,7 @@ def scenario_problem(
     path = data.get("path", {})
     path_kw = path_fields(r, path)
     solver = data.get("solver", {})
-    solver_kw = _solver(r, solver)  # SolveOptions sorts the IPOPT options
+    solver_kw = _solver(r, solver, mode)  # SolveOptions sorts the IPOPT options
     floor, name = _floor_and_name(r, data, model.is_planar_chain or "contact" in data)
     ctrl_guess = fields.pop("ctrl_guess")
     try:
