@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -16,6 +17,8 @@ from stc_mj.units import thesis_to_qpos
 
 TRANSCRIPTIONS = ("trapezoidal", "hermite_simpson", "thesis_fd")
 BACKENDS = ("symbolic", "mujoco")
+
+REPO = Path(__file__).resolve().parent.parent
 
 
 def simulate_unpowered(model, q0, v0, duration):
@@ -286,3 +289,28 @@ def test_refine_check_says_when_a_schedule_is_not_mesh_converged():
     rc = refine_check(solve(get_example("MTB1c", partitions=64)))
     assert rc.status == "converged" and not rc.converged
     assert rc.schedule_rms > 0.1 and "NOT mesh-converged" in rc.summary
+
+
+def test_the_exact_lower_bound_is_returned_and_said_and_skipped_where_it_cannot_exist():
+    """MPA: the unpowered flight (every spring exactly 0) meets every constraint, so power 0 is
+    the optimum; the solve returns it (objective 0, not barrier noise) and says so, at every
+    mesh in the same 4 iterations (measured 4 at 16..256). The cart-pole swing-up starts at
+    rest: with the controls fixed its motion is decided by the start, so the look is skipped by
+    counting (it took 318 iterations to give up before) and the solve is the usual one."""
+    from stc_mj import get_example, load_scenario, solve
+
+    for n in (8, 64):
+        sol = solve(get_example("MPA1a", partitions=n))
+        assert sol.status == "converged", sol.message
+        assert sol.objective == 0.0 and np.all(sol.trajectory.ctrl == 0.0)
+        assert "lower bound 0 is reached" in sol.message
+        assert sol.max_constraint_violation <= 1e-6  # IPOPT's tolerance, the same NLP's rows
+        assert sol.iterations <= 10
+    powered = solve(get_example("MPA1a").replace(lower_bound="off"))
+    assert powered.objective > 0 and "lower bound" not in powered.message
+    thesis = get_example("MPA1a", mode="thesis")
+    assert thesis.options.lower_bound == "off"  # the thesis's NLP as published
+    cart = load_scenario(REPO / "examples" / "cartpole_swingup.toml")
+    sol = solve(cart)
+    assert sol.status == "converged" and "looking for a motion" not in sol.message
+    assert sol.iterations == solve(cart.replace(lower_bound="off")).iterations

@@ -5,6 +5,7 @@ tolerance; every rule has a name and the table decides in order."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -57,3 +58,17 @@ def test_rule_table_is_named_and_ordered():
     deciding = [r.name for r in RULES if r.verdict is not None]
     assert deciding[0] == "diverged"  # a diverged replay is called diverged, whatever else
     assert np.all([callable(r.applies) and callable(r.reasons) for r in RULES])
+
+
+def test_amplification_is_not_given_for_round_off_errors():
+    """An exactly unpowered flight replays to ~1e-10 m / 6e-6 deg (MPA1c): global over local
+    error is then a ratio of round-off (152x, measured before the floor) and is not given."""
+    from stc_mj.validation.rules import AMPLIFICATION_FLOOR, Limits, amplification
+
+    t = Limits(base_m=0.01, angle_deg=1.0, interval_base_m=0.001, interval_angle_deg=0.1)
+    tiny = (6.8e-10, 5.9e-6)  # measured on MPA1c, 32 partitions
+    assert math.isnan(amplification(tiny, (1e-12, 3.9e-9), t))
+    just = (0.0, 1.01 * AMPLIFICATION_FLOOR * t.angle_deg)
+    assert amplification(just, (0.0, 1e-6), t) == pytest.approx(just[1] / 1.0 / (1e-6 / 0.1))
+    v = stc_mj.validate(stc_mj.solve(stc_mj.get_example("MPA1c")))
+    assert math.isnan(v.amplification) and "amplification n/a" in repr(v)

@@ -13,6 +13,12 @@ every control fixed at 0, a feasibility problem. If IPOPT converges there, that 
 and its message says so; otherwise the usual solve runs from the same start, and the time spent
 is counted in its solve time. Off with SolveOptions.lower_bound = "off" (the thesis mode: its
 formulation as published).
+
+The look is kept cheap where it cannot succeed: with the controls fixed, a problem with more
+equality rows than free variables (a swing-up from rest: the start fixes the whole unpowered
+motion, which then has to hit the final pose too) is skipped (`plausible`); measured on the
+cart-pole swing-up, the look took 318 iterations and 5.6 s to give up, 14x the solve itself.
+Otherwise it gets at most ATTEMPT_MAX_ITER iterations (the MPA examples need 4).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from ..problem import Problem
 from .build import Nlp
 
 ZERO_AT_ZERO_CTRL = ("power", "force", "effort")  # integrands that vanish with the controls
+ATTEMPT_MAX_ITER = 50  # IPOPT iterations for the look (the MPA examples: 4 at every mesh)
 
 LOWER_BOUND_NOTE = (
     "the objective's lower bound 0 is reached: a motion with every control at 0 (no actuator "
@@ -65,3 +72,11 @@ def fixed_at_zero(nlp: Nlp) -> tuple[Nlp, np.ndarray]:
     lbx, ubx, x0 = nlp.lbx.copy(), nlp.ubx.copy(), nlp.x0.copy()
     lbx[i] = ubx[i] = x0[i] = 0.0
     return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0), x0
+
+
+def plausible(fixed: Nlp) -> bool:
+    """Whether the NLP with fixed controls can have a solution by counting: no more equality
+    rows than free variables (else a generic problem has none, and IPOPT would search long)."""
+    equalities = int(np.count_nonzero(fixed.lbg == fixed.ubg))
+    free = int(np.count_nonzero(fixed.lbx < fixed.ubx))
+    return equalities <= free

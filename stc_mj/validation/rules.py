@@ -193,11 +193,18 @@ def judge(e: Evidence, t: Limits) -> tuple[Verdict, list[str]]:
     return (verdict or Verdict.REALISABLE), reasons
 
 
+# Below this share of its limit the global error is round-off (an exactly unpowered flight
+# replays to 1e-10 m / 6e-6 deg against 0.01 m / 1 deg): a ratio of two such numbers (152x,
+# measured) says nothing about the flight, so the amplification is not given.
+AMPLIFICATION_FLOOR = 1e-5
+
+
 def amplification(e_global: tuple[float, float], e_local: tuple[float, float], t: Limits) -> float:
     """Global over local error, each the larger of position / its limit and angle / its limit;
-    NaN when either is not finite or the local error is 0."""
+    NaN when either is not finite, the local error is 0 or the global one is below
+    AMPLIFICATION_FLOOR of its limit."""
     g = max(e_global[0] / t.base_m, e_global[1] / t.angle_deg)
     loc = max(e_local[0] / t.interval_base_m, e_local[1] / t.interval_angle_deg)
-    if math.isfinite(g) and math.isfinite(loc) and loc > 0:
+    if math.isfinite(g) and math.isfinite(loc) and loc > 0 and g >= AMPLIFICATION_FLOOR:
         return g / loc
     return math.nan

@@ -158,7 +158,7 @@ class Validation:
             f"Validation({self.verdict.value}: replay {self.replay.integrator} dt "
             f"{self.replay.timestep:.3g} s, max position {self.max_base_deviation_m:.3g} m, max "
             f"angle {self.max_angle_deviation_deg:.3g} deg, amplification "
-            f"{self.amplification:.3g}x; {len(self.reasons)} reason(s))"
+            f"{self.amplification:.3g}x; {len(self.reasons)} reason(s))".replace("nanx", "n/a")
         )
 
     def to_dict(self) -> dict:
