@@ -160,3 +160,24 @@ def test_sweep_cli_writes_report(tmp_path, capsys):
     assert "[2/2]" in capsys.readouterr().err  # progress
     assert main(["sweep", "--examples", "MPA1a", "--out", str(out)]) == 5  # refuses to overwrite
     assert main(["sweep", "--examples", "MPA9z", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_report_says_when_the_power_optima_are_exact():
+    """The sweep report's power bullet counts the examples solved exactly at the lower bound
+    (objective 0) and names the thesis's local minima; with any powered optimum it keeps the
+    earlier wording."""
+    from stc_mj.thesis.report import _power_difference
+
+    row = {
+        "objective": "power",
+        "status": "converged",
+        "thesis_objective": 0.09,
+        "thesis_max_stiffness": 690.0,
+        "max_stiffness": 0.0,
+        "unpowered_exists": True,
+    }
+    rows = [row | {"objective_value": 0.0}, row | {"objective_value": 0.0}]
+    text = _power_difference(rows, "default")
+    assert "in 2/2 examples our optimum is exactly 0 W^2 s" in text and "690 N.m/rad" in text
+    powered = _power_difference([row | {"objective_value": 1e-6}], "default")
+    assert powered.startswith("- **Power (MPA)**: our optima are 1e-06-1e-06 W^2 s")

@@ -229,6 +229,18 @@ def _power_difference(rows: list[dict], mode: str) -> str:
         return ""
     ours = [r["objective_value"] for r in power]
     theirs = [r["thesis_objective"] for r in power]
+    exact = sum(r["objective_value"] == 0 for r in power)
+    if mode == "default" and exact:
+        return (
+            f"- **Power (MPA)**: in {exact}/{len(power)} examples our optimum is exactly 0 W^2 s: "
+            "the unpowered flight (every spring 0) meets every constraint, and the solve returns "
+            "it as the objective's lower bound (nlp/lower_bound.py), against the thesis's "
+            f"{min(theirs):.2g}-{max(theirs):.2g}, local minima reached with springs up to "
+            f"{max(r.get('thesis_max_stiffness', 0) for r in power):.3g} N.m/rad. Solved as "
+            "stated instead, the interior point stops near that bound and its stiffness is "
+            "barrier noise that differs at every mesh, which is what the thesis saw when its "
+            "schedules differed widely between discretisations of one example."
+        )
     return (
         f"- **Power (MPA)**: our optima are {min(ours):.2g}-{max(ours):.2g} W^2 s against the "
         f"thesis's {min(theirs):.2g}-{max(theirs):.2g}. An unpowered flight (power 0) "
