@@ -9,6 +9,10 @@ A run folder holds:
   model.mjb     the model exactly as solved (MuJoCo's binary: meshes and assets inside).
   model.xml     the same model as MJCF text (MuJoCo's writer: readable, portable, not bit-exact).
   table.csv     the thesis's table format at the nodes: t, coordinates (m, deg), controls.
+  ipopt_history.csv  IPOPT's record per iteration: objective, primal / dual infeasibility, mu,
+                step size and lengths, line-search trials (when CasADi collected it).
+summary.json also records where the run came from (`provenance`: stc_mj, MuJoCo, CasADi, NumPy
+and Python versions, the platform, the UTC time of writing, and the command line).
 Everything that reads a run (validate, plot, render, view) uses the folder's own model, so a run
 folder moved, copied or sent to another machine still works; model.xml is the fallback when
 model.mjb cannot be read (another MuJoCo version).
@@ -190,8 +194,45 @@ def _write_files(sol: Solution, tmp: Path, summary_extra: dict | None) -> None:
         | (summary_extra or {})
         | {"solution_sha256": digest, "model_sha256": sol.model.digest}
     )
+    summary["provenance"] = provenance()
     (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (tmp / "table.csv").write_text(table_csv(sol))
+    if sol.ipopt_history:
+        (tmp / "ipopt_history.csv").write_text(history_csv(sol.ipopt_history))
+
+
+def provenance() -> dict[str, Any]:
+    """Where a run came from: package versions, platform, UTC time, the command line."""
+    import datetime
+    import platform
+    import sys
+
+    import casadi
+    import mujoco
+
+    from . import __version__
+
+    return {
+        "stc_mj": __version__,
+        "mujoco": mujoco.__version__,
+        "casadi": casadi.CasadiMeta.version(),
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "written_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "command_line": list(sys.argv),
+    }
+
+
+def history_csv(history: dict[str, np.ndarray]) -> str:
+    """ipopt_history.csv: a row per IPOPT iteration (0 = the starting point)."""
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    names = list(history)
+    w.writerow(["iteration", *names])
+    for i, row in enumerate(zip(*(history[n] for n in names), strict=True)):
+        w.writerow([i, *(f"{x:.9g}" for x in row)])
+    return out.getvalue()
 
 
 def check_writable(run_dir: Path, *, overwrite: bool, kind: str = RUN) -> None:

@@ -87,6 +87,8 @@ class Solution:
     objective_node_sum: float = float("nan")
     objective_regulariser: float = 0.0  # added to the objective for the solve, reported apart
     nlp: dict[str, np.ndarray] | None = None
+    # IPOPT's own record per iteration (0 = the start): HISTORY_COLUMNS -> (iterations + 1,)
+    ipopt_history: dict[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "status", Status(self.status))

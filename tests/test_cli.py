@@ -89,3 +89,32 @@ def test_examples_lists_all_27(capsys):
     assert main(["examples"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 28 and lines[1].startswith("MPA1a")
+
+
+def test_a_run_folder_says_how_it_came_about(tmp_path):
+    """ipopt_history.csv: one row per IPOPT iteration plus the start, the last row's primal
+    infeasibility within IPOPT's tolerance (1e-6 here, scaled rows; the unscaled worst row is
+    the Solution's max violation); summary.json's provenance: the versions imported here and
+    the command line."""
+    import csv
+    import json
+
+    import casadi
+    import mujoco
+
+    import stc_mj
+
+    out = tmp_path / "r"
+    argv = ["solve", "--example", "MTB1a", "--out", str(out), "--no-validate"]
+    assert main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rows = list(csv.DictReader((out / "ipopt_history.csv").open()))
+    assert len(rows) == summary["iterations"] + 1
+    assert [int(r["iteration"]) for r in rows] == list(range(len(rows)))
+    assert float(rows[-1]["inf_pr"]) <= 1e-6 and float(rows[0]["inf_pr"]) > 1.0
+    assert float(rows[-1]["obj"]) == pytest.approx(summary["objective"], rel=1e-6)
+    prov = summary["provenance"]
+    assert prov["stc_mj"] == stc_mj.__version__ and prov["mujoco"] == mujoco.__version__
+    assert prov["casadi"] == casadi.CasadiMeta.version()
+    assert prov["written_utc"].endswith("+00:00")
+    stc_mj.load_run(out)  # the manifest covers the new file

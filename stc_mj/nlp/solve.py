@@ -27,6 +27,20 @@ from .build import Nlp, build_nlp
 from .interrupt import interruptible
 from .ipopt import classify, ipopt_options, run_ipopt, warm_duals
 
+# IPOPT's per-iteration record as CasADi collects it (stats["iterations"]): the objective (with
+# any regulariser), primal and dual infeasibility, barrier parameter, step length and sizes.
+HISTORY_COLUMNS = ("obj", "inf_pr", "inf_du", "mu", "d_norm", "alpha_pr", "alpha_du", "ls_trials")
+
+
+def ipopt_history(stats: dict[str, Any]) -> dict[str, np.ndarray] | None:
+    """HISTORY_COLUMNS -> (iterations + 1,) arrays from CasADi's stats; None when absent."""
+    it = stats.get("iterations")
+    if not isinstance(it, dict):
+        return None
+    cols = {k: np.asarray(it[k], float) for k in HISTORY_COLUMNS if k in it}
+    sizes = {v.size for v in cols.values()}
+    return cols if cols and len(sizes) == 1 else None
+
 
 def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float) -> Solution:
     problem, lay, p = nlp.problem, nlp.layout, nlp.points
@@ -66,6 +80,7 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
         solve_seconds=seconds,
         objective_node_sum=float(node_sum.item()),
         objective_regulariser=regulariser,
+        ipopt_history=ipopt_history(stats),
         nlp={
             "x": w,
             "lam_x": np.array(res["lam_x"]).ravel(),
