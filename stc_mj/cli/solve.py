@@ -162,6 +162,10 @@ def _print_solution(sol, out) -> None:
             f"  control range {sol.trajectory.ctrl.min():.4g} .. "
             f"{sol.trajectory.ctrl.max():.4g} ({unit})"
         )
+        from ..nlp.resolution import controls_on_bounds, describe_bounds
+
+        for line in describe_bounds(controls_on_bounds(sol)):
+            print(f"  note: {line}")
     print(f"  written to {out}")
 
 
@@ -250,7 +254,10 @@ def _solve_locked(args, scenario, out: Path) -> int:
     v = ref = extra = None
     if not args.no_validate:
         v, ref, extra = _validate_into(sol, args, reference=not args.no_reference, refine=refine)
+    from ..nlp.resolution import controls_on_bounds
+
     summary = (_verdict_keys(v, ref) if v else {}) | {"model_notes": notes}
+    summary["controls_on_bounds"] = controls_on_bounds(sol)
     if refine is not None:
         summary["refine_check"] = refine.to_dict()
     save_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=summary, lock=False)

@@ -73,3 +73,54 @@ def resolution_ctrl_bounds(
         k_max = inertia[i] * (omega_h / h) ** 2
         upper[j] = min(upper[j], k_max / k_per_ctrl[j])
     return upper
+
+
+# A control within this share of its span from a bound counts as on it: IPOPT's interior point
+# stops short of an active bound by its barrier (MTB1c at 64 partitions: spring2 at 0.004322
+# against its bound 0.004328, 0.14% of the span short).
+ON_BOUND_SHARE = 1e-2
+
+
+def controls_on_bounds(sol) -> dict[str, dict[str, float]]:
+    """Per actuator whose schedule touches a bound: the share of points at the lower and at the
+    upper bound, the upper bound's value and whether it is the resolution bound (which the mesh
+    step sets) or the problem's own. Actuators never on a bound are left out."""
+    p, o = sol.problem, sol.options
+    step = p.resolution_step or p.duration / o.partitions
+    upper = resolution_ctrl_bounds(p.model, p.ctrl_upper, p.max_stiffness_omega_h, step)
+    lower = np.asarray(p.ctrl_lower, float)
+    u = np.asarray(sol.trajectory.ctrl, float)
+    out = {}
+    for j, name in enumerate(p.model.actuator_names):
+        lo, hi = lower[j], float(upper[j])
+        span = hi - lo if np.isfinite(hi - lo) else max(float(np.ptp(u[:, j])), 1.0)
+        tol = ON_BOUND_SHARE * span
+        at_lo = float(np.mean(u[:, j] <= lo + tol)) if np.isfinite(lo) else 0.0
+        at_hi = float(np.mean(u[:, j] >= hi - tol)) if np.isfinite(hi) else 0.0
+        if at_lo or at_hi:
+            out[name] = {
+                "lower_share": at_lo,
+                "upper_share": at_hi,
+                "upper": hi if np.isfinite(hi) else None,
+                "upper_is_resolution": bool(hi < float(p.ctrl_upper[j])),
+            }
+    return out
+
+
+def describe_bounds(on: dict[str, dict[str, float]]) -> list[str]:
+    """One line per actuator on its upper bound (the lower bound 0 of an idle spring is no
+    news): 'spring2 on its resolution bound 0.0173 at 8% of the points'."""
+    lines = []
+    for name, d in on.items():
+        if d["upper_share"] > 0 and d["upper"] is not None:
+            kind = "resolution bound" if d["upper_is_resolution"] else "upper bound"
+            lines.append(
+                f"{name} on its {kind} {d['upper']:.4g} at {100 * d['upper_share']:.2g}% of "
+                "the points"
+                + (
+                    " (a stiffer spring needs a smaller [resolution] step)"
+                    if d["upper_is_resolution"]
+                    else ""
+                )
+            )
+    return lines
