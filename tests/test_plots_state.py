@@ -127,3 +127,43 @@ if __name__ == "__main__":  # the child: pick a backend as a user would, then dr
 
     state["fignums"] = plt.get_fignums()
     print(json.dumps(state))
+
+
+@pytest.mark.slow
+def test_a_diverged_replay_is_drawn_up_to_its_divergence(tmp_path, monkeypatch):
+    """MPA2c in thesis mode: MuJoCo resets the replay as unstable at t = 0.92875 s (measured).
+    The time is in validation.json ("divergence"); the figures, drawn from a live validation or
+    from the run folder, draw the replay up to it: the replay's line in replay.png ends there,
+    not at the reset state, while the plan's goes on to the end."""
+    from matplotlib.figure import Figure
+
+    import stc_mj
+    from stc_mj.cli import main
+    from stc_mj.validation.plots import plot_validation
+    from stc_mj.validation.replay import divergence_time
+    from stc_mj.viewer.playback import load_run
+    from stc_mj.viewer.plots import stored_validation
+
+    out = tmp_path / "r"
+    assert main(["solve", "--example", "MPA2c", "--mode", "thesis", "--out", str(out)]) == 0
+    info = json.loads((out / "validation.json").read_text())
+    assert info["verdict"] == "diverged"
+    t_div = divergence_time(info["divergence"])
+    assert t_div is not None and 0.5 < t_div < 1.5
+    assert divergence_time("") is None
+    drawn: list = []
+    original = Figure.savefig
+
+    def keep(fig, *a, **k):  # the figures as drawn, before they become PNG bytes
+        drawn.append(fig)
+        return original(fig, *a, **k)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    stored = stored_validation(load_run(out))
+    assert stored is not None and stored.replay.diverged
+    for v in (stc_mj.validate(stc_mj.load_run(out)), stored):
+        drawn.clear()
+        plot_validation(v)
+        plan, replay = drawn[0].axes[0].get_lines()[:2]  # replay.png, first coordinate
+        assert replay.get_label() == "MuJoCo replay"
+        assert replay.get_xdata()[-1] <= t_div + 1e-9 < plan.get_xdata()[-1]

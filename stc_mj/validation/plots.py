@@ -22,6 +22,8 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
     """replay.png, stiffness.png and deviation.png of a validation, as PNG bytes by name."""
     from matplotlib.figure import Figure  # not pyplot: the caller's backend and figures stay
 
+    from .replay import divergence_time
+
     r = v.replay
     n = r.planned.shape[1]
     cs = v.coordinates
@@ -32,15 +34,33 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
         names, is_angle, position = list(cs.names), np.asarray(cs.is_angle), list(cs.position)
     where = "base point" if names[:2] == ["x0", "y0"] else "position"
     out = {}
+    # A diverged replay is drawn up to the divergence and marked there: after MuJoCo's reset
+    # its states are the reset's, not the motion's.
+    t_div = divergence_time(r.divergence) if r.diverged else None
+    shown = np.ones(len(r.t), bool) if t_div is None else r.t <= t_div + 1e-12
+
+    def mark(ax) -> None:
+        if t_div is not None:
+            ax.axvline(t_div, color="r", lw=1, ls="--")
+            ax.annotate(
+                f"replay diverged at {t_div:.4g} s",
+                (t_div, 0.95),
+                xycoords=("data", "axes fraction"),
+                ha="right",
+                va="top",
+                fontsize=7,
+                color="r",
+            )
 
     fig = Figure(figsize=(8, 1.8 * max(n, 2)))
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     axes = axes[:, 0]  # one coordinate (a single pendulum) gives one Axes, not an array
     for k, ax in enumerate(axes):
         ax.plot(r.t, r.planned[:, k], label="optimised", lw=2)
-        ax.plot(r.t, r.simulated[:, k], "--", label="MuJoCo replay", lw=1.5)
+        ax.plot(r.t[shown], r.simulated[shown, k], "--", label="MuJoCo replay", lw=1.5)
         ax.set_ylabel(f"{names[k]} ({'deg' if is_angle[k] else 'm'})")
         ax.grid(alpha=0.3)
+        mark(ax)
     axes[0].legend(loc="best", fontsize=8)
     axes[0].set_title(f"optimised vs simulated - verdict: {v.verdict}")
     axes[-1].set_xlabel("t (s)")
@@ -64,21 +84,25 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
 
     fig = Figure(figsize=(8, 4.5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
-    dev = r.deviation
-    base = np.linalg.norm(dev[:, position], axis=1) if position else np.zeros(len(r.t))
-    a1.plot(r.t, base, label=where)
-    a1.axhline(v.thresholds.max_base_deviation_m, color="k", ls=":", label="threshold")
+    dev = r.deviation[shown]
+    t = r.t[shown]
+    base = np.linalg.norm(dev[:, position], axis=1) if position else np.zeros(len(t))
+    # Norms are >= 0: a log axis, with exact zeros (the start) drawn at the axis' floor.
+    th_m, th_deg = v.thresholds.max_base_deviation_m, v.thresholds.max_angle_deviation_deg
+    a1.plot(t, np.maximum(base, th_m * 1e-9), label=where)
+    a1.axhline(th_m, color="k", ls=":", label=f"threshold {th_m:g} m")
     a1.set_ylabel(f"{where.split()[0]} deviation (m)")
-    a1.legend(fontsize=8)
     for k in np.flatnonzero(is_angle):
-        a2.plot(r.t, np.abs(dev[:, k]), label=names[k])
-    a2.axhline(v.thresholds.max_angle_deviation_deg, color="k", ls=":")
+        a2.plot(t, np.maximum(np.abs(dev[:, k]), th_deg * 1e-9), label=names[k])
+    a2.axhline(th_deg, color="k", ls=":", label=f"threshold {th_deg:g} deg")
     a2.set_ylabel("|angle deviation| (deg)")
     a2.set_xlabel("t (s)")
-    a2.legend(fontsize=8)
-    for a in (a1, a2):
-        a.set_yscale("symlog", linthresh=1e-6)
+    for a, th in ((a1, th_m), (a2, th_deg)):
+        a.set_yscale("log")
+        a.set_ylim(bottom=th * 1e-9)
+        a.legend(fontsize=8)
         a.grid(alpha=0.3)
+        mark(a)
     fig.tight_layout()
     out["deviation.png"] = _png(fig)
     contact = getattr(v, "contact", None)

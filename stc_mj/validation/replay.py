@@ -215,6 +215,15 @@ class Replay:
         return self.simulated - self.planned
 
 
+def divergence_time(divergence: str) -> float | None:
+    """The time (s) a divergence message of _divergence names ("... at t = 0.25 s"), or None
+    (no divergence, or one without a time): plots draw the replay up to it."""
+    import re
+
+    found = re.search(r"at t = ([-+0-9.eE]+) s", divergence)
+    return float(found.group(1)) if found else None
+
+
 def _divergence(m, times: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, dt: float) -> str:
     bad = ~(np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1))
     if bad.any():

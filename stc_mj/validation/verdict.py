@@ -188,6 +188,7 @@ class Validation:
                     for j, n in enumerate(self.resolution.actuator_names)
                 },
                 "simulator_warnings": list(self.replay.warnings),
+                "divergence": self.replay.divergence,
                 "feedback": None if self.feedback is None else self.feedback.to_dict(),
                 "judge_error": None if self.judge_error is None else self.judge_error.to_dict(),
                 "replay_kind": "open loop, contacts off"

@@ -39,6 +39,12 @@ class StoredReplay:
     planned: np.ndarray  # (n, nq)
     simulated: np.ndarray  # (n, nq)
     ctrl: np.ndarray  # (n - 1, nu) control held over each physics step
+    divergence: str = ""  # validation.json's: why and when the replay diverged ("" if not)
+
+    @property
+    def diverged(self) -> bool:
+        """The replay diverged (validation.json says so)."""
+        return bool(self.divergence)
 
     @property
     def deviation(self) -> np.ndarray:
@@ -74,9 +80,10 @@ def stored_validation(run: Run) -> StoredValidation | None:
         missing = [k for k in ("t", "planned", "simulated", "ctrl") if k not in z.files]
         if missing:
             raise ValueError(f"{path} lacks arrays {missing}")
-        replay = StoredReplay(z["t"], z["planned"], z["simulated"], z["ctrl"])
+        arrays = z["t"], z["planned"], z["simulated"], z["ctrl"]
     report = run.run_dir / "validation.json"
     info = json.loads(report.read_text()) if report.is_file() else {}
+    replay = StoredReplay(*arrays, divergence=str(info.get("divergence") or ""))
     model = copy.copy(run.solution.model.mj)
     names = tuple(info.get("max_omega_h") or ())
     if len(names) != replay.ctrl.shape[1]:
