@@ -37,7 +37,8 @@ PEAK = """
 import json, resource, sys
 import stc_mj
 n, backend = int(sys.argv[1]), sys.argv[2]
-sol = stc_mj.solve(stc_mj.get_example("MPA1c", partitions=n, max_iter=3, backend=backend))
+sc = stc_mj.get_example("MPA1c", partitions=n, max_iter=3, backend=backend)
+sol = stc_mj.solve(sc.replace(lower_bound="off"))  # the NLP as stated: one IPOPT run
 print(json.dumps({"iterations": sol.iterations,
                   "mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
