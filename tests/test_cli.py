@@ -17,6 +17,7 @@ def test_solve_writes_a_run_folder(tmp_path, capsys):
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == [
         "deviation.png",
+        "ipopt_history.csv",
         "manifest.json",
         "model.mjb",
         "model.xml",
