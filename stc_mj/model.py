@@ -275,8 +275,10 @@ def model_notes(model: Model) -> list[str]:
     if pairs:
         shown = ", ".join(f"{a}/{b}" for a, b in pairs[:4]) + (" ..." if len(pairs) > 4 else "")
         notes.append(
-            f"contacts are not modelled: {len(pairs)} geom pair(s) of the model could touch "
-            f"({shown}); optimisation and replay are contact-free (contacts disabled)"
+            f"contacts off: {len(pairs)} geom pair(s) of the model could touch ({shown}); a "
+            "motion is contact-free (MuJoCo's contacts disabled) unless its scenario gives "
+            "[contact] sites and [[phases]], whose forces the plan carries and whose replay has "
+            "contacts on"
         )
     if m.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_INVDISCRETE):
         notes.append(

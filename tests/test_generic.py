@@ -378,6 +378,17 @@ def test_inspect_names_what_is_refused(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "nq=3, nv=3, nu=3" in out and "joint h1: hinge; damping 0.2, stiffness 4" in out
     assert "pose coordinates: s1, h1, h2 (m, deg)" in out
+    # Joint ranges in the units poses take: degrees for a hinge, metres for a slide (MJCF writes
+    # hinge ranges in degrees unless <compiler angle="radian"/>; MuJoCo keeps radians).
+    limited = (
+        "<mujoco><worldbody><body><joint name='s' type='slide' axis='1 0 0' range='-0.5 0.25'/>"
+        "<geom size='0.1'/><body><joint name='h' axis='0 1 0' range='-90 45'/>"
+        "<geom size='0.1'/></body></body></worldbody></mujoco>"
+    )
+    assert cli.main(["inspect", _write(tmp_path, "limited", limited)]) == 0
+    out = capsys.readouterr().out
+    assert "joint s: slide, range -0.5..0.25 m" in out
+    assert "joint h: hinge, range -90..45 deg" in out
     free = "<mujoco><worldbody><body><freejoint name='root'/><geom size='0.1'/></body>"
     assert cli.main(["inspect", _write(tmp_path, "free", free + "</worldbody></mujoco>")]) == 2
     assert "joint 'root' is a free joint" in capsys.readouterr().out

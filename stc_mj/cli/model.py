@@ -41,7 +41,12 @@ def _print_joints(m) -> None:
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
         kind = mujoco.mjtJoint(int(m.jnt_type[j])).name.removeprefix("mjJNT_").lower()
         dof = int(m.jnt_dofadr[j])
-        rng = f", range {m.jnt_range[j][0]:g}..{m.jnt_range[j][1]:g}" if m.jnt_limited[j] else ""
+        rng = ""
+        if m.jnt_limited[j]:  # in the units poses are given in: degrees for hinges, metres
+            lo, hi = m.jnt_range[j]
+            hinge = kind == "hinge"
+            lo, hi = (np.degrees(lo), np.degrees(hi)) if hinge else (lo, hi)
+            rng = f", range {lo:.4g}..{hi:.4g} {'deg' if hinge else 'm'}"
         passive = [
             f"{label} {x:g}"
             for label, x in (
