@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 
 from stc_mj import get_example, solve, validate
 from stc_mj.options import Scenario
+from stc_mj.validation.refine import schedule_difference
 
 VARIANTS = {
     "now": {},
@@ -38,23 +38,6 @@ VARIANTS = {
 def scenario(name: str, n: int, variant: str) -> Scenario:
     """Example name at n partitions in the given formulation."""
     return get_example(name, partitions=n).replace(**VARIANTS[variant])
-
-
-def schedule_difference(a, b) -> tuple[float, float]:
-    """(RMS, max) of b's controls at a's points minus a's, over the larger range of the two;
-    the worst control. a's points are points of b's mesh (b has twice the partitions)."""
-    ta, tb = a.trajectory.t, b.trajectory.t
-    idx = np.searchsorted(tb, ta - 1e-12)
-    assert np.allclose(tb[idx], ta), "a's points are not on b's mesh"
-    ua, ub = a.trajectory.ctrl, b.trajectory.ctrl[idx]
-    span = np.maximum(np.ptp(ua, axis=0), np.ptp(ub, axis=0))
-    d = ub - ua
-    rms = np.sqrt((d**2).mean(axis=0))
-    big = np.abs(d).max(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel_rms = np.where(span > 0, rms / span, np.where(rms > 0, math.inf, 0.0))
-        rel_max = np.where(span > 0, big / span, np.where(big > 0, math.inf, 0.0))
-    return float(rel_rms.max()), float(rel_max.max())
 
 
 def sawtooth(sol) -> float:
@@ -126,7 +109,7 @@ def main() -> None:
     for variant in VARIANTS:
         for name in ("MPA1c", "MTB1c", "MTC1c"):
             a, b = solve(scenario(name, 64, variant)), solve(scenario(name, 128, variant))
-            schedules[f"{variant} {name}"] = schedule_difference(a, b)
+            schedules[f"{variant} {name}"] = schedule_difference(a, b)[:2]  # RMS, max
         schedules[f"{variant} sawtooth MPA1c 32"] = sawtooth(solve(scenario("MPA1c", 32, variant)))
     out["schedules"] = schedules
     Path(args.out).mkdir(parents=True, exist_ok=True)

@@ -135,6 +135,11 @@ class Problem:
             if x is not None and (not math.isfinite(x) or x <= 0):
                 raise ValueError(f"{name} must be > 0 or None (got {x})")
 
+    def resolution_h(self, partitions: int) -> float:
+        """The step (s) the resolution bounds are stated for: resolution_step, else the mesh
+        step of a solve with `partitions` intervals."""
+        return self.resolution_step or self.duration / partitions
+
     def _check_path_point_moves(self) -> None:
         """site_path's point must be on a body some joint moves (the world's never follows)."""
         kin, name = self.model.kinematics, str(self.path_point)

@@ -141,7 +141,7 @@ def _verdict_keys(v, ref=None) -> dict:
     return {k: d[k] for k in keys} | {"verdict_reasons": reasons, "feedback": d["feedback"]}
 
 
-def _print_solution(sol, out) -> None:
+def _print_solution(sol, out, on_bounds: dict) -> None:
     p, o = sol.problem, sol.options
     print(f"{p.name}: {sol.status} ({sol.ipopt_status}) - {sol.message}")
     print(
@@ -162,9 +162,9 @@ def _print_solution(sol, out) -> None:
             f"  control range {sol.trajectory.ctrl.min():.4g} .. "
             f"{sol.trajectory.ctrl.max():.4g} ({unit})"
         )
-        from ..nlp.resolution import controls_on_bounds, describe_bounds
+        from ..nlp.resolution import describe_bounds
 
-        for line in describe_bounds(controls_on_bounds(sol)):
+        for line in describe_bounds(on_bounds):
             print(f"  note: {line}")
     print(f"  written to {out}")
 
@@ -257,12 +257,12 @@ def _solve_locked(args, scenario, out: Path) -> int:
     from ..nlp.resolution import controls_on_bounds
 
     summary = (_verdict_keys(v, ref) if v else {}) | {"model_notes": notes}
-    summary["controls_on_bounds"] = controls_on_bounds(sol)
+    on_bounds = summary["controls_on_bounds"] = controls_on_bounds(sol)
     if refine is not None:
         summary["refine_check"] = refine.to_dict()
     save_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=summary, lock=False)
     try:
-        _print_solution(sol, out)
+        _print_solution(sol, out, on_bounds)
         if refine is not None:
             print(f"  {refine.summary}")
         if v is not None:

@@ -19,7 +19,7 @@ from ..transcription import Layout, Points, Transcription, get_transcription
 from . import constraints
 from .checks import check_memory, check_model, check_problem
 from .contact import ContactVariables, contact_variables
-from .resolution import resolution_ctrl_bounds
+from .resolution import resolved_ctrl_upper
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,11 +94,7 @@ def build_nlp(
     tr = get_transcription(options.transcription)
     lay = tr.layout(problem.duration, options.partitions)
     dec = tr.decision(lay, m.nq, m.nu)
-    h = problem.duration / options.partitions
-    h_res = problem.resolution_step or h  # the step the resolution bounds are stated for
-    ctrl_upper = resolution_ctrl_bounds(
-        model, problem.ctrl_upper, problem.max_stiffness_omega_h, h_res
-    )
+    ctrl_upper = resolved_ctrl_upper(problem, options.partitions)
     cv = contact_variables(problem, lay)
     ctx = constraints.Context(
         problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv

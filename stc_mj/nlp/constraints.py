@@ -253,8 +253,7 @@ def angular_speed(c: Context) -> list[Block]:
     coords = c.model.coordinates
     if c.problem.max_angle_step is None or not coords.is_angle.any():
         return []
-    step = c.problem.resolution_step or c.problem.duration / c.options.partitions
-    w_max = c.problem.max_angle_step / step
+    w_max = c.problem.max_angle_step / c.problem.resolution_h(c.options.partitions)
     names = [n for n, is_a in zip(coords.names, coords.is_angle, strict=True) if is_a]
     rows = ca.DM(coords.angle_rows())
     return [Block("angular speed", rows @ c.points.v, -w_max, w_max, names, c.point_labels)]

@@ -66,12 +66,12 @@ def ctrl_index(nlp: Nlp) -> np.ndarray:
     return cols
 
 
-def fixed_at_zero(nlp: Nlp) -> tuple[Nlp, np.ndarray]:
-    """The same NLP with every control fixed at 0 (lbx = ubx = 0), and its start."""
+def fixed_at_zero(nlp: Nlp) -> Nlp:
+    """The same NLP with every control fixed at 0 (lbx = ubx = x0 = 0 there)."""
     i = ctrl_index(nlp)
     lbx, ubx, x0 = nlp.lbx.copy(), nlp.ubx.copy(), nlp.x0.copy()
     lbx[i] = ubx[i] = x0[i] = 0.0
-    return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0), x0
+    return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0)
 
 
 def plausible(fixed: Nlp) -> bool:

@@ -75,6 +75,17 @@ def resolution_ctrl_bounds(
     return upper
 
 
+def resolved_ctrl_upper(problem, partitions: int) -> np.ndarray:
+    """The controls' upper bounds a solve with `partitions` intervals uses: the problem's,
+    lowered by the resolution bound stated for problem.resolution_h(partitions)."""
+    return resolution_ctrl_bounds(
+        problem.model,
+        problem.ctrl_upper,
+        problem.max_stiffness_omega_h,
+        problem.resolution_h(partitions),
+    )
+
+
 # A control within this share of its span from a bound counts as on it: IPOPT's interior point
 # stops short of an active bound by its barrier (MTB1c at 64 partitions: spring2 at 0.004322
 # against its bound 0.004328, 0.14% of the span short).
@@ -85,9 +96,8 @@ def controls_on_bounds(sol) -> dict[str, dict[str, float]]:
     """Per actuator whose schedule touches a bound: the share of points at the lower and at the
     upper bound, the upper bound's value and whether it is the resolution bound (which the mesh
     step sets) or the problem's own. Actuators never on a bound are left out."""
-    p, o = sol.problem, sol.options
-    step = p.resolution_step or p.duration / o.partitions
-    upper = resolution_ctrl_bounds(p.model, p.ctrl_upper, p.max_stiffness_omega_h, step)
+    p = sol.problem
+    upper = resolved_ctrl_upper(p, sol.options.partitions)
     lower = np.asarray(p.ctrl_lower, float)
     u = np.asarray(sol.trajectory.ctrl, float)
     out = {}

@@ -138,8 +138,8 @@ def solve(
             fixed = None
             if lower_bound.applies(problem, options.lower_bound):
                 fixed = lower_bound.fixed_at_zero(nlp)
-            if fixed is not None and lower_bound.plausible(fixed[0]):
-                at_zero = _at_lower_bound(*fixed, verbose)
+            if fixed is not None and lower_bound.plausible(fixed):
+                at_zero = _at_lower_bound(fixed, verbose)
                 if at_zero.status is Status.CONVERGED:
                     return at_zero
                 spent, tried = at_zero.solve_seconds, at_zero.iterations
@@ -158,13 +158,13 @@ def solve(
     return solution
 
 
-def _at_lower_bound(fixed: Nlp, x0: np.ndarray, verbose: bool) -> Solution:
+def _at_lower_bound(fixed: Nlp, verbose: bool) -> Solution:
     """Solve the NLP with every control fixed at 0 (see lower_bound.py), for at most
     ATTEMPT_MAX_ITER iterations: converged means that the objective's lower bound 0 is reached,
     said in the message."""
     opts = ipopt_options(fixed, verbose=verbose, warm_started=False)
     opts["ipopt.max_iter"] = min(opts["ipopt.max_iter"], lower_bound.ATTEMPT_MAX_ITER)
-    res, stats, seconds = run_ipopt(fixed, x0, {}, opts)
+    res, stats, seconds = run_ipopt(fixed, fixed.x0, {}, opts)
     sol = _unpack(fixed, res, stats, seconds)
     if sol.status is Status.CONVERGED:
         return dataclasses.replace(sol, message=f"{sol.message}; {lower_bound.LOWER_BOUND_NOTE}")

@@ -19,7 +19,7 @@ from ..options import Scenario, SolveOptions
 from ..outcome import Status, Verdict
 from ..problem import Problem
 from ..solution import Solution
-from .verdict import Thresholds, validate
+from .verdict import Thresholds, json_safe, validate
 
 UNPOWERED_CTRL = 1e-9  # N.m/rad: the springs' upper bound in the reference (0 would be lo = hi)
 
@@ -67,11 +67,8 @@ class Reference:
         d = dataclasses.asdict(self)
         d["status"] = self.status.value
         d["verdict"] = None if self.verdict is None else self.verdict.value
-        d["takeoff_qvel"] = list(self.takeoff_qvel)
         d["summary"] = self.summary
-        return {
-            k: (None if isinstance(x, float) and not math.isfinite(x) else x) for k, x in d.items()
-        }
+        return json_safe(d)
 
 
 def unpowered_problem(problem: Problem, options: SolveOptions) -> Scenario:

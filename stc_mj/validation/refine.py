@@ -23,6 +23,7 @@ import numpy as np
 from ..options import MAX_PARTITIONS
 from ..outcome import Status
 from ..solution import Solution
+from .verdict import json_safe
 
 # The schedule is called mesh-converged when the difference is within these shares of its
 # range (the targets issue 15 set: 2% RMS, 5% max).
@@ -78,13 +79,9 @@ class RefineCheck:
         """JSON-ready, with the summary sentence."""
         d = dataclasses.asdict(self)
         d["status"] = self.status.value
-        d["partitions"] = list(self.partitions)
-        d["objective"] = list(self.objective)
         d["converged"] = self.converged
         d["summary"] = self.summary
-        return {
-            k: (None if isinstance(x, float) and not math.isfinite(x) else x) for k, x in d.items()
-        }
+        return json_safe(d)
 
 
 def schedule_difference(coarse: Solution, fine: Solution) -> tuple[float, float, str]:

@@ -163,7 +163,7 @@ class Validation:
 
     def to_dict(self) -> dict:
         """JSON-ready; a non-finite number (a diverged replay) becomes None."""
-        return _json_safe(
+        return json_safe(
             {
                 "verdict": self.verdict.value,
                 "reasons": list(self.reasons),
@@ -199,11 +199,13 @@ class Validation:
         )
 
 
-def _json_safe(x: Any) -> Any:
+def json_safe(x: Any) -> Any:
+    """x with tuples as lists, numpy scalars as Python numbers and non-finite floats as None
+    (JSON has no NaN), recursively."""
     if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
+        return {k: json_safe(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
+        return [json_safe(v) for v in x]
     if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(x) else None
     if isinstance(x, np.integer):
