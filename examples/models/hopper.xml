@@ -1,10 +1,14 @@
 <!-- A planar one-legged hopper in the form of the widely used MuJoCo hopper benchmark: torso,
      thigh, leg and foot capsules (density 1000 kg/m^3, 15.8 kg in all), a planar base (slide x,
      slide z, hinge about y), three motors of +-200 N.m. The foot touches the floor through two
-     small spheres (1 cm) at its ends, whose lowest points are the heel and toe sites: a foot
-     rolling on the 6 cm end of its capsule would move its contact point by 6 cm per radian,
-     which a plan that pivots about a site cannot know. Contact parameters are
-     MuJoCo's defaults (stc-mj's contact replay chooses solref from the mesh step). -->
+     small spheres (1 mm) at its ends, whose lowest points are the heel and toe sites. A plan
+     pivots about a site (a point contact); a sphere of radius r rolls instead, its contact
+     point moving by r per radian and its bottom sinking r (1 - cos theta) below a pinned site:
+     with 1 cm spheres the toe-off's 22 deg turn put the toe 0.74 mm into the floor at take-off
+     and the replayed launch came out 0.042 m/s too fast upwards (0.013 m/s with 1 mm); a foot
+     rolling on the 6 cm end of its capsule would move its contact point by 6 cm per radian.
+     Contact parameters are MuJoCo's defaults (stc-mj's contact replay chooses solref from the
+     mesh step). -->
 <mujoco model="hopper">
   <compiler angle="radian" inertiafromgeom="true"/>
   <option timestep="0.002" integrator="RK4"/>
@@ -32,8 +36,8 @@
           <body name="foot" pos="0 0 -0.5">
             <joint name="foot_joint" range="-0.785 0.785"/>
             <geom name="foot" fromto="-0.13 0 0 0.26 0 0" size="0.06" contype="0" conaffinity="0"/>
-            <geom name="heel" type="sphere" pos="-0.13 0 -0.05" size="0.01"/>
-            <geom name="toe" type="sphere" pos="0.26 0 -0.05" size="0.01"/>
+            <geom name="heel" type="sphere" pos="-0.13 0 -0.059" size="0.001"/>
+            <geom name="toe" type="sphere" pos="0.26 0 -0.059" size="0.001"/>
             <site name="heel" pos="-0.13 0 -0.06"/>
             <site name="toe" pos="0.26 0 -0.06"/>
           </body>
