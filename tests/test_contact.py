@@ -220,12 +220,20 @@ def test_standing_plan_holds_the_pose_with_the_weight_on_both_feet(standing):
     assert np.abs(zs[nodes]).max() <= 1e-7  # pinned at the nodes (constraint tolerance)
 
 
-def test_standing_still_stabilised_with_contacts_on_within_a_centimetre(standing):
+@pytest.fixture(scope="module")
+def standing_validation(standing):
+    """MuJoCo's judgement of the standing plan, validated once."""
+    return stc_mj.validate(standing)
+
+
+def test_standing_still_stabilised_with_contacts_on_within_a_centimetre(
+    standing, standing_validation
+):
     """The first target of the contact judge: the hopper standing still in its crouch for
     1.5 s, replayed with MuJoCo's contacts on and the stabilising tracker, stays within 1 cm
     and 1 deg of the plan (the verdict's defaults), and the floor force agrees with the plan's
     within 10% of the weight; open loop it would need no more than MuJoCo's rounding to leave."""
-    v = stc_mj.validate(standing)
+    v = standing_validation
     assert v.contact is not None
     st = v.contact.stabilised
     assert st.max_position_m <= 0.01 and st.max_angle_deg <= 1.0, v.reasons
@@ -249,6 +257,54 @@ def test_run_folder_keeps_the_contact_forces_and_phases(standing, tmp_path):
     assert summary["contact_sites"] == ["heel", "toe"]
     phase = {"kind": "stance", "sites": ["heel", "toe"], "start_s": 0.0, "end_s": 1.5}
     assert summary["phases"] == [phase]
+
+
+def test_force_arrows_draw_the_plans_and_mujocos_floor_force(
+    standing, standing_validation, tmp_path
+):
+    """The viewer's and renderer's floor-force arrows: at a stance time one arrow per site for
+    the plan and one for MuJoCo's replay, each from its site along its force, as long as the
+    force times the scale (geoms hold float32: 1e-6 relative). Mid-stance the plan carries the
+    weight, so its arrows' vertical lengths add up to the scale of one weight (0.15 x the
+    model's extent) within 2% (the plan sways to save effort: its floor force is 0.988 to 1.061
+    weights over the motion, 0.991 at t = 0.7 s)."""
+    from stc_mj.validation.report import write_validation
+    from stc_mj.viewer.forces import ARROW_PER_WEIGHT, contact_arrows
+    from stc_mj.viewer.playback import load_run as load_playback
+    from stc_mj.viewer.playback import planned_pose
+
+    out = tmp_path / "run"
+    stc_mj.save_run(standing, out)
+    write_validation(standing_validation, out, plots=False)
+    run = load_playback(out)
+    assert run.replay is not None and run.replay.contact_force is not None
+    model = run.solution.model.mj
+    arrows = contact_arrows(run, model)
+    assert arrows is not None
+    t = 0.7
+    data = mujoco.MjData(model)
+    data.qpos[:] = planned_pose(run.solution, t)[0]
+    mujoco.mj_kinematics(model, data)
+    scene = mujoco.MjvScene(model, 50)
+    assert arrows.draw(scene, data, t) == 4
+    planned, replayed = arrows.forces_at(t)
+    assert replayed is not None
+    k = np.searchsorted(run.replay.t, t, side="right") - 1
+    np.testing.assert_array_equal(replayed, run.replay.contact_force[k])
+    for g, f in zip(scene.geoms[:4], [*planned, *replayed], strict=True):
+        length = np.linalg.norm(f) * arrows.metres_per_newton
+        assert g.size[2] == pytest.approx(length, rel=1e-6)
+        np.testing.assert_allclose(g.mat[:, 2], f / np.linalg.norm(f), atol=1e-6)
+    starts = np.array([g.pos for g in scene.geoms[:4]])
+    sites = data.site_xpos[arrows.sites]
+    np.testing.assert_allclose(starts, np.vstack([sites, sites + (0, -0.01, 0)]), atol=1e-6)
+    vertical = sum(g.size[2] * g.mat[2, 2] for g in scene.geoms[:2])
+    one_weight = ARROW_PER_WEIGHT * model.stat.extent
+    assert vertical == pytest.approx(one_weight, rel=0.02)
+    # a contact-free run has no arrows
+    free = tmp_path / "free"
+    stc_mj.save_run(stc_mj.solve(stc_mj.get_example("MPA1c"), SolveOptions(partitions=8)), free)
+    assert contact_arrows(load_playback(free), model) is None
 
 
 def test_scenario_contact_tables_are_checked(tmp_path):
@@ -296,8 +352,9 @@ def test_hopper_hop_plan(transcription):
 def test_hopper_hop_judged_with_contacts_on():
     """The hop's stabilised replay with MuJoCo's contacts on: the take-offs happen within one
     mesh step of the plan's (heel at 0.5 s, toe at 0.6 s); the tracker keeps the replay 5x
-    closer to the plan than the open-loop replay and within 3 cm (measured: 1.35 cm).
-    The landing (50 ms late) and issue 14's 1 cm target are not met yet (README, Contact):
+    closer to the plan than the open-loop replay and within 3 cm (measured: 1.01 cm).
+    The heel's landing (50 ms late) and issue 14's slip and force targets are not met yet
+    (README, Contact):
     this test states what holds, so that a regression shows."""
     sc = stc_mj.load_scenario(HOP)
     sol = stc_mj.solve(sc)

@@ -22,9 +22,12 @@ if TYPE_CHECKING:
 
 
 def replay_arrays(v: Validation) -> dict[str, np.ndarray]:
-    """The arrays of replay.npz (coordinates in m and deg, see Validation)."""
+    """The arrays of replay.npz (coordinates in m and deg, see Validation); with contact
+    phases also contact_force, MuJoCo's floor force on each contact site in the stabilised
+    replay ((nstep + 1, nsites, 3) N, world axes, at the times t)."""
     r = v.replay
-    return {
+    extra = {} if v.contact is None else {"contact_force": v.contact.stabilised.site_force}
+    return extra | {
         "t": r.t,
         "planned": r.planned,
         "simulated": r.simulated,

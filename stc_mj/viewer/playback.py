@@ -75,6 +75,7 @@ class ReplayPath:
 
     t: np.ndarray  # (n,) increasing, 0 .. duration
     qpos: np.ndarray  # (n, nq)
+    contact_force: np.ndarray | None = None  # (n, nsites, 3) N, world: MuJoCo's floor force
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,13 +111,17 @@ def _load_replay(path: Path, sol: Solution) -> ReplayPath | None:
         if "t" not in z.files or "simulated_qpos" not in z.files:
             raise ValueError(f"{path} lacks the arrays t and simulated_qpos")
         t, q = np.asarray(z["t"], float), np.asarray(z["simulated_qpos"], float)
+        f = np.asarray(z["contact_force"], float) if "contact_force" in z.files else None
     nq = sol.trajectory.qpos.shape[1]
     if t.ndim != 1 or t.size < 2 or q.shape != (t.size, nq) or np.any(np.diff(t) <= 0):
         raise ValueError(
             f"{path}: t must be increasing (n,) and simulated_qpos (n, {nq}); "
             f"got {t.shape} and {q.shape}"
         )
-    return ReplayPath(t, q)
+    nsite = 0 if sol.trajectory.contact_force is None else sol.trajectory.contact_force.shape[1]
+    if f is not None and f.shape != (t.size, nsite, 3):
+        raise ValueError(f"{path}: contact_force must be ({t.size}, {nsite}, 3); got {f.shape}")
+    return ReplayPath(t, q, f)
 
 
 def planned_pose(sol: Solution, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..phases import phase_at
 from ..runs import atomic_write
+from .forces import contact_arrows
 from .offscreen import (
     BACKENDS,
     DEFAULT_SIZE,
@@ -89,6 +90,7 @@ def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool, held
         simulated=simulated,
         has_replay=run.replay is not None,
         body=body_word(model),
+        forces=run.solution.problem.contact is not None,
     )
     return [
         (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), left, right),
@@ -120,6 +122,7 @@ def render_frames(
 def _frames(run, model, times, size, simulated, camera, text) -> Generator[np.ndarray, None, None]:
     poses = poses_at(run, times, simulated=simulated)
     overlay = make_overlay(run, model, simulated=simulated)
+    arrows = contact_arrows(run, model)
     data, ghost = mujoco.MjData(model), Ghost(model)
     with Offscreen(model, size) as off:
         view = camera or run_camera(run, model, off.aspect, simulated=simulated)
@@ -129,6 +132,8 @@ def _frames(run, model, times, size, simulated, camera, text) -> Generator[np.nd
             draw_overlay(off.scene, overlay, None)
             if poses.ghost is not None:
                 ghost.draw(off.scene, poses.ghost[k], overlay.ghost_rgba)
+            if arrows is not None:
+                arrows.draw(off.scene, data, t)
             texts = ()
             if text:
                 texts = _texts(

@@ -293,16 +293,25 @@ def status_text(
 
 
 def legend_text(
-    *, simulated: bool, has_replay: bool, ghost: bool = True, body: str = "lamp"
+    *,
+    simulated: bool,
+    has_replay: bool,
+    ghost: bool = True,
+    body: str = "lamp",
+    forces: bool = False,
 ) -> str:
-    """Two lines saying which lamp (body: "model" for other models) and which trace is which."""
+    """Two lines saying which lamp (body: "model" for other models) and which trace is which;
+    forces: a third saying what the floor-force arrows are (`forces.ContactArrows`)."""
     plan, replay = "optimised plan (green", "MuJoCo replay (magenta"
+    arrows = ""
+    if forces:
+        arrows = "\narrows: floor force, plan green" + (", MuJoCo magenta" if has_replay else "")
     if not has_replay:
-        return f"{body}: {plan} trace)\nno replay.npz: no MuJoCo replay shown"
+        return f"{body}: {plan} trace)\nno replay.npz: no MuJoCo replay shown{arrows}"
     main, other = (replay, plan) if simulated else (plan, replay)
     if ghost:
-        return f"{body}: {main} trace)\nghost: {other})"
-    return f"{body}: {main} trace)\n{other} trace)"
+        return f"{body}: {main} trace)\nghost: {other}){arrows}"
+    return f"{body}: {main} trace)\n{other} trace){arrows}"
 
 
 # ----------------------------------------------------------------------------- camera

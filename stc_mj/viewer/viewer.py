@@ -25,6 +25,7 @@ from pathlib import Path
 import mujoco
 
 from ..phases import phase_at
+from .forces import contact_arrows
 from .playback import (
     KEY_L,
     PlaybackState,
@@ -117,10 +118,12 @@ class _Frame:
         self.data, self.ghost = mujoco.MjData(model), Ghost(model)
         self.names, self.unit = control_labels(model)
         self.overlay = make_overlay(run, model, simulated=simulated)
+        self.arrows = contact_arrows(run, model)
         self.legend = legend_text(
             simulated=simulated,
             has_replay=run.replay is not None,
             body=body_word(model),
+            forces=self.arrows is not None,
         )
 
     def show(self, scn, state: PlaybackState) -> list:
@@ -137,6 +140,8 @@ class _Frame:
         draw_overlay(scn, self.overlay, None)
         if p.ghost is not None:
             self.ghost.draw(scn, p.ghost[0], self.overlay.ghost_rgba)
+        if self.arrows is not None:
+            self.arrows.draw(scn, data, t)
         phase = phase_at(self.run.solution.problem.phases, t)
         left, right = status_text(
             t, p.ctrl[0], self.names, held=bool(p.held[0]), unit=self.unit, phase=phase
