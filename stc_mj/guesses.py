@@ -131,7 +131,7 @@ def warm_start(previous: Solution, t: np.ndarray) -> Points:
     mesh: coarse-to-fine included); accelerations linear between its points."""
     p, o = previous.problem, previous.options
     tr = get_transcription(o.transcription)
-    lay = tr.layout(p.duration, o.partitions)
+    lay = previous.layout
     if abs(t[-1] - p.duration) > 1e-9:
         raise ValueError(f"warm start: the earlier run lasts {p.duration} s, this one {t[-1]} s")
     q, v, ctrl = tr.sample(lay, previous.trajectory.points(), t)

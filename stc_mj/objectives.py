@@ -162,11 +162,16 @@ def objective_terms(text: str) -> tuple[tuple[float, str], ...]:
     return tuple(terms)
 
 
-def objective_expression(problem: Problem, kin: Kinematics, lay: Layout, p: Points) -> ca.MX:
-    """Sum over the problem's terms of weight * (quadrature of the term's integrand)."""
+def objective_expression(
+    problem: Problem, kin: Kinematics, lay: Layout, p: Points, weights: ca.MX | None = None
+) -> ca.MX:
+    """Sum over the problem's terms of weight * (quadrature of the term's integrand).
+
+    weights: the quadrature weights as expressions (free phase durations), else the layout's."""
     total = 0
+    q_w = ca.DM(lay.weights) if weights is None else weights
     for w, name in objective_terms(problem.objective):
-        total += w * ca.dot(ca.DM(lay.weights), ca.vec(INTEGRANDS[name](problem, kin, lay, p)))
+        total += w * ca.dot(q_w, ca.vec(INTEGRANDS[name](problem, kin, lay, p)))
     return cast(ca.MX, total)  # objective_terms gives at least one term
 
 

@@ -16,6 +16,7 @@ spike of 12.5 x the weight there, an impulse no contact model reproduces).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -56,11 +57,16 @@ class Contact:
 @dataclass(frozen=True)
 class Phase:
     """One phase of the schedule: kind "stance" (sites on the floor) or "flight" (none), its
-    duration (s)."""
+    duration (s). A free phase lets the optimiser choose its duration in [min_duration,
+    max_duration] (s; duration is then the starting guess and, with the other phases', fixes
+    how many mesh intervals the phase has: one step length per phase)."""
 
     kind: str
     duration: float
     sites: tuple[str, ...] = ()
+    free: bool = False
+    min_duration: float | None = None
+    max_duration: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sites", tuple(str(s) for s in self.sites))
@@ -76,6 +82,21 @@ class Phase:
             raise ValueError("a stance phase names the sites on the floor (sites = [...])")
         if self.kind == "flight" and self.sites:
             raise ValueError(f"a flight phase touches nothing (got sites {list(self.sites)})")
+        bounds = (self.min_duration, self.max_duration)
+        if not self.free:
+            if bounds != (None, None):
+                raise ValueError("phase min_duration / max_duration need free = true")
+            return
+        if None in bounds:
+            raise ValueError(
+                "a free phase needs min_duration and max_duration (s), the range it may take"
+            )
+        lo, hi = float(bounds[0]), float(bounds[1])  # type: ignore[arg-type]
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= self.duration <= hi):
+            raise ValueError(
+                f"a free phase needs 0 < min_duration <= duration <= max_duration (got "
+                f"{lo:g} <= {self.duration:g} <= {hi:g} s)"
+            )
 
 
 def check_schedule(contact: Contact | None, phases: tuple[Phase, ...], duration: float) -> None:
@@ -103,6 +124,19 @@ def check_schedule(contact: Contact | None, phases: tuple[Phase, ...], duration:
         raise ValueError(
             "phases: every phase is a flight; drop [contact] for a contact-free motion"
         )
+    free = [i for i, ph in enumerate(phases) if ph.free]
+    if len(free) == 1:
+        raise ValueError(
+            f"phase {free[0] + 1} is the only free phase: the fixed ones and the duration fix "
+            "it; free at least two"
+        )
+
+
+def with_durations(phases: tuple[Phase, ...], durations) -> tuple[Phase, ...]:
+    """The phases with these durations (s; solved free durations), every other field kept."""
+    return tuple(
+        dataclasses.replace(ph, duration=float(d)) for ph, d in zip(phases, durations, strict=True)
+    )
 
 
 def boundaries(phases: tuple[Phase, ...]) -> np.ndarray:

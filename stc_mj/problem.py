@@ -267,7 +267,15 @@ class Problem:
                 tuple(c["sites"]), c["friction"], c["floor"], c.get("clearance", 0.0)
             )
         d["phases"] = tuple(
-            Phase(ph["kind"], ph["duration"], tuple(ph["sites"])) for ph in d.get("phases", ())
+            Phase(
+                ph["kind"],
+                ph["duration"],
+                tuple(ph["sites"]),
+                bool(ph.get("free", False)),
+                ph.get("min_duration"),
+                ph.get("max_duration"),
+            )
+            for ph in d.get("phases", ())
         )
         # None -> the packaged lamp, as the model field's default
         return Problem(model=cast(Model, model), **d)

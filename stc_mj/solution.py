@@ -14,9 +14,9 @@ import numpy as np
 from .model import Model
 from .options import SolveOptions
 from .outcome import Status
-from .phases import boundaries
+from .phases import Phase, boundaries, phase_nodes, with_durations
 from .problem import Problem
-from .transcription import Points
+from .transcription import Layout, Points, get_transcription
 from .units import Coordinates
 
 ARRAYS = ("t", "qpos", "qvel", "qacc", "ctrl", "is_node", "dynamics_enforced")
@@ -99,8 +99,40 @@ class Solution:
         return self.problem.model
 
     @property
+    def free_durations(self) -> bool:
+        """Some phase's duration was the optimiser's to choose (the mesh steps differ)."""
+        return any(ph.free for ph in self.problem.phases)
+
+    @property
+    def layout(self) -> Layout:
+        """The mesh the solution lives on: uniform, or with free phase durations the solved
+        interval lengths (from the trajectory's node times)."""
+        tr = get_transcription(self.options.transcription)
+        p = self.problem
+        if not self.free_durations:
+            return tr.layout(p.duration, self.options.partitions)
+        nodes = self.trajectory.t[self.trajectory.is_node]
+        steps = np.diff(nodes)
+        steps *= p.duration / steps.sum()  # the node times' rounding, ~1e-16 relative
+        return tr.layout(p.duration, self.options.partitions, steps)
+
+    @property
+    def phases(self) -> tuple[Phase, ...]:
+        """The contact phases with their durations as solved (the problem's own when none is
+        free), s."""
+        p = self.problem
+        if not self.free_durations:
+            return p.phases
+        nodes = self.trajectory.t[self.trajectory.is_node]
+        idx = phase_nodes(p.phases, p.duration, self.options.partitions)
+        return with_durations(p.phases, np.diff(nodes[idx]))
+
+    @property
     def h(self) -> float:
-        """The mesh step, s."""
+        """The mesh step, s; with free phase durations the smallest (the strictest for the
+        judge's one-step limits and its physics step)."""
+        if self.free_durations:
+            return float(self.layout.step_lengths.min())
         return self.problem.duration / self.options.partitions
 
     @property
@@ -140,19 +172,32 @@ class Solution:
             "points": int(tr.t.size),
             "dynamics_points": _describe_points(tr),
             "contact_sites": [] if p.contact is None else list(p.contact.sites),
-            "phases": phase_table(p),
+            "phases": phase_table(self.phases),
             "problem": self.problem.to_dict(),
             "options": self.options.to_dict(),
         }
 
 
-def phase_table(problem: Problem) -> list[dict[str, Any]]:
-    """The contact phases as summary.json lists them: kind, sites, start and end (s)."""
-    b = boundaries(problem.phases)
-    return [
-        {"kind": ph.kind, "sites": list(ph.sites), "start_s": float(b[i]), "end_s": float(b[i + 1])}
-        for i, ph in enumerate(problem.phases)
-    ]
+def phase_table(phases: tuple[Phase, ...]) -> list[dict[str, Any]]:
+    """The contact phases as summary.json lists them: kind, sites, start and end (s), and for
+    a free phase the range it could take."""
+    b = boundaries(phases)
+    out: list[dict[str, Any]] = []
+    for i, ph in enumerate(phases):
+        row: dict[str, Any] = {
+            "kind": ph.kind,
+            "sites": list(ph.sites),
+            "start_s": float(b[i]),
+            "end_s": float(b[i + 1]),
+        }
+        if ph.free:
+            row |= {
+                "free": True,
+                "min_duration_s": ph.min_duration,
+                "max_duration_s": ph.max_duration,
+            }
+        out.append(row)
+    return out
 
 
 def _describe_points(tr: Trajectory) -> str:

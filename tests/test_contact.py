@@ -371,6 +371,115 @@ def test_hopper_hop_judged_with_contacts_on():
     assert v.reasons  # each names its cause
 
 
+def _free_hop_text(**ranges) -> str:
+    """The example hop with phases 1, 3 and 4 free (ranges: phase number -> (min, max) s)."""
+    text = HOP.read_text().replace("models/hopper.xml", str(HOPPER))
+    blocks = text.split("[[phases]]")
+    for i, (lo, hi) in ranges.items():
+        head, _, rest = blocks[int(i)].partition("\n[")
+        extra = f"free = true\nmin_duration = {lo}\nmax_duration = {hi}\n"
+        blocks[int(i)] = head.rstrip("\n") + "\n" + extra + ("\n[" + rest if rest else "")
+    return "[[phases]]".join(blocks)
+
+
+FREE_RANGES = {"1": (0.3, 0.7), "3": (0.2, 0.4), "4": (0.4, 0.8)}
+
+
+def test_free_phase_durations_are_checked_with_one_line_errors(tmp_path):
+    """A free phase needs its range, the range must hold its starting duration (so the ranges
+    always allow the motion's duration), one free phase alone is fixed by the others; in a scenario
+    the message names the phase's field; keyframes inside the motion and the thesis's finite
+    differences are refused before solving."""
+    cases = [
+        (lambda: Phase("stance", 0.5, ("toe",), True), "needs min_duration and max_duration"),
+        (lambda: Phase("stance", 0.5, ("toe",), True, 0.6, 0.8), "0 < min_duration <= duration"),
+        (lambda: Phase("stance", 0.5, ("toe",), False, 0.3, 0.8), "need free = true"),
+    ]
+    for make, words in cases:
+        with pytest.raises(ValueError, match=words) as err:
+            make()
+        assert "\n" not in str(err.value)
+    free = Phase("stance", 0.75, ("heel", "toe"), True, 0.5, 1.0)
+    fixed = Phase("stance", 0.75, ("heel", "toe"))
+    with pytest.raises(ValueError, match="only free phase"):
+        Problem(**{**_standing().__dict__, "phases": (free, fixed)})
+    path = tmp_path / "bad.toml"
+    path.write_text(_free_hop_text(**{"1": (0.3, 0.7)}).replace("max_duration = 0.7\n", ""))
+    with pytest.raises(ValueError, match=r"phases\[1\]\.max_duration") as err:
+        stc_mj.load_scenario(path)
+    assert "\n" not in str(err.value)
+    two = (free, Phase("stance", 0.75, ("heel", "toe"), True, 0.5, 1.0))
+    inner = Problem(
+        **{
+            **_standing().__dict__,
+            "phases": two,
+            "keyframes": (Keyframe(0.7, EYE, CROUCH, "middle", 0),),
+        }
+    )
+    with pytest.raises(ValueError, match="keyframe 'middle' at t = 0.7 s"):
+        stc_mj.solve(inner, SolveOptions(partitions=60))
+    thesis = Problem(**{**_standing().__dict__, "phases": two})
+    with pytest.raises(ValueError, match="free phase durations need trapezoidal"):
+        stc_mj.solve(thesis, SolveOptions(partitions=60, transcription="thesis_fd"))
+
+
+@pytest.fixture(scope="module")
+def free_hop(tmp_path_factory):
+    """The example hop with the crouch, the flight and the landing free, warm-started from the
+    fixed-schedule hop (a feasible point of the free problem), and that fixed hop."""
+    path = tmp_path_factory.mktemp("free") / "free_hop.toml"
+    path.write_text(_free_hop_text(**FREE_RANGES))
+    fixed = stc_mj.solve(stc_mj.load_scenario(HOP))
+    sc = stc_mj.load_scenario(path)
+    return stc_mj.solve(sc.problem, sc.options, warm=fixed), fixed
+
+
+@pytest.mark.slow
+def test_free_phase_durations_choose_the_schedule(free_hop, tmp_path):
+    """The hop with three free phases converges within issue 14's 300 iterations; the solved
+    durations add up to the motion's 1.5 s (1e-9 s, the sum is an equality IPOPT holds to
+    its tolerance) within their ranges; starting from the fixed schedule, which the free
+    problem allows, the optimiser ends no worse than it (1e-6 relative, the solver's
+    tolerance). The solved times are real: in the flight the centre of mass falls with g at
+    them (fitted to the plan's points, 1e-3 relative: the plan's own discretisation gives
+    1.2e-4; read on the starting mesh's times it would be 3% off). The run folder keeps the
+    free phases and the solved mesh."""
+    sol, fixed = free_hop
+    assert sol.status.value == "converged", sol
+    assert sol.iterations <= 300
+    durations = np.array([ph.duration for ph in sol.phases])
+    assert abs(durations.sum() - 1.5) <= 1e-9
+    for ph, d in zip(sol.problem.phases, durations, strict=True):
+        if ph.free:
+            assert ph.min_duration - 1e-9 <= d <= ph.max_duration + 1e-9
+        else:
+            assert d == pytest.approx(ph.duration, abs=1e-12)
+    assert not np.allclose(durations, [0.5, 0.1, 0.3, 0.6], atol=1e-3)  # it did choose
+    assert sol.objective <= fixed.objective * (1 + 1e-6), (sol.objective, fixed.objective)
+    m = sol.model.mj
+    d = mujoco.MjData(m)
+    start = sum(durations[:2])
+    end = start + durations[2]
+    tr = sol.trajectory
+    flight = (tr.t > start + 1e-9) & (tr.t < end - 1e-9)
+    com = []
+    for q in tr.qpos[flight]:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        com.append(d.subtree_com[0, 2])
+    g_fit = 2 * np.polyfit(tr.t[flight], com, 2)[0]
+    assert g_fit == pytest.approx(-9.81, rel=1e-3)
+    out = tmp_path / "run"
+    stc_mj.save_run(sol, out)
+    back = stc_mj.load_run(out)
+    assert back.problem.phases == sol.problem.phases
+    np.testing.assert_allclose(back.layout.step_lengths, sol.layout.step_lengths, rtol=1e-12)
+    summary = json.loads((out / "summary.json").read_text())
+    ends = [row["end_s"] for row in summary["phases"]]
+    np.testing.assert_allclose(ends, np.cumsum(durations), atol=1e-12)
+
+
 def test_warm_start_carries_the_contact_forces(standing):
     """A contact solve warm-started from its own answer starts at the optimum: its forces are
     resampled too (the weight-sharing guess would be off), so IPOPT needs few iterations."""

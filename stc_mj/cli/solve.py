@@ -166,7 +166,24 @@ def _print_solution(sol, out, on_bounds: dict) -> None:
 
         for line in describe_bounds(on_bounds):
             print(f"  note: {line}")
+    if sol.free_durations:
+        print(f"  phases as solved: {free_phases_text(sol)}")
     print(f"  written to {out}")
+
+
+def free_phases_text(sol) -> str:
+    """'stance 0-0.304 s (free 0.3..0.7, on its bound), stance 0.304-0.404 s, ...'."""
+    parts, start = [], 0.0
+    for ph, nominal in zip(sol.phases, sol.problem.phases, strict=True):
+        end = start + ph.duration
+        text = f"{ph.kind} {start:.4g}-{end:.4g} s"
+        if nominal.free:
+            lo, hi = nominal.min_duration, nominal.max_duration
+            at = " at its bound" if min(abs(ph.duration - lo), abs(ph.duration - hi)) < 1e-6 else ""
+            text += f" (free {lo:g}..{hi:g}{at})"
+        parts.append(text)
+        start = end
+    return ", ".join(parts)
 
 
 def _options_overrides(args) -> dict:

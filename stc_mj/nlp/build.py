@@ -20,6 +20,7 @@ from . import constraints
 from .checks import check_memory, check_model, check_problem
 from .contact import ContactVariables, contact_variables
 from .resolution import resolved_ctrl_upper
+from .timing import PhaseTiming, check_free_phases, interval_steps, phase_timing
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +46,7 @@ class Nlp:
     stop: threading.Event  # the cancellation token the callbacks read
     contact: ContactVariables | None = None  # the contact forces (None: contact-free)
     regulariser: ca.MX | None = None  # the part of f that is not the user's objective
+    timing: PhaseTiming | None = None  # free phase durations (None: a fixed mesh)
 
     @property
     def model(self) -> Model:
@@ -89,6 +91,7 @@ def build_nlp(
     m = model.mj
     sym = check_model(model, options.backend)
     check_problem(problem, options)
+    check_free_phases(problem, options.transcription)
     check_memory(problem, options)
     stop = stop if stop is not None else threading.Event()
     tr = get_transcription(options.transcription)
@@ -96,14 +99,17 @@ def build_nlp(
     dec = tr.decision(lay, m.nq, m.nu)
     ctrl_upper = resolved_ctrl_upper(problem, options.partitions)
     cv = contact_variables(problem, lay)
+    timing = phase_timing(problem, tr, lay, _warm_durations(warm, problem))
     ctx = constraints.Context(
-        problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv
+        problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv, timing
     )
     cons = constraints.assemble([b for family in constraints.FAMILIES for b in family(ctx)])
-    f = objective_expression(problem, model.kinematics, lay, dec.points)
+    weights = None if timing is None else timing.weights
+    f = objective_expression(problem, model.kinematics, lay, dec.points, weights)
     lbx, ubx = _bounds(lay, dec.blocks, m.nq, m.nu, dec.w.numel(), problem.ctrl_lower, ctrl_upper)
+    t_warm = lay.t if warm is None or timing is None else _warm_times(warm, lay, tr)
     if warm is not None:
-        start = warm_start(warm, lay.t)
+        start = warm_start(warm, t_warm)
     else:
         start = initial_guess(problem, options, lay.t)
     x0 = tr.pack(lay, start)
@@ -111,10 +117,10 @@ def build_nlp(
     if cv is not None:  # the forces follow the transcription's variables in w
         w = ca.vertcat(w, ca.vec(cv.force))
         lbx, ubx = np.concatenate([lbx, cv.lbx]), np.concatenate([ubx, cv.ubx])
-        x0 = np.concatenate([x0, force_start(cv, warm, lay.t)])
-        regulariser = FORCE_REGULARISATION * force_regulariser(cv, lay)
+        x0 = np.concatenate([x0, force_start(cv, warm, t_warm)])
+        regulariser = FORCE_REGULARISATION * force_regulariser(cv, lay, weights)
         regulariser += RATE_REGULARISATION * rate_regulariser(
-            cv, lay, dec.points, problem.ctrl_lower, ctrl_upper
+            cv, lay, dec.points, problem.ctrl_lower, ctrl_upper, timing
         )
         f = f + regulariser
     elif options.ctrl_rate_weight > 0:
@@ -122,6 +128,10 @@ def build_nlp(
             lay, dec.points, problem.ctrl_lower, ctrl_upper
         )
         f = f + regulariser
+    if timing is not None:  # the free durations come last in w
+        w = ca.vertcat(w, timing.durations)
+        lbx, ubx = np.concatenate([lbx, timing.lbx]), np.concatenate([ubx, timing.ubx])
+        x0 = np.concatenate([x0, timing.x0])
     x0 = np.clip(x0, lbx, ubx)
     return Nlp(
         w,
@@ -143,7 +153,25 @@ def build_nlp(
         stop,
         cv,
         regulariser,
+        timing,
     )
+
+
+def _warm_durations(warm: Solution | None, problem: Problem) -> np.ndarray | None:
+    """A warm start's solved phase durations when it has the same free phases, s."""
+    if warm is None or not warm.free_durations or warm.problem.phases != problem.phases:
+        return None
+    return np.array([ph.duration for ph in warm.phases], float)
+
+
+def _warm_times(warm: Solution, lay: Layout, tr: Transcription) -> np.ndarray:
+    """Where this mesh's points sit on a warm start's solved schedule: the same fraction of
+    the same phase (its durations are the starting ones), s."""
+    durations = _warm_durations(warm, warm.problem)
+    if durations is None:
+        return lay.t
+    steps = interval_steps(warm.problem.phases, durations, lay.duration, lay.partitions)
+    return tr.layout(lay.duration, lay.partitions, steps).t
 
 
 # Two sites on one rigid foot can push against each other along it without moving anything:
@@ -154,9 +182,10 @@ def build_nlp(
 FORCE_REGULARISATION = 1e-6
 
 
-def force_regulariser(cv: ContactVariables, lay) -> ca.MX:
-    """Integral of sum_c |f_c / (m g)|^2 dt by the transcription's quadrature, s."""
-    return ca.sum1(cv.force**2) @ ca.DM(lay.weights)
+def force_regulariser(cv: ContactVariables, lay, weights: ca.MX | None = None) -> ca.MX:
+    """Integral of sum_c |f_c / (m g)|^2 dt by the transcription's quadrature, s (weights:
+    the quadrature weights as expressions, with free phase durations)."""
+    return ca.sum1(cv.force**2) @ (ca.DM(lay.weights) if weights is None else weights)
 
 
 # With contact the forces are free variables the motion does not pin down point by point: the
@@ -171,26 +200,34 @@ def force_regulariser(cv: ContactVariables, lay) -> ca.MX:
 RATE_REGULARISATION = 1e-5
 
 
-def ctrl_rate_cost(lay, p, lower, upper) -> ca.MX:
+def _gaps(lay, timing: PhaseTiming | None):
+    """(1, npts - 1) the time between neighbouring points, s (expressions with free
+    durations)."""
+    if timing is None:
+        return ca.DM(np.diff(lay.t)).T
+    return (timing.times[1:] - timing.times[:-1]).T
+
+
+def ctrl_rate_cost(lay, p, lower, upper, timing: PhaseTiming | None = None) -> ca.MX:
     """Sum over neighbouring points of |du / span|^2 / dt: the integral of the squared control
     rate relative to each control's span (1 where unbounded), s^-1."""
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
-    dt = np.diff(lay.t)
     du = (p.ctrl[:, 1:] - p.ctrl[:, :-1]) / ca.DM(span)
-    return ca.sum2(ca.sum1(du**2) / ca.DM(dt).T)
+    return ca.sum2(ca.sum1(du**2) / _gaps(lay, timing))
 
 
-def rate_regulariser(cv: ContactVariables, lay, p, lower, upper) -> ca.MX:
+def rate_regulariser(
+    cv: ContactVariables, lay, p, lower, upper, timing: PhaseTiming | None = None
+) -> ca.MX:
     """ctrl_rate_cost and, where a site is in contact at both neighbouring points,
     |df / (m g)|^2 / dt: the integral of the squared rates, s^-1."""
-    dt = np.diff(lay.t)
-    cost = ctrl_rate_cost(lay, p, lower, upper)
+    cost = ctrl_rate_cost(lay, p, lower, upper, timing)
     on = cv.schedule.stance  # the fall to 0 at take-off counts too
     both = on[1:] | on[:-1]  # (npts - 1, nsite)
     df = cv.force[:, 1:] - cv.force[:, :-1]
     mask = np.repeat(both.T, 3, axis=0).astype(float)  # (3 nsite, npts - 1)
-    return cost + ca.sum2(ca.sum1((df * ca.DM(mask)) ** 2) / ca.DM(dt).T)
+    return cost + ca.sum2(ca.sum1((df * ca.DM(mask)) ** 2) / _gaps(lay, timing))
 
 
 def force_start(cv: ContactVariables, warm: Solution | None, t: np.ndarray) -> np.ndarray:

@@ -32,6 +32,7 @@ from .contact import (
     qfrc_contact,
     site_functions,
 )
+from .timing import PhaseTiming
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +49,7 @@ class Context:
     symbolic: SymbolicModel | None  # the symbolic backend's dynamics (None for mujoco)
     stop: threading.Event  # the solve's cancellation token
     contact: ContactVariables | None = None  # the contact forces (None: contact-free)
+    timing: PhaseTiming | None = None  # free phase durations (None: a fixed mesh)
 
     @property
     def point_labels(self) -> list[str]:
@@ -79,8 +81,19 @@ def defects(c: Context) -> list[Block]:
     names = c.model.joint_names
     return [
         Block(name, expr, 0.0, 0.0, names, c.interval_labels)
-        for name, expr in c.transcription.defects(c.layout, c.points)
+        for name, expr in c.transcription.defects(
+            c.layout, c.points, None if c.timing is None else c.timing.steps
+        )
     ]
+
+
+def phase_durations(c: Context) -> list[Block]:
+    """With free phase durations: all phases add up to the motion's duration (s)."""
+    if c.timing is None:
+        return []
+    total = ca.sum1(c.timing.durations) + c.timing.fixed_total
+    d = c.problem.duration
+    return [Block("phase durations", total, d, d, ["sum"], ["all phases"])]
 
 
 def dynamics(c: Context) -> list[Block]:
@@ -365,6 +378,7 @@ FAMILIES: tuple[Callable[[Context], list[Block]], ...] = (
     angular_speed,
     friction_cone,
     stance_pins,
+    phase_durations,
 )
 
 

@@ -48,8 +48,13 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
     node_sum = node_sum_expression(problem, problem.model.kinematics, lay, p)
     extra = nlp.regulariser if nlp.regulariser is not None else ca.MX(0)
     force = nlp.contact.newton if nlp.contact is not None else ca.MX(0)
-    unpack = ca.Function("unpack", [nlp.w], [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum, extra, force])
-    q, v, a, ctrl, g, node_sum, extra, force = (np.array(x) for x in unpack(w))
+    times = nlp.timing.times if nlp.timing is not None else ca.MX(ca.DM(lay.t))
+    outs = [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum, extra, force, times]
+    unpack = ca.Function("unpack", [nlp.w], outs)
+    q, v, a, ctrl, g, node_sum, extra, force, times = (np.array(x) for x in unpack(w))
+    t = lay.t.copy() if nlp.timing is None else times.ravel()
+    if nlp.timing is not None:
+        t[-1] = problem.duration  # the sum constraint holds it to IPOPT's tolerance
     g = g.ravel()
     viol_g = np.maximum(nlp.lbg - g, g - nlp.ubg).clip(min=0)
     viol_x = np.maximum(nlp.lbx - w, w - nlp.ubx).clip(min=0)
@@ -87,7 +92,7 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
             "lam_g": np.array(res["lam_g"]).ravel(),
         },
         trajectory=Trajectory(
-            t=lay.t.copy(),
+            t=t,
             qpos=q.T,
             qvel=v.T,
             qacc=a.T,

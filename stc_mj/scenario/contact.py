@@ -8,7 +8,10 @@ floor = 0.0                 # the floor's height, m (default 0)
 [[phases]]                  # in time order; their durations add up to the duration
 kind = "stance"             # "stance" (sites on the floor) or "flight"
 sites = ["heel", "toe"]     # a stance's sites (default: all contact sites)
-duration = 0.5              # s
+duration = 0.5              # s (a free phase: the starting guess)
+free = true                 # optional: the optimiser chooses the duration ...
+min_duration = 0.3          # ... in this range, s (at least two phases free)
+max_duration = 0.8
 """
 
 from __future__ import annotations
@@ -16,10 +19,10 @@ from __future__ import annotations
 from typing import Any
 
 from ..phases import PHASE_KINDS, Contact, Phase
-from .reader import _Reader
+from .reader import ScenarioError, _Reader
 
 CONTACT_KEYS = ("sites", "friction", "floor", "clearance")
-PHASE_KEYS = ("kind", "sites", "duration")
+PHASE_KEYS = ("kind", "sites", "duration", "free", "min_duration", "max_duration")
 
 
 def _names(r: _Reader, value: Any, field: str) -> tuple[str, ...]:
@@ -64,5 +67,21 @@ def contact_fields(r: _Reader, data: dict) -> dict[str, Any]:
             r.fail(f"{where}.sites", "nothing: a flight touches no site", p["sites"])
         else:
             ph_sites = ()
-        phases.append(Phase(kind, duration, ph_sites))
+        free = p.get("free", False)
+        if not isinstance(free, bool):
+            r.fail(f"{where}.free", "true or false", free)
+        bounds = {
+            k: r.number(p[k], f"{where}.{k}", positive=True)
+            for k in ("min_duration", "max_duration")
+            if k in p
+        }
+        if free and len(bounds) < 2:
+            missing = next(k for k in ("min_duration", "max_duration") if k not in bounds)
+            r.fail(f"{where}.{missing}", "a duration in s (a free phase's range)", None)
+        if bounds and not free:
+            r.fail(f"{where}.free", "true (min_duration and max_duration need it)", free)
+        try:
+            phases.append(Phase(kind, duration, ph_sites, free, **bounds))
+        except ValueError as e:
+            raise ScenarioError(f"{r.source}: {where}: {e}") from None
     return {"contact": contact, "phases": tuple(phases)}

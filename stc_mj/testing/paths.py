@@ -46,7 +46,7 @@ class TimedPath:
         if self.solution is not None:
             sol = self.solution
             tr = get_transcription(sol.options.transcription)
-            layout = tr.layout(sol.problem.duration, sol.options.partitions)
+            layout = sol.layout
             q, _, ctrl = tr.sample(layout, sol.trajectory.points(), times)
             return sol.model.coordinates.from_qpos(q), ctrl
         assert self.values is not None

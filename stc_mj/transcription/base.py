@@ -22,7 +22,9 @@ import numpy as np
 
 @dataclass(frozen=True, eq=False)
 class Layout:
-    """The points of a uniform mesh with `partitions` intervals of length h on [0, duration]."""
+    """The points of a mesh with `partitions` intervals on [0, duration]: uniform (every step
+    duration / partitions), or with the steps given (free phase durations: one step length per
+    phase)."""
 
     t: np.ndarray  # (npts,) time of every point, increasing
     is_node: np.ndarray  # (npts,) bool: an interval boundary (else an interior collocation point)
@@ -30,11 +32,37 @@ class Layout:
     weights: np.ndarray  # (npts,) quadrature weights: integral of f ~ sum(weights * f(t))
     duration: float
     partitions: int
+    steps: np.ndarray | None = None  # (partitions,) interval lengths, s; None: uniform
+
+    def __post_init__(self) -> None:
+        if self.steps is None:
+            object.__setattr__(
+                self, "steps", np.full(self.partitions, self.duration / self.partitions)
+            )
+
+    @property
+    def step_lengths(self) -> np.ndarray:
+        """(partitions,) the interval lengths, s."""
+        return cast(np.ndarray, self.steps)
+
+    @property
+    def uniform(self) -> bool:
+        """Every interval has the same length."""
+        return bool(np.ptp(self.step_lengths) <= 1e-12 * max(self.duration, 1.0))
 
     @property
     def h(self) -> float:
-        """Interval length, s."""
+        """Interval length, s (a uniform mesh's; ValueError for a mesh of unequal steps)."""
+        if not self.uniform:
+            raise ValueError(
+                "this mesh's intervals differ in length (free phase durations): use its steps"
+            )
         return self.duration / self.partitions
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """(partitions + 1,) the node times, s."""
+        return self.t[self.is_node]
 
     @property
     def npts(self) -> int:
@@ -78,8 +106,28 @@ class Transcription(ABC):
     description: ClassVar[str]
 
     @abstractmethod
-    def layout(self, duration: float, partitions: int) -> Layout:
-        """The points of the mesh."""
+    def layout(self, duration: float, partitions: int, steps: np.ndarray | None = None) -> Layout:
+        """The points of the mesh; steps: (partitions,) interval lengths summing to duration
+        (None: uniform)."""
+
+    def point_times(self, steps: np.ndarray) -> np.ndarray:
+        """The points' times (npts,) for interval lengths steps (partitions,), s: linear in
+        steps. The default: the nodes only."""
+        return np.concatenate([[0.0], np.cumsum(np.asarray(steps, float))])
+
+    def point_weights(self, steps: np.ndarray) -> np.ndarray:
+        """The quadrature weights (npts,) for interval lengths steps, s: linear in steps. The
+        default: the trapezoid rule on the nodes, (h_{i-1} + h_i) / 2."""
+        st = np.asarray(steps, float)
+        return np.concatenate([[st[0] / 2], (st[:-1] + st[1:]) / 2, [st[-1] / 2]])
+
+    def step_matrices(self, partitions: int) -> tuple[np.ndarray, np.ndarray]:
+        """(d times / d steps, d weights / d steps), each (npts, partitions): point_times and
+        point_weights are linear in the steps, so these give them for symbolic steps."""
+        eye = np.eye(partitions)
+        times = np.column_stack([self.point_times(e) for e in eye])
+        weights = np.column_stack([self.point_weights(e) for e in eye])
+        return times, weights
 
     def decision(self, layout: Layout, nq: int, nu: int) -> Decision:
         """Decision variables; by default q, v, a and ctrl at every point."""
@@ -91,8 +139,11 @@ class Transcription(ABC):
         return Decision(w=w, points=Points(q, v, a, u), blocks=("q", "v", "a", "ctrl"))
 
     @abstractmethod
-    def defects(self, layout: Layout, p: Points) -> list[tuple[str, Any]]:
-        """Equalities (name, (n, partitions) expression) that must vanish, one column a interval."""
+    def defects(self, layout: Layout, p: Points, steps=None) -> list[tuple[str, Any]]:
+        """Equalities (name, (n, partitions) expression) that must vanish, one column a interval.
+
+        steps: the interval lengths as CasADi expressions (free phase durations); None: the
+        layout's own."""
 
     def ctrl_hull(self, layout: Layout, p: Points) -> list:
         """Expressions (nu, k) that, kept within the control bounds together with the points'
@@ -126,12 +177,18 @@ class Transcription(ABC):
         times = np.asarray(times, float)
         if times.size and (times.min() < -1e-12 or times.max() > layout.duration + 1e-12):
             raise ValueError(f"sample times outside [0, {layout.duration}] s")
-        idx = np.clip(np.floor(times / layout.h + 1e-9).astype(int), 0, layout.partitions - 1)
+        if layout.uniform:
+            idx = np.floor(times / layout.h + 1e-9).astype(int)
+            starts = np.arange(layout.partitions) * layout.h
+        else:
+            starts = layout.nodes[:-1]
+            idx = np.searchsorted(layout.nodes, times + 1e-9 * layout.duration, side="right") - 1
+        idx = np.clip(idx, 0, layout.partitions - 1)
         rows = [p.q.shape[0], p.v.shape[0], p.ctrl.shape[0]]
         out = [np.empty((times.size, r)) for r in rows]
         for i in np.unique(idx):
             sel = idx == i
-            tau = (times[sel] - i * layout.h)[None, :]
+            tau = (times[sel] - starts[i])[None, :]
             for o, x in zip(out, self.segment(layout, p, int(i), tau), strict=True):
                 o[sel] = np.asarray(x).T
         return tuple(out)
@@ -146,5 +203,34 @@ def interval_of(layout: Layout, t: float) -> tuple[int, float]:
     """Index i of the interval holding t (the last one for t = duration) and tau = t - t_i."""
     if not -1e-12 <= t <= layout.duration + 1e-12:
         raise ValueError(f"time {t} s is outside the motion's span [0, {layout.duration}] s")
-    i = min(int(np.floor(t / layout.h + 1e-9)), layout.partitions - 1)
-    return max(i, 0), t - i * layout.h
+    if layout.uniform:
+        i = max(min(int(np.floor(t / layout.h + 1e-9)), layout.partitions - 1), 0)
+        return i, t - i * layout.h
+    nodes = layout.nodes
+    i = int(np.searchsorted(nodes, t + 1e-9 * layout.duration, side="right")) - 1
+    i = max(min(i, layout.partitions - 1), 0)
+    return i, t - float(nodes[i])
+
+
+def checked_steps(duration: float, partitions: int, steps) -> np.ndarray:
+    """steps as a (partitions,) float array of positive lengths summing to duration."""
+    st = np.asarray(steps, float).ravel()
+    if st.shape != (partitions,) or not np.all(st > 0) or not np.all(np.isfinite(st)):
+        raise ValueError(f"steps must be {partitions} positive interval lengths (got {st.shape})")
+    if abs(st.sum() - duration) > 1e-9 * max(duration, 1.0):
+        raise ValueError(f"the steps add up to {st.sum():.9g} s, not the duration {duration:.9g} s")
+    return st
+
+
+def per_interval(layout: Layout, steps: Any, x: Any, divisor: float = 1.0) -> Any:
+    """x (n, partitions) scaled column-wise by the interval lengths over divisor: by the scalar
+    h / divisor on a uniform mesh when steps is None (bit for bit as before free durations),
+    else by steps / divisor (steps a CasADi row or column, or numpy)."""
+    if steps is None:
+        if layout.uniform:
+            return layout.h / divisor * x
+        steps = layout.step_lengths
+    if isinstance(steps, (ca.MX, ca.SX)) or isinstance(x, (ca.MX, ca.SX)):
+        row: Any = ca.reshape(steps, 1, layout.partitions)
+        return ca.repmat(row / divisor, x.shape[0], 1) * x
+    return (np.asarray(steps, float).reshape(1, -1) / divisor) * x

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Layout, Points, Transcription
+from .base import Layout, Points, Transcription, checked_steps, per_interval
 
 
 class HermiteSimpson(Transcription):
@@ -21,28 +21,53 @@ class HermiteSimpson(Transcription):
     order = 4
     description = "Hermite-Simpson collocation, dynamics at nodes and midpoints"
 
-    def layout(self, duration: float, partitions: int) -> Layout:
+    def layout(self, duration: float, partitions: int, steps=None) -> Layout:
         """Nodes and midpoints, dynamics at all of them, Simpson weights."""
-        t = np.linspace(0.0, duration, 2 * partitions + 1)
-        h = duration / partitions
-        is_node = np.arange(t.size) % 2 == 0
-        w = np.where(is_node, h / 3, 2 * h / 3)
-        w[[0, -1]] = h / 6
-        return Layout(t, is_node, np.ones(t.size, bool), w, duration, partitions)
+        is_node = np.arange(2 * partitions + 1) % 2 == 0
+        dyn = np.ones(is_node.size, bool)
+        if steps is None:
+            t = np.linspace(0.0, duration, 2 * partitions + 1)
+            h = duration / partitions
+            w = np.where(is_node, h / 3, 2 * h / 3)
+            w[[0, -1]] = h / 6
+            return Layout(t, is_node, dyn, w, duration, partitions)
+        st = checked_steps(duration, partitions, steps)
+        t = self.point_times(st)
+        t[-1] = duration
+        return Layout(t, is_node, dyn, self.point_weights(st), duration, partitions, st)
 
-    def defects(self, layout: Layout, p: Points) -> list:
+    def point_times(self, steps: np.ndarray) -> np.ndarray:
+        """Nodes and the midpoints between them, (2N + 1,)."""
+        st = np.asarray(steps, float)
+        nodes = np.concatenate([[0.0], np.cumsum(st)])
+        out = np.empty(2 * st.size + 1)
+        out[0::2], out[1::2] = nodes, nodes[:-1] + st / 2
+        return out
+
+    def point_weights(self, steps: np.ndarray) -> np.ndarray:
+        """Simpson's weights: h_i / 6 at both ends of interval i, 4 h_i / 6 at its midpoint."""
+        st = np.asarray(steps, float)
+        w = np.zeros(2 * st.size + 1)
+        w[0:-1:2] += st / 6
+        w[2::2] += st / 6
+        w[1::2] = 4 * st / 6
+        return w
+
+    def defects(self, layout: Layout, p: Points, steps=None) -> list:
         """Hermite midpoint and Simpson defects for q and v, (nq, partitions) each."""
-        h = layout.h
 
         def split(x):
             return x[:, 0:-1:2], x[:, 1::2], x[:, 2::2]
 
+        def hx(x, divisor):
+            return per_interval(layout, steps, x, divisor)
+
         (q0, qc, q1), (v0, vc, v1), (a0, ac, a1) = split(p.q), split(p.v), split(p.a)
         return [
-            ("q-midpoint", qc - (q0 + q1) / 2 - h / 8 * (v0 - v1)),
-            ("v-midpoint", vc - (v0 + v1) / 2 - h / 8 * (a0 - a1)),
-            ("q-simpson", q1 - q0 - h / 6 * (v0 + 4 * vc + v1)),
-            ("v-simpson", v1 - v0 - h / 6 * (a0 + 4 * ac + a1)),
+            ("q-midpoint", qc - (q0 + q1) / 2 - hx(v0 - v1, 8)),
+            ("v-midpoint", vc - (v0 + v1) / 2 - hx(a0 - a1, 8)),
+            ("q-simpson", q1 - q0 - hx(v0 + 4 * vc + v1, 6)),
+            ("v-simpson", v1 - v0 - hx(a0 + 4 * ac + a1, 6)),
         ]
 
     def ctrl_hull(self, layout: Layout, p: Points) -> list:
@@ -58,7 +83,7 @@ class HermiteSimpson(Transcription):
 
     def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
         """(q, v, ctrl): cubic Hermite-Simpson q and v, quadratic ctrl through 3 values."""
-        s = tau / layout.h
+        s = tau / (layout.h if layout.uniform else float(layout.step_lengths[i]))
         j = 2 * i
         c0, cc, c1 = slice(j, j + 1), slice(j + 1, j + 2), slice(j + 2, j + 3)
 

@@ -38,8 +38,11 @@ class ThesisFD(Transcription):
     order = 2
     description = "the thesis's central finite differences of node positions"
 
-    def layout(self, duration: float, partitions: int) -> Layout:
-        """The nodes, dynamics at the interior ones, trapezoid weights; partitions >= 3."""
+    def layout(self, duration: float, partitions: int, steps=None) -> Layout:
+        """The nodes, dynamics at the interior ones, trapezoid weights; partitions >= 3; a
+        uniform mesh only (the central differences assume one step)."""
+        if steps is not None and np.ptp(np.asarray(steps, float)) > 1e-12 * max(duration, 1.0):
+            raise ValueError("thesis_fd needs a uniform mesh (no free phase durations)")
         if partitions < 3:
             raise ValueError(f"thesis_fd needs partitions >= 3 (got {partitions})")
         t = uniform_nodes(duration, partitions)
@@ -59,7 +62,7 @@ class ThesisFD(Transcription):
             w=ca.vertcat(ca.vec(q), ca.vec(u)), points=Points(q, v, a, u), blocks=("q", "ctrl")
         )
 
-    def defects(self, layout: Layout, p: Points) -> list:
+    def defects(self, layout: Layout, p: Points, steps=None) -> list:
         """None: the finite differences are the scheme."""
         return []
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Layout, Points, Transcription, uniform_nodes
+from .base import Layout, Points, Transcription, checked_steps, per_interval, uniform_nodes
 
 
 class Trapezoidal(Transcription):
@@ -20,8 +20,14 @@ class Trapezoidal(Transcription):
     order = 2
     description = "trapezoidal collocation, dynamics at the nodes"
 
-    def layout(self, duration: float, partitions: int) -> Layout:
+    def layout(self, duration: float, partitions: int, steps=None) -> Layout:
         """The nodes, dynamics at all of them, trapezoid weights."""
+        if steps is not None:
+            st = checked_steps(duration, partitions, steps)
+            t = self.point_times(st)
+            t[-1] = duration
+            ones = np.ones(t.size, bool)
+            return Layout(t, ones, ones, self.point_weights(st), duration, partitions, st)
         t = uniform_nodes(duration, partitions)
         h = duration / partitions
         w = np.full(t.size, h)
@@ -29,17 +35,20 @@ class Trapezoidal(Transcription):
         ones = np.ones(t.size, bool)
         return Layout(t, ones, ones, w, duration, partitions)
 
-    def defects(self, layout: Layout, p: Points) -> list:
+    def defects(self, layout: Layout, p: Points, steps=None) -> list:
         """Trapezoid-rule defects for q and v, (nq, partitions) each."""
-        h = layout.h
+
+        def hx(x):
+            return per_interval(layout, steps, x, 2)
+
         return [
-            ("q-defect", p.q[:, 1:] - p.q[:, :-1] - h / 2 * (p.v[:, :-1] + p.v[:, 1:])),
-            ("v-defect", p.v[:, 1:] - p.v[:, :-1] - h / 2 * (p.a[:, :-1] + p.a[:, 1:])),
+            ("q-defect", p.q[:, 1:] - p.q[:, :-1] - hx(p.v[:, :-1] + p.v[:, 1:])),
+            ("v-defect", p.v[:, 1:] - p.v[:, :-1] - hx(p.a[:, :-1] + p.a[:, 1:])),
         ]
 
     def segment(self, layout: Layout, p: Points, i: int, tau) -> tuple:
         """(q, v, ctrl): quadratic q and v, linear ctrl."""
-        s = tau / layout.h
+        s = tau / (layout.h if layout.uniform else float(layout.step_lengths[i]))
         c = slice(i, i + 1)
         n = slice(i + 1, i + 2)
         q0, v0, a0, u0 = p.q[:, c], p.v[:, c], p.a[:, c], p.ctrl[:, c]

@@ -21,6 +21,7 @@ start, open loop, the local consistency check of the contact-free judge.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,10 +79,11 @@ def planned_events(sol: Solution) -> dict[str, tuple[tuple[float, ...], tuple[fl
     """site -> (take-off times, landing times) of the plan's phases, s."""
     p = sol.problem
     assert p.contact is not None
-    b = boundaries(p.phases)
+    phases = sol.phases  # with free durations, as solved
+    b = boundaries(phases)
     out = {}
     for s in p.contact.sites:
-        on = [s in ph.sites for ph in p.phases]
+        on = [s in ph.sites for ph in phases]
         off = tuple(float(b[i + 1]) for i in range(len(on) - 1) if on[i] and not on[i + 1])
         land = tuple(float(b[i + 1]) for i in range(len(on) - 1) if not on[i] and on[i + 1])
         out[s] = (off, land)
@@ -93,7 +95,7 @@ def reference(sol: Solution, m: mujoco.MjModel) -> tuple[ContactReference, float
     p, o = sol.problem, sol.options
     assert p.contact is not None and sol.trajectory.contact_force is not None
     tr = get_transcription(o.transcription)
-    lay = tr.layout(p.duration, o.partitions)
+    lay = sol.layout
     dt = m.opt.timestep
     nstep = round(p.duration / dt)
     t = np.arange(nstep + 1) * dt
@@ -129,11 +131,21 @@ def _has_vertical_base(m: mujoco.MjModel) -> bool:
     return True
 
 
+def judged_step(sol: Solution) -> float:
+    """The mesh step the contact model is set up for, s: the plan's h, or with free phase
+    durations the largest step at most the smallest interval that divides the duration (the
+    physics step must divide the whole motion; the plan's nodes then fall between steps)."""
+    if not sol.free_durations:
+        return sol.h
+    d = sol.problem.duration
+    return d / math.ceil(d / sol.h - 1e-9)
+
+
 def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) -> ContactJudgement:
     """Build the contact model, sample the plan, replay it open loop and stabilised."""
     p = sol.problem
     assert p.contact is not None
-    m, settings = contact_model(sol.model, sol.h, p.contact.sites, p.contact.floor)
+    m, settings = contact_model(sol.model, judged_step(sol), p.contact.sites, p.contact.floor)
     ref, offset = reference(sol, m)
     open_loop = track_contact(m, ref, feedback=False)
     stabilised = track_contact(
@@ -172,18 +184,39 @@ def as_replay(sol: Solution, j: ContactJudgement, tracking: ContactTracking) -> 
 
 def interval_errors(sol: Solution, j: ContactJudgement) -> IntervalErrors:
     """Every mesh interval replayed alone, open loop with contacts on, from the (lowered) plan
-    at its start; errors at its end in the model's coordinates (m, deg)."""
+    at its start; errors at its end in the model's coordinates (m, deg). With free phase
+    durations an interval runs from the physics step nearest its start node to the one nearest
+    its end node, and is compared with the plan there."""
     m, ref = j.model, j.reference
-    n = int(j.settings["steps_per_interval"])
-    parts = sol.options.partitions
+    dt = float(m.opt.timestep)
+    k = np.round(sol.layout.nodes / dt).astype(int)
+    k[-1] = len(ref.ctrl)
     cs = sol.model.coordinates
-    starts = np.array([initial_state(m, ref.qpos[i * n], ref.qvel[i * n]) for i in range(parts)])
-    ctrl = ref.ctrl[: parts * n].reshape(parts, n, -1)
+    counts = np.diff(k)
     with np.errstate(all="ignore"), collected_warnings() as messages:
-        states = simulate(m, starts, ctrl)  # mujoco.rollout, every interval at once
-    end = split_state(m, states[:, -1, :])[1]
+        if np.all(counts == counts[0]):  # mujoco.rollout, every interval at once
+            n, parts = int(counts[0]), len(counts)
+            starts = np.array(
+                [initial_state(m, ref.qpos[i * n], ref.qvel[i * n]) for i in range(parts)]
+            )
+            ctrl = ref.ctrl[: parts * n].reshape(parts, n, -1)
+            end = split_state(m, simulate(m, starts, ctrl)[:, -1, :])[1]
+        else:
+            end = np.array(
+                [
+                    split_state(
+                        m,
+                        simulate(
+                            m,
+                            initial_state(m, ref.qpos[a], ref.qvel[a])[None, :],
+                            ref.ctrl[a:b][None, :, :],
+                        )[:, -1, :],
+                    )[1][0]
+                    for a, b in zip(k[:-1], k[1:], strict=True)
+                ]
+            )
     diverged = bool(messages)
-    err = cs.from_qpos(end) - cs.from_qpos(ref.qpos[n::n][:parts])
+    err = cs.from_qpos(end) - cs.from_qpos(ref.qpos[k[1:]])
     diverged = diverged or not np.isfinite(err).all()
     base, angle = position_angle(cs, err)
     return IntervalErrors(err, base, angle, diverged)

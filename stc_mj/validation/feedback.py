@@ -94,14 +94,13 @@ def _weights(coords, thresholds, h: float) -> np.ndarray:
 
 def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
     """The feedback replay (see module docstring) on the schedule of the open-loop replay."""
-    p = sol.problem
     m = replay_model(sol, sch)
     d = mujoco.MjData(m)
     lin = derivative_model(m)  # Euler for RK4 models; the same step
     d_lin = mujoco.MjData(lin)
     nq, nv, nu = m.nq, m.nv, m.nu
     tr = get_transcription(sol.options.transcription)
-    lay = tr.layout(p.duration, sol.options.partitions)
+    lay = sol.layout
     q_plan, v_plan, _ = tr.sample(lay, sol.trajectory.points(), sch.t)
     u_plan = sch.ctrl
     nstep = len(u_plan)

@@ -132,9 +132,8 @@ def planned_pose(sol: Solution, t: float | np.ndarray) -> tuple[np.ndarray, np.n
     """
     scalar = np.ndim(t) == 0
     times = np.atleast_1d(np.asarray(t, float))
-    p = sol.problem
     tr = get_transcription(sol.options.transcription)
-    layout = tr.layout(p.duration, sol.options.partitions)
+    layout = sol.layout
     q, _, ctrl = tr.sample(layout, sol.trajectory.points(), times)
     traj = sol.trajectory
     node_t = traj.t[traj.is_node]

@@ -84,7 +84,7 @@ def _prepare(run_dir, simulated):
 
 def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool, held: bool) -> list:
     names, unit = control_labels(model)
-    phase = phase_at(run.solution.problem.phases, t)
+    phase = phase_at(run.solution.phases, t)
     left, right = status_text(t, ctrl, names, held=held, unit=unit, phase=phase)
     legend = legend_text(
         simulated=simulated,

@@ -142,7 +142,7 @@ class _Frame:
             self.ghost.draw(scn, p.ghost[0], self.overlay.ghost_rgba)
         if self.arrows is not None:
             self.arrows.draw(scn, data, t)
-        phase = phase_at(self.run.solution.problem.phases, t)
+        phase = phase_at(self.run.solution.phases, t)
         left, right = status_text(
             t, p.ctrl[0], self.names, held=bool(p.held[0]), unit=self.unit, phase=phase
         )
