@@ -4,9 +4,16 @@ A figure of n >= 1 links: link i has length L_i (m), radius R_i (m) and density 
 (kg); link 1 sits on a free planar base (slides base_x, base_z and hinge q1, its absolute angle);
 link i + 1 hangs from the tip of link i by hinge joint{i+1}, optionally with a variable-stiffness
 spring spring{i} (ctrl = stiffness in N.m/rad, torque = ctrl (rest - angle), bounds as the
-actuator's ctrlrange) and optional joint limits (rad, relative to the parent link). Sites: base,
-tip1..tipn. The same conventions as models/luxo.xml, which is this builder's output for the
-thesis's Table 5.1 parameters up to comments and visuals (a test compares the compiled models).
+actuator's ctrlrange) or a torque motor motor{i} (ctrl in -1..1 times motor_torque N.m), and
+optional joint limits (rad, relative to the parent link). Sites: base, tip1..tipn. The same
+conventions as models/luxo.xml, which is this builder's output for the thesis's Table 5.1
+parameters up to comments and visuals (a test compares the compiled models).
+
+With feet, link 1 is a foot that can stand on the floor: MuJoCo's contacts are on, and two
+spheres of foot_radius (m) under its ends touch the floor, their lowest points the sites heel
+(under base) and toe (under tip1), foot_radius below the cylinder's surface side (local -z, the
+floor's side when q1 = 0); nothing else touches. A plan pivots about a site, a sphere of radius
+r rolls (README, Contact): keep foot_radius small (default 1 mm).
 """
 
 from __future__ import annotations
@@ -40,6 +47,10 @@ class Figure:
     stiffness_bounds: tuple[tuple[float, float], ...] | None = None  # default (0, 1000)
     limits: tuple[tuple[float, float] | None, ...] | None = None  # default none
     name: str = "figure"
+    feet: bool = False  # link 1 stands on the floor: contacts on, heel and toe sites
+    foot_radius: float = 0.001  # m, the contact spheres under the foot's ends
+    actuators: str = "springs"  # "springs" (ctrl = stiffness) or "motors" (ctrl x motor_torque)
+    motor_torque: float = 1.0  # N.m at ctrl 1, with actuators = "motors"
 
     def __post_init__(self) -> None:
         n = len(self.lengths)
@@ -67,6 +78,12 @@ class Figure:
         for i, lim in enumerate(self.limits or ()):
             if lim is not None and not lim[0] < lim[1]:
                 raise ValueError(f"limits[{i}]: lower {lim[0]} must be < upper {lim[1]} rad")
+        if self.actuators not in ("springs", "motors"):
+            raise ValueError(f"actuators must be 'springs' or 'motors' (got {self.actuators!r})")
+        for field in ("foot_radius", "motor_torque"):
+            x = getattr(self, field)
+            if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
+                raise ValueError(f"{field} must be a finite number > 0 (got {x!r})")
 
     @staticmethod
     def from_masses(lengths, radii, masses, **kw) -> Figure:
@@ -91,9 +108,10 @@ def build_spec(fig: Figure) -> mujoco.MjSpec:
     spec.option.gravity = [0.0, 0.0, -9.81]
     spec.option.timestep = TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    spec.option.disableflags = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(
-        mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL
-    )
+    flags = int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    if not fig.feet:
+        flags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    spec.option.disableflags = flags
     spec.worldbody.add_light(name="sun", pos=[2, -3, 4], dir=[-0.3, 0.6, -0.8])
     spec.worldbody.add_geom(
         name="floor",
@@ -101,8 +119,8 @@ def build_spec(fig: Figure) -> mujoco.MjSpec:
         size=[10, 2, 0.1],
         pos=[2, 0, 0],
         rgba=[0.8, 0.8, 0.8, 1],
-        contype=0,
-        conaffinity=0,
+        contype=1 if fig.feet else 0,
+        conaffinity=1 if fig.feet else 0,
     )
     hinge, slide = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
     colours = [[0.8, 0.3, 0.2, 1], [0.3, 0.3, 0.8, 1], [0.9, 0.8, 0.2, 1], [0.3, 0.7, 0.3, 1]]
@@ -133,9 +151,29 @@ def build_spec(fig: Figure) -> mujoco.MjSpec:
             conaffinity=0,
         )
         body.add_site(name=f"tip{i + 1}", pos=[fig.lengths[i], 0, 0])
+        if i == 0 and fig.feet:
+            low, r = -fig.radii[0], fig.foot_radius
+            for name, x in (("heel", 0.0), ("toe", fig.lengths[0])):
+                body.add_site(name=name, pos=[x, 0, low - r])
+                body.add_geom(
+                    name=name,
+                    type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                    pos=[x, 0, low],
+                    size=[r, 0, 0],
+                    density=0.0,
+                    rgba=[0.2, 0.2, 0.2, 1],
+                )
         parent = body
     for j in range(n - 1):
         if fig.springs is not None and not fig.springs[j]:
+            continue
+        if fig.actuators == "motors":
+            motor = spec.add_actuator(
+                name=f"motor{j + 1}", target=f"joint{j + 2}", trntype=mujoco.mjtTrn.mjTRN_JOINT
+            )
+            motor.gear[0] = fig.motor_torque
+            motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            motor.ctrlrange = [-1.0, 1.0]
             continue
         rest = (fig.rest_angles or [0.0] * n)[j]
         lo, hi = (fig.stiffness_bounds or [(0.0, 1000.0)] * n)[j]

@@ -480,6 +480,35 @@ def test_free_phase_durations_choose_the_schedule(free_hop, tmp_path):
     np.testing.assert_allclose(ends, np.cumsum(durations), atol=1e-12)
 
 
+@pytest.mark.slow
+def test_a_flight_that_does_not_keep_its_momentum_is_named(free_hop):
+    """The plan's own flight invariants: the hop's flight keeps its momentum to 1% of M v
+    (measured 0.2%: the discretisation); a plan whose base rises 0.3 m/s too fast at one point
+    of its flight (15.8 kg x 0.3 m/s = 4.7 N.s, 15% of M v) is beyond the 5% limit, and the
+    verdict's reason names the flight."""
+    import dataclasses
+
+    from stc_mj.validation.contact_judge import ContactLimits, contact_verdict, flight_drifts
+
+    sol = free_hop[0]
+    (f,) = flight_drifts(sol)
+    assert max(f["momentum_x_Ns"], f["momentum_z_plus_Mgt_Ns"]) <= 0.01 * f["momentum_scale_Ns"]
+    tr = sol.trajectory
+    k = int(np.flatnonzero((tr.t > f["start_s"] + 0.05) & (tr.t < f["end_s"] - 0.05))[0])
+    qvel = tr.qvel.copy()
+    qvel[k, 1] += 0.3  # rootz
+    bad = dataclasses.replace(sol, trajectory=dataclasses.replace(tr, qvel=qvel))
+    (g,) = flight_drifts(bad)
+    assert g["momentum_z_plus_Mgt_Ns"] == pytest.approx(4.75, rel=0.05)
+    assert g["momentum_z_plus_Mgt_Ns"] > 0.05 * g["momentum_scale_Ns"]
+    v = stc_mj.validate(sol)
+    assert v.contact is not None
+    j = dataclasses.replace(v.contact, flights=(g,))
+    lim = ContactLimits(0.01, 1.0, 0.002, 0.002, 0.1)
+    _, reasons = contact_verdict(bad, j, lim)
+    assert any("does not keep its momentum" in r for r in reasons), reasons
+
+
 def test_warm_start_carries_the_contact_forces(standing):
     """A contact solve warm-started from its own answer starts at the optimum: its forces are
     resampled too (the weight-sharing guess would be off), so IPOPT needs few iterations."""

@@ -209,3 +209,60 @@ def test_model_command(tmp_path, capsys):
     )
     assert "one per link" in capsys.readouterr().err
     _ = dataclasses
+
+
+def test_a_figure_with_feet_stands_on_heel_and_toe():
+    """feet = true: contacts on, two spheres of foot_radius under the foot's ends whose lowest
+    points are the heel and toe sites (to round-off: the site is placed there), nothing else
+    touching; with the foot flat at base_z = radius + foot_radius both sites are on the floor
+    and MuJoCo finds exactly the two sphere contacts there (distance 0 to round-off)."""
+    fig = Figure((0.2, 0.3, 0.15), (0.01, 0.01, 0.03), (1000.0,) * 3, feet=True, foot_radius=0.002)
+    m = mujoco.MjModel.from_xml_string(build_xml(fig))
+    assert not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    touching = [
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+        for g in range(m.ngeom)
+        if m.geom_contype[g] or m.geom_conaffinity[g]
+    ]
+    assert touching == ["floor", "heel", "toe"]
+    d = mujoco.MjData(m)
+    d.qpos[1] = 0.01 + 0.002
+    mujoco.mj_forward(m, d)
+    for name in ("heel", "toe"):
+        site, geom = d.site(name).xpos, d.geom(name).xpos
+        assert site[2] == pytest.approx(0.0, abs=1e-12)
+        assert geom[2] - 0.002 == pytest.approx(site[2], abs=1e-12)
+        assert site[0] == pytest.approx(0.0 if name == "heel" else 0.2, abs=1e-12)
+    pairs = sorted(
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(c.geom[1])) for c in d.contact[: d.ncon]
+    )
+    assert pairs == ["heel", "toe"]
+    assert max(abs(c.dist) for c in d.contact[: d.ncon]) <= 1e-12
+
+
+def test_a_figure_with_motors_and_its_scenario_keys(tmp_path):
+    """actuators = "motors": a torque motor per joint after the first link, ctrl in -1..1 times
+    motor_torque N.m; the scenario's [figure] keys feet, foot_radius, actuators, motor_torque
+    reach the model, and a wrong value is a one-line error naming the field."""
+    fig = Figure((0.2, 0.3), (0.01, 0.01), (1000.0, 1000.0), actuators="motors", motor_torque=2.5)
+    m = mujoco.MjModel.from_xml_string(build_xml(fig))
+    assert [m.actuator(i).name for i in range(m.nu)] == ["motor1"]
+    assert m.actuator_gear[0, 0] == 2.5
+    np.testing.assert_array_equal(m.actuator_ctrlrange[0], [-1.0, 1.0])
+    text = (Path(__file__).parent.parent / "examples" / "four_link_jump.toml").read_text()
+    text = text.replace(
+        "densities = [2700.0, 2700.0, 2700.0, 2700.0]  # kg/m^3",
+        "densities = [2700.0, 2700.0, 2700.0, 2700.0]\nfeet = true\nfoot_radius = 0.003\n"
+        'actuators = "motors"\nmotor_torque = 4.0',
+    )
+    path = tmp_path / "lamp.toml"
+    path.write_text(text)
+    mj = load_scenario(path).problem.model.mj
+    assert mj.actuator_gear[:, 0].tolist() == [4.0, 4.0, 4.0]
+    assert mj.geom("heel").size[0] == 0.003
+    path.write_text(text.replace('actuators = "motors"', 'actuators = "pistons"'))
+    with pytest.raises(ScenarioError, match="figure.actuators") as err:
+        load_scenario(path)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="motor_torque must be"):
+        Figure((0.2,), (0.01,), (1000.0,), motor_torque=-1.0)

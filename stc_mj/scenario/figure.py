@@ -49,6 +49,16 @@ def figure_xml(r: _Reader, table: dict) -> str:
             else tuple(math.radians(r.number(y, f"figure.limits[{i}]", positive=False)) for y in x)
             for i, x in enumerate(lim)
         )
+    if "feet" in table:
+        if not isinstance(table["feet"], bool):
+            r.fail("figure.feet", "true or false", table["feet"])
+        kw["feet"] = table["feet"]
+    if "foot_radius" in table:
+        kw["foot_radius"] = r.number(table["foot_radius"], "figure.foot_radius", positive=True)
+    if "actuators" in table:
+        kw["actuators"] = r.choice(table["actuators"], "figure.actuators", ("springs", "motors"))
+    if "motor_torque" in table:
+        kw["motor_torque"] = r.number(table["motor_torque"], "figure.motor_torque", positive=True)
     try:
         if "masses" in table:
             fig = Figure.from_masses(lengths, radii, numbers("masses"), **kw)

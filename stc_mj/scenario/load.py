@@ -83,6 +83,10 @@ TABLES = {
         "stiffness_lower",
         "stiffness_upper",
         "limits",
+        "feet",
+        "foot_radius",
+        "actuators",
+        "motor_torque",
     ),
 }
 

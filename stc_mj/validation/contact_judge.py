@@ -33,6 +33,7 @@ from ..outcome import Status, Verdict
 from ..phases import boundaries
 from ..solution import Solution
 from ..transcription import get_transcription
+from .checks import invariants
 from .contact_model import contact_model, lowered, resting_offset
 from .contact_replay import ContactReference, ContactTracking, track_contact
 from .contact_sites import ContactReport, contact_report
@@ -59,12 +60,14 @@ class ContactJudgement:
     report: ContactReport  # of the stabilised replay
     open_loop_report: ContactReport
     model: mujoco.MjModel  # the contact model the replays ran on
+    flights: tuple[dict, ...] = ()  # the plan's momentum drift in each flight (flight_drifts)
 
     def to_dict(self) -> dict[str, Any]:
         """validation.json's "contact" block."""
         return {
             "settings": self.settings,
             "resting_offset_m": self.resting_offset_m,
+            "flights": list(self.flights),
             "stabilised": self.stabilised.to_dict() | self.report.to_dict(),
             "open_loop": self.open_loop.to_dict()
             | {
@@ -161,7 +164,42 @@ def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) ->
         report=contact_report(m, ref, stabilised, events, interval_s=sol.h),
         open_loop_report=contact_report(m, ref, open_loop, events, interval_s=sol.h),
         model=m,
+        flights=flight_drifts(sol),
     )
+
+
+# A plan's flight keeps its momentum to its discretisation error: 0.2-0.3% of M v on the
+# hopper's hops (60 partitions); a builder lamp whose flight zig-zags between nodes and
+# midpoints drifted by 144%. At 5% the motion between the points is not the one planned.
+FLIGHT_DRIFT_SHARE = 0.05
+
+
+def flight_drifts(sol: Solution) -> tuple[dict, ...]:
+    """The plan's own free-flight invariants in every flight phase: with no floor force the
+    horizontal momentum, the vertical momentum plus M g t and the angular momentum about the
+    centre of mass are constant, so their drift (max - min over the phase's points, N.s and
+    kg.m^2/s) measures how far the plan's motion between its points leaves Newton's laws (a
+    mesh that does not resolve the motion: the dynamics hold at the points, the momentum between
+    them does not follow). momentum_scale_Ns: M times the largest centre-of-mass speed in the
+    phase, for scale."""
+    tr, m = sol.trajectory, sol.model.mj
+    b = boundaries(sol.phases)
+    out = []
+    for i, ph in enumerate(sol.phases):
+        if ph.kind != "flight":
+            continue
+        on = (tr.t >= b[i] - 1e-9) & (tr.t <= b[i + 1] + 1e-9)
+        inv = invariants(m, tr.t[on], tr.qpos[on], tr.qvel[on])
+        mass = float(m.body_subtreemass[0])
+        g = -float(m.opt.gravity[2])
+        vz = inv.momentum_z_plus_mgt / mass - g * inv.t
+        speed = float(np.hypot(inv.momentum_x / mass, vz).max(initial=0.0))
+        out.append(
+            {"start_s": float(b[i]), "end_s": float(b[i + 1])}
+            | inv.drift
+            | {"momentum_scale_Ns": mass * speed}
+        )
+    return tuple(out)
 
 
 def as_replay(sol: Solution, j: ContactJudgement, tracking: ContactTracking) -> Replay:
@@ -281,6 +319,16 @@ def contact_verdict(
             reasons.append(
                 f"{s.site} slips {1000 * s.max_slip_m:.3g} mm during a stance "
                 f"(limit {1000 * lim.max_slip_m:g} mm)"
+            )
+    for f in j.flights:
+        worst = max(f["momentum_x_Ns"], f["momentum_z_plus_Mgt_Ns"])
+        share = worst / max(f["momentum_scale_Ns"], 1e-12)
+        if share > FLIGHT_DRIFT_SHARE:
+            reasons.append(
+                f"the plan's flight {f['start_s']:.4g}-{f['end_s']:.4g} s does not keep its "
+                f"momentum: it drifts by {worst:.3g} N.s, {100 * share:.3g}% of M v (limit "
+                f"{100 * FLIGHT_DRIFT_SHARE:g}%; the mesh does not resolve the motion between its "
+                "points)"
             )
     if rep.interval_force_rms_of_weight > lim.max_force_error:
         reasons.append(

@@ -96,10 +96,11 @@ def unpowered_problem(problem: Problem, options: SolveOptions) -> Scenario:
 
 def unpowered_reference(sol: Solution, thresholds: Thresholds | None = None) -> Reference | None:
     """Solve and replay the unpowered flight between sol's poses; None for a model that is not
-    a planar chain."""
+    a planar chain, and for a motion with contact phases (it starts and ends on the floor at
+    rest: a flight with a free launch velocity is not its reference)."""
     from ..nlp.solve import solve
 
-    if not sol.model.is_planar_chain:
+    if not sol.model.is_planar_chain or sol.problem.contact is not None:
         return None
     ref = solve(unpowered_problem(sol.problem, sol.options))
     out = Reference(
