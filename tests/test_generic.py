@@ -560,3 +560,29 @@ def test_tendon_actuators_come_from_mujoco_and_replay(tmp_path):
     assert v.verdict == "realisable" and v.replay.integrator == "RK4"
     with pytest.raises(ValueError, match="objective power needs modelled actuator forces.*'t'"):
         solve(scenario_problem(data | {"objective": "power"}))
+
+
+def test_free_flight_invariants_are_reported_only_where_they_hold(swing_up):
+    """Momentum is an invariant of a free flight in the x-z plane only: a pendulum hinged to the
+    world is pushed by it (its in-plane "drift" is the world's impulse, not an error), a free
+    joint moves out of the plane, a fluid pushes from outside. validation.json then reports no
+    drift and says why; the lamp's flight keeps them."""
+    from stc_mj import get_example
+    from stc_mj.validation.checks import invariants_apply
+
+    d = validate(swing_up).to_dict()
+    assert d["invariant_drift"] is None and d["replay_invariant_drift"] is None
+    assert "not a planar floating base" in d["invariants_not_applicable"]
+    assert invariants_apply(get_example("MPA1c").problem.model.mj) == ""
+    free = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    assert "ball or free" in invariants_apply(free)
+    planar = """<mujoco><option viscosity="{mu}"/><worldbody><body>
+      <joint type="slide" axis="1 0 0"/><joint type="slide" axis="0 0 1"/>
+      <joint type="hinge" axis="0 1 0"/><geom size="0.1"/>
+      <body pos="0.2 0 0"><joint type="hinge" axis="0 1 0"/><geom size="0.05"/></body>
+      </body></worldbody></mujoco>"""
+    assert invariants_apply(mujoco.MjModel.from_xml_string(planar.format(mu=0))) == ""
+    fluid = mujoco.MjModel.from_xml_string(planar.format(mu=0.01))
+    assert "fluid" in invariants_apply(fluid)

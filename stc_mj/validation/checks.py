@@ -37,6 +37,58 @@ class Invariants:
         }
 
 
+_AXIS_TOL = 1e-9  # a joint axis counts as x, z or y when within this of it
+
+
+def _axis_is(axis: np.ndarray, e: tuple[float, float, float]) -> bool:
+    a = np.asarray(axis, float)
+    n = float(np.linalg.norm(a))
+    return n > 0 and bool(np.allclose(np.abs(a / n), e, atol=_AXIS_TOL))
+
+
+def invariants_apply(m: mujoco.MjModel) -> str:
+    """'' when the free-flight invariants hold for m's motions, else why not: they need every
+    body to hang from one planar floating base (slides along x and z and a hinge about y on the
+    body attached to the world), motion in the x-z plane, no forces from outside (fluid,
+    equality constraints) and contacts off."""
+    roots = sorted({int(m.body_rootid[b]) for b in range(1, m.nbody) if m.body_dofnum[b] > 0})
+    if len(roots) != 1:
+        return f"the model has {len(roots)} moving trees, not one floating base"
+    root = roots[0]
+    joints = [j for j in range(m.njnt) if int(m.jnt_bodyid[j]) == root]
+    kinds = sorted(
+        (
+            "slide_x"
+            if _axis_is(m.jnt_axis[j], (1, 0, 0))
+            else "slide_z"
+            if _axis_is(m.jnt_axis[j], (0, 0, 1))
+            else "slide"
+        )
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE
+        else ("hinge_y" if _axis_is(m.jnt_axis[j], (0, 1, 0)) else "hinge")
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
+        else "ball or free"
+        for j in joints
+    )
+    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, root) or f"body {root}"
+    if kinds != ["hinge_y", "slide_x", "slide_z"]:
+        return (
+            f"body '{name}' is not a planar floating base (its joints: {', '.join(kinds) or 'none'}"
+            "; the world pushes on it)"
+        )
+    moving = [j for j in range(m.njnt) if m.jnt_bodyid[j] != root]
+    if any(
+        m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or not _axis_is(m.jnt_axis[j], (0, 1, 0))
+        for j in moving
+    ):
+        return "some joint moves the model out of the x-z plane"
+    if m.opt.density > 0 or m.opt.viscosity > 0:
+        return "the medium's fluid forces (density, viscosity) act from outside"
+    if m.neq > 0:
+        return "equality constraints can push from outside"
+    return ""
+
+
 def invariants(m: mujoco.MjModel, t: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> Invariants:
     """Linear momentum and angular momentum about the centre of mass of the whole model."""
     d = mujoco.MjData(m)

@@ -29,7 +29,7 @@ import numpy as np
 from ..outcome import Verdict
 from ..solution import Solution
 from ..units import Coordinates
-from .checks import Invariants, Resolution, invariants, resolution
+from .checks import Invariants, Resolution, invariants, invariants_apply, resolution
 from .contact_judge import (
     ContactJudgement,
     ContactLimits,
@@ -152,6 +152,12 @@ class Validation:
     judge_error: JudgeError | None = None  # the replay's own integration error (judge.py)
     contact: ContactJudgement | None = None  # motions with contact phases: replay is the
     # stabilised replay with MuJoCo's contacts on (contact_judge.py)
+    invariants_why: str = ""  # why the free-flight invariants do not hold ('' when they do)
+
+    @property
+    def invariants_apply(self) -> bool:
+        """The free-flight invariants hold for this motion (invariants_why is '')."""
+        return not self.invariants_why
 
     def __repr__(self) -> str:
         return (
@@ -178,11 +184,13 @@ class Validation:
                 "max_interval_error": self.max_interval_error,
                 "amplification": self.amplification,
                 # momentum is conserved in a free flight only: with contact phases the floor's
-                # impulses change it, and a drift would mean nothing
-                "invariant_drift": self.invariants.drift if self.contact is None else None,
+                # impulses change it, on a fixed base the world's, outside the x-z plane the
+                # in-plane numbers are not the invariants: a drift would mean nothing there
+                "invariant_drift": self.invariants.drift if self.invariants_apply else None,
                 "replay_invariant_drift": self.replay_invariants.drift
-                if self.contact is None
+                if self.invariants_apply
                 else None,
+                "invariants_not_applicable": "" if self.invariants_apply else self.invariants_why,
                 "max_omega_h": {
                     n: float(self.resolution.omega_h[:, j].max(initial=0))
                     for j, n in enumerate(self.resolution.actuator_names)
@@ -393,7 +401,8 @@ def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Valid
         judge_estimated=False,
     )
     out = _validation(c, measured, evidence, verdict, reasons, None)
-    return dataclasses.replace(out, contact=j, judge_error=None)
+    floor = "contact phases: the floor's impulses change the momentum"
+    return dataclasses.replace(out, contact=j, judge_error=None, invariants_why=floor)
 
 
 def _validation(
@@ -441,4 +450,5 @@ def _validation(
         stiffness_controls=sol.model.controls_are_stiffness,
         feedback=tracking,
         judge_error=measured["judge"].error if "judge" in measured else None,
+        invariants_why=invariants_apply(sol.model.mj),
     )
