@@ -318,6 +318,7 @@ def load_run(run_dir: str | Path) -> Solution:
         trajectory=tr,
         objective_node_sum=float(summary.get("objective_node_sum", float("nan"))),
         nlp=nlp,
+        worst_constraint_unit=str(summary.get("worst_constraint_unit", "")),
     )
 
 

@@ -17,7 +17,7 @@ from .outcome import Status
 from .phases import Phase, boundaries, phase_nodes, with_durations
 from .problem import Problem
 from .transcription import Layout, Points, get_transcription
-from .units import Coordinates
+from .units import Coordinates, amount
 
 ARRAYS = ("t", "qpos", "qvel", "qacc", "ctrl", "is_node", "dynamics_enforced")
 FORMAT_VERSION = 2  # 2: options apart from the problem, model.mjb and model.xml in the folder
@@ -89,6 +89,14 @@ class Solution:
     nlp: dict[str, np.ndarray] | None = None
     # IPOPT's own record per iteration (0 = the start): HISTORY_COLUMNS -> (iterations + 1,)
     ipopt_history: dict[str, np.ndarray] | None = None
+    worst_constraint_unit: str = ""  # the worst constraint's unit ('' where it has none)
+
+    @property
+    def violation_text(self) -> str:
+        """'1.72e-07 N (dynamics[rootz] at t=0.475s)': the largest violation in its unit, an
+        angle also in degrees (poses are given in degrees)."""
+        text = amount(self.max_constraint_violation, self.worst_constraint_unit)
+        return f"{text} ({self.worst_constraint})"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "status", Status(self.status))
@@ -167,6 +175,7 @@ class Solution:
             "objective_regulariser": self.objective_regulariser,
             "max_constraint_violation": self.max_constraint_violation,
             "worst_constraint": self.worst_constraint,
+            "worst_constraint_unit": self.worst_constraint_unit,
             "max_dynamics_residual": self.max_dynamics_residual,
             "solve_seconds": self.solve_seconds,
             "points": int(tr.t.size),

@@ -11,6 +11,7 @@ q2 = q1 + joint2 and q3 = q1 + joint2 + joint3.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,3 +133,12 @@ def coordinates(m) -> Coordinates:
     angle = np.array([angle[j] for j in order], bool)
     position = tuple(i for i in range(m.nq) if not angle[i])
     return Coordinates(tuple(names), np.eye(m.nq), angle, position, "joints")
+
+
+def amount(value: float, unit: str) -> str:
+    """'3.1e-04 rad (0.0178 deg)': a value in its unit ('' for none), an angle or angular
+    rate also in degrees (the unit poses are given in)."""
+    text = f"{value:.3g}" + (f" {unit}" if unit else "")
+    if unit in ("rad", "rad/s"):
+        text += f" ({math.degrees(value):.3g} {unit.replace('rad', 'deg')})"
+    return text

@@ -314,3 +314,30 @@ def test_the_exact_lower_bound_is_returned_and_said_and_skipped_where_it_cannot_
     sol = solve(cart)
     assert sol.status == "converged" and "looking for a motion" not in sol.message
     assert sol.iterations == solve(cart.replace(lower_bound="off")).iterations
+
+
+def test_every_constraint_row_has_its_unit():
+    """Violations are named in their units (issue 17, item 5): a base slide's equation of motion
+    in N, a hinge's in N.m, position defects in m or rad, velocity defects per second, the floor
+    in m, a spring's control hull in N.m/rad; an angle is printed in degrees too."""
+    from stc_mj import get_example
+    from stc_mj.nlp import build_nlp
+    from stc_mj.units import amount
+
+    ex = get_example("MPA1c")
+    nlp = build_nlp(ex.problem, ex.options)
+    assert len(nlp.units) == len(nlp.labels)
+    by_label = dict(zip(nlp.labels, nlp.units, strict=True))
+
+    def unit_of(prefix: str) -> set[str]:
+        return {u for lab, u in by_label.items() if lab.startswith(prefix)}
+
+    assert unit_of("dynamics[base_x]") == {"N"}
+    assert unit_of("dynamics[joint2]") == {"N.m"}
+    assert unit_of("q-simpson[base_z]") == {"m"} and unit_of("q-simpson[q1]") == {"rad"}
+    assert unit_of("v-simpson[q1]") == {"rad/s"}
+    assert unit_of("floor z") == {"m"}
+    assert unit_of("ctrl interpolant") == {"N.m/rad"}
+    assert "" not in set(nlp.units)
+    assert amount(0.01, "rad") == "0.01 rad (0.573 deg)"
+    assert amount(2e-7, "N") == "2e-07 N"

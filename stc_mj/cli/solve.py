@@ -152,8 +152,8 @@ def _print_solution(sol, out, on_bounds: dict) -> None:
         f"  iterations {sol.iterations}, objective {sol.objective:.6g}, {sol.solve_seconds:.2f} s"
     )
     print(
-        f"  max constraint violation {sol.max_constraint_violation:.3g} ({sol.worst_constraint}),"
-        f" max dynamics residual {sol.max_dynamics_residual:.3g} N.m"
+        f"  max constraint violation {sol.violation_text},"
+        f" max dynamics residual {sol.max_dynamics_residual:.3g} N or N.m"
     )
     if sol.trajectory.ctrl.size:
         stiffness = sol.model.controls_are_stiffness

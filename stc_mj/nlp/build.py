@@ -47,6 +47,7 @@ class Nlp:
     contact: ContactVariables | None = None  # the contact forces (None: contact-free)
     regulariser: ca.MX | None = None  # the part of f that is not the user's objective
     timing: PhaseTiming | None = None  # free phase durations (None: a fixed mesh)
+    units: tuple[str, ...] = ()  # every row of g's unit (constraints.Block.unit)
 
     @property
     def model(self) -> Model:
@@ -154,6 +155,7 @@ def build_nlp(
         cv,
         regulariser,
         timing,
+        cons.units,
     )
 
 

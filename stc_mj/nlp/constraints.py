@@ -57,6 +57,23 @@ class Context:
         return [f"t={t:.6g}s" for t in self.layout.t]
 
     @property
+    def coordinate_units(self) -> list[str]:
+        """Every joint's coordinate unit: 'rad' for a hinge, 'm' for a slide."""
+        hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
+        return ["rad" if int(t) == hinge else "m" for t in self.model.mj.jnt_type]
+
+    @property
+    def force_units(self) -> list[str]:
+        """Every joint's generalised-force unit: 'N.m' for a hinge, 'N' for a slide."""
+        return ["N.m" if u == "rad" else "N" for u in self.coordinate_units]
+
+    @property
+    def ctrl_units(self) -> list[str]:
+        """Every actuator's control unit: 'N.m/rad' for a spring's stiffness, else ''."""
+        unit = "N.m/rad" if self.model.controls_are_stiffness else ""
+        return [unit] * self.model.mj.nu
+
+    @property
     def interval_labels(self) -> list[str]:
         """'interval i' for every mesh interval."""
         return [f"interval {i}" for i in range(self.layout.partitions)]
@@ -74,13 +91,22 @@ class Block:
     cols: Sequence[str]
     is_dynamics: bool = False
     owner: object = None  # a CasADi callback the block's expression calls: kept alive with it
+    unit: str | Sequence[str] = ""  # the rows' unit (one for all, or one per row)
 
 
 def defects(c: Context) -> list[Block]:
     """The transcription's defects (its integration rule), per interval."""
     names = c.model.joint_names
     return [
-        Block(name, expr, 0.0, 0.0, names, c.interval_labels)
+        Block(
+            name,
+            expr,
+            0.0,
+            0.0,
+            names,
+            c.interval_labels,
+            unit=[u if name.startswith("q") else f"{u}/s" for u in c.coordinate_units],
+        )
         for name, expr in c.transcription.defects(
             c.layout, c.points, None if c.timing is None else c.timing.steps
         )
@@ -93,7 +119,7 @@ def phase_durations(c: Context) -> list[Block]:
         return []
     total = ca.sum1(c.timing.durations) + c.timing.fixed_total
     d = c.problem.duration
-    return [Block("phase durations", total, d, d, ["sum"], ["all phases"])]
+    return [Block("phase durations", total, d, d, ["sum"], ["all phases"], unit="s")]
 
 
 def dynamics(c: Context) -> list[Block]:
@@ -123,14 +149,23 @@ def dynamics(c: Context) -> list[Block]:
         r = r - jtf(p.q[:, idx.tolist()], c.contact.newton[:, idx.tolist()])
     labels = c.point_labels
     cols = [labels[i] for i in idx]
-    return [Block("dynamics", r, 0.0, 0.0, c.model.joint_names, cols, True, owner)]
+    names = c.model.joint_names
+    return [Block("dynamics", r, 0.0, 0.0, names, cols, True, owner, unit=c.force_units)]
 
 
 def poses(c: Context) -> list[Block]:
     """The initial and final pose, exactly (m, rad)."""
     p, n, names = c.points, c.layout.npts, c.model.joint_names
     return [
-        Block("initial pose", p.q[:, 0] - ca.DM(c.problem.initial_qpos), 0.0, 0.0, names, ["t=0"]),
+        Block(
+            "initial pose",
+            p.q[:, 0] - ca.DM(c.problem.initial_qpos),
+            0.0,
+            0.0,
+            names,
+            ["t=0"],
+            unit=c.coordinate_units,
+        ),
         Block(
             "final pose",
             p.q[:, n - 1] - ca.DM(c.problem.final_qpos),
@@ -138,6 +173,7 @@ def poses(c: Context) -> list[Block]:
             0.0,
             names,
             [c.point_labels[-1]],
+            unit=c.coordinate_units,
         ),
     ]
 
@@ -156,8 +192,20 @@ def keyframes(c: Context) -> list[Block]:
                 0.0,
                 [str(i) for i in range(len(k.values))],
                 [f"t={k.t:.6g}s"],
+                unit=_keyframe_units(c, k),
             )
         )
+    return out
+
+
+def _keyframe_units(c: Context, k) -> list[str]:
+    """A keyframe row's unit: its coordinate's (per s for a velocity) when it picks one
+    coordinate, else '' (a combination)."""
+    out = []
+    for row in np.array(k.rows, float):
+        nz = np.flatnonzero(row)
+        u = c.coordinate_units[int(nz[0])] if nz.size == 1 else ""
+        out.append(f"{u}/s" if u and k.order == 1 else u)
     return out
 
 
@@ -182,7 +230,8 @@ def floor(c: Context) -> list[Block]:
         for j, s in enumerate(c.contact.site_ids):
             lower[:, moving.index(s)] = np.maximum(lower[:, moving.index(s)], height + swing[:, j])
             lower[c.contact.schedule.stance[inner, j], moving.index(s)] = -np.inf
-    return [Block("floor z", z_sites, lower, np.inf, names, [labels[i] for i in inner])]
+    cols = [labels[i] for i in inner]
+    return [Block("floor z", z_sites, lower, np.inf, names, cols, unit="m")]
 
 
 def swing_height(c: Context) -> np.ndarray:
@@ -229,6 +278,7 @@ def joint_ranges(c: Context) -> list[Block]:
             m.jnt_range[limited, 1],
             [names[a] for a in adr],
             c.point_labels,
+            unit=[c.coordinate_units[j] for j in limited],
         )
     ]
 
@@ -243,7 +293,15 @@ def control_hull(c: Context) -> list[Block]:
         return []
     names = [c.model.actuator_names[j] for j in finite]
     return [
-        Block("ctrl interpolant", e[finite, :], lo[finite], hi[finite], names, c.interval_labels)
+        Block(
+            "ctrl interpolant",
+            e[finite, :],
+            lo[finite],
+            hi[finite],
+            names,
+            c.interval_labels,
+            unit=[c.ctrl_units[j] for j in finite],
+        )
         for e in c.transcription.ctrl_hull(c.layout, c.points)
     ]
 
@@ -255,7 +313,7 @@ def control_midpoints(c: Context) -> list[Block]:
         return []
     names = list(c.model.actuator_names)
     return [
-        Block("ctrl midpoint", e, 0.0, 0.0, names, c.interval_labels)
+        Block("ctrl midpoint", e, 0.0, 0.0, names, c.interval_labels, unit=c.ctrl_units)
         for e in c.transcription.ctrl_midpoint_ties(c.layout, c.points)
     ]
 
@@ -269,7 +327,8 @@ def angular_speed(c: Context) -> list[Block]:
     w_max = c.problem.max_angle_step / c.problem.resolution_h(c.options.partitions)
     names = [n for n, is_a in zip(coords.names, coords.is_angle, strict=True) if is_a]
     rows = ca.DM(coords.angle_rows())
-    return [Block("angular speed", rows @ c.points.v, -w_max, w_max, names, c.point_labels)]
+    v = rows @ c.points.v
+    return [Block("angular speed", v, -w_max, w_max, names, c.point_labels, unit="rad/s")]
 
 
 def friction_cone(c: Context) -> list[Block]:
@@ -291,6 +350,7 @@ def friction_cone(c: Context) -> list[Block]:
                     np.array([0.0, np.inf]),
                     [f"{site}: f{AXES[a]} - mu fz", f"{site}: f{AXES[a]} + mu fz"],
                     [labels[k] for k in pts],
+                    unit="m g",
                 )
             )
     return out
@@ -339,6 +399,7 @@ def stance_pins(c: Context) -> list[Block]:
                     0.0,
                     [site],
                     [labels[k] for k in pts],
+                    unit="m",
                 )
             )
             # The site is at rest where it lands, and (when the scheme has points between the
@@ -360,6 +421,7 @@ def stance_pins(c: Context) -> list[Block]:
                         0.0,
                         [site],
                         [labels[k] for k in still],
+                        unit="m/s",
                     )
                 )
     return out
@@ -392,13 +454,16 @@ class Constraints:
     labels: tuple[str, ...]
     dynamics: np.ndarray  # bool mask of the equation-of-motion rows
     owners: tuple[object, ...]  # callbacks g calls (they must outlive every solver of g)
+    units: tuple[str, ...] = ()  # every row's unit ('' where it has none)
 
 
 def assemble(blocks: list[Block]) -> Constraints:
     """Stack the blocks column by column (CasADi's vec order) into one vector g."""
-    g, lo, hi, labels, dyn = [], [], [], [], []
+    g, lo, hi, labels, dyn, units = [], [], [], [], [], []
     for b in blocks:
         n_r, n_c = b.expr.shape
+        row_units = [b.unit] * n_r if isinstance(b.unit, str) else list(b.unit)
+        units.extend(row_units[r] for _ in range(n_c) for r in range(n_r))
         g.append(ca.vec(b.expr))
         lo.append(np.broadcast_to(b.lower, (n_c, n_r)).ravel())
         hi.append(np.broadcast_to(b.upper, (n_c, n_r)).ravel())
@@ -413,4 +478,5 @@ def assemble(blocks: list[Block]) -> Constraints:
         tuple(labels),
         np.array(dyn, bool),
         tuple(b.owner for b in blocks if b.owner is not None),
+        tuple(units),
     )

@@ -60,11 +60,12 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
     viol_x = np.maximum(nlp.lbx - w, w - nlp.ubx).clip(min=0)
     worst = int(np.argmax(viol_g)) if viol_g.size else 0
     violation = float(max(viol_g.max(initial=0), viol_x.max(initial=0)))
-    worst_label = (
-        nlp.labels[worst]
-        if viol_g.size and viol_g[worst] >= viol_x.max(initial=0)
-        else "control bounds"
-    )
+    on_g = bool(viol_g.size) and viol_g[worst] >= viol_x.max(initial=0)
+    worst_label = nlp.labels[worst] if on_g else "control bounds"
+    if on_g:
+        worst_unit = nlp.units[worst] if worst < len(nlp.units) else ""
+    else:
+        worst_unit = "N.m/rad" if problem.model.controls_are_stiffness else ""
     ipopt_status = str(stats.get("return_status", "unknown"))
     status, message = classify(ipopt_status, violation)
     regulariser = float(extra.item())
@@ -81,6 +82,7 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
         objective=objective,
         max_constraint_violation=violation,
         worst_constraint=worst_label,
+        worst_constraint_unit=worst_unit,
         max_dynamics_residual=float(np.abs(g[nlp.dynamics]).max(initial=0)),
         solve_seconds=seconds,
         objective_node_sum=float(node_sum.item()),

@@ -279,8 +279,7 @@ def contact_verdict(
     st, rep = j.stabilised, j.report
     if sol.status is not Status.CONVERGED:
         reasons.append(
-            f"the plan did not converge ({sol.status.value}; violation "
-            f"{sol.max_constraint_violation:.3g} at {sol.worst_constraint})"
+            f"the plan did not converge ({sol.status.value}; violation {sol.violation_text})"
         )
     if st.diverged:
         why = f"the stabilised contact replay diverged: {st.divergence}"

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..nlp.ipopt import FEASIBILITY_TOL
 from ..outcome import Status, Verdict
+from ..units import amount
 from .checks import Resolution
 from .replay import IntervalErrors, Replay
 
@@ -40,6 +41,7 @@ class Evidence:
     status: Status = Status.CONVERGED  # the plan's solver outcome
     violation: float = 0.0  # the plan's largest constraint violation, the constraint's units
     worst_constraint: str = ""
+    violation_unit: str = ""  # the worst constraint's unit
     judge_base_m: float = 0.0  # the replay's own integration error (judge.py), m
     judge_angle_deg: float = 0.0  # and deg
     judge_estimated: bool = True  # False: not estimated (a replay far off the plan, diverged)
@@ -76,16 +78,20 @@ def infeasible_plan(e: Evidence, t: Limits) -> bool:
     return e.status in (Status.INFEASIBLE, Status.FAILED)
 
 
+def _amount(e: Evidence) -> str:
+    return amount(e.violation, e.violation_unit)
+
+
 def _plan_status(e: Evidence, t: Limits) -> list[str]:
     if infeasible_plan(e, t):
         return [
             f"the plan is not a solution: the solve ended {e.status.value} with a constraint "
-            f"violated by {e.violation:.3g} ({e.worst_constraint}); the replay below judges "
+            f"violated by {_amount(e)} ({e.worst_constraint}); the replay below judges "
             "that point, not a motion that meets the problem"
         ]
     feasible = "feasible, " if e.violation <= FEASIBILITY_TOL else ""
     return [
-        f"the plan is {e.status.value} ({feasible}max violation {e.violation:.3g} in "
+        f"the plan is {e.status.value} ({feasible}max violation {_amount(e)} in "
         f"{e.worst_constraint}; not converged to the requested tolerance)"
     ]
 
