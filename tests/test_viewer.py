@@ -372,3 +372,48 @@ def test_plot_run_writes_trajectory_and_the_validation_figures(run_dir, plan_onl
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
     bare = plots.plot_run(plan_only_dir, tmp_path / "b")
     assert [p.name for p in bare] == ["trajectory.png"]
+
+
+def _figure_height_shares(run, model, camera, fps=8.0):
+    """The share of the frame height the main figure's own geoms cover in every frame, from
+    MuJoCo's segmentation rendering (the lamp's geoms, not the ghost, traces or floor)."""
+    moving = set(scene.moving_bodies(model))
+    geom = int(mujoco.mjtObj.mjOBJ_GEOM)
+    poses = playback.poses_at(run, playback.frame_times(run.duration, fps))
+    data = mujoco.MjData(model)
+    shares = []
+    with render.Offscreen(model, (320, 180)) as off:
+        view = camera(run, model, off.aspect)
+        for k, t in enumerate(poses.t):
+            render._set_pose(model, data, poses.main[k], poses.ctrl[k], t)
+            off.update(data, view)
+            seg = off.segments()
+            own = np.array(
+                [
+                    off.scene.geoms[i].objtype == geom
+                    and int(model.geom_bodyid[off.scene.geoms[i].objid]) in moving
+                    for i in range(off.scene.ngeom)
+                ]
+                + [False]
+            )
+            rows = np.flatnonzero(own[seg].any(axis=1))  # seg -1 indexes the final False
+            shares.append((rows.max() - rows.min() + 1) / 180 if rows.size else 0.0)
+    return np.array(shares)
+
+
+@pytest.mark.parametrize("duration", [2.0, 3.0])
+def test_the_camera_keeps_the_figure_a_quarter_of_the_frame_high(gl, duration, tmp_path):
+    """Issue 18: in every frame of the default render the figure spans at least 25% of the
+    frame height (measured from MuJoCo's segmentation pixels, so only the lamp's own geoms
+    count). The default jump (4 m in 2 s) and a 3 s one: the tracking camera keeps it at about
+    45%, the fixed camera that frames the whole jump leaves it far smaller in some frame."""
+    p = example_problem("MPA1a", backend="symbolic")
+    sc = dataclasses.replace(p, problem=dataclasses.replace(p.problem, duration=duration))
+    d = tmp_path / "run"
+    save_run(solve(sc), d)
+    run = playback.load_run(d)
+    model = run.solution.model.mj
+    tracked = _figure_height_shares(run, model, scene.tracking_camera)
+    assert tracked.min() >= 0.25, tracked
+    fixed = _figure_height_shares(run, model, scene.run_camera)
+    assert fixed.min() < 0.25, fixed  # what the tracking camera fixes

@@ -27,6 +27,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     v.add_argument(
         "--max-seconds", type=float, metavar="S", help="close the viewer after S wall seconds"
     )
+    v.add_argument(
+        "--fixed-camera",
+        action="store_true",
+        help="one camera framing the whole motion (default: follow the figure)",
+    )
 
     r = sub.add_parser("render", help="render a run folder headless to an MP4 and/or a PNG strip")
     r.add_argument("run_dir", help="run folder written by solve")
@@ -36,6 +41,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--size", default="1280x720", help="WIDTHxHEIGHT pixels (default 1280x720)")
     r.add_argument("--poses", type=int, default=8, help="poses in the PNG strip (default 8)")
     r.add_argument("--simulated", action="store_true", help="show the MuJoCo replay as the lamp")
+    r.add_argument(
+        "--fixed-camera",
+        action="store_true",
+        help="video: one camera framing the whole motion (default: follow the figure)",
+    )
 
     p = sub.add_parser("plot", help="draw a run folder's trajectory and validation figures")
     p.add_argument("run_dir", help="run folder written by solve")
@@ -53,7 +63,12 @@ def view_command(args: argparse.Namespace) -> int:
     from .viewer import view
 
     try:
-        view(args.run_dir, simulated=args.simulated, max_seconds=args.max_seconds)
+        view(
+            args.run_dir,
+            simulated=args.simulated,
+            max_seconds=args.max_seconds,
+            fixed_camera=args.fixed_camera,
+        )
     except GLUnavailableError as exc:
         return _no_graphics(exc)
     return 0
@@ -77,7 +92,9 @@ def render_command(args: argparse.Namespace) -> int:
             out = write_strip_png(run.run_dir, args.png, args.poses, size, args.simulated)
             print(f"wrote {out} ({size[0]}x{size[1]}, {args.poses} poses)")
         if args.mp4:
-            out = write_mp4(run.run_dir, args.mp4, args.fps, size, args.simulated)
+            out = write_mp4(
+                run.run_dir, args.mp4, args.fps, size, args.simulated, args.fixed_camera
+            )
             n = frame_count(run.duration, args.fps)
             print(f"wrote {out} ({size[0]}x{size[1]}, {n} frames at {args.fps:g} fps)")
     except (GLUnavailableError, ModuleNotFoundError) as exc:

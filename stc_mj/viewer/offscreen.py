@@ -193,6 +193,32 @@ class Offscreen:
         mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
         return np.flipud(self._rgb).copy()
 
+    def segments(self) -> np.ndarray:
+        """(height, width) int: the index into scene.geoms of the geom seen at every pixel
+        (-1: none), by MuJoCo's segmentation rendering (mjRND_SEGMENT, mjRND_IDCOLOR)."""
+        assert self._ctx is not None, "render on a closed Offscreen"
+        flags = self.scene.flags
+        seg, idc = mujoco.mjtRndFlag.mjRND_SEGMENT, mujoco.mjtRndFlag.mjRND_IDCOLOR
+        before = (flags[seg], flags[idc])
+        flags[seg], flags[idc] = 1, 1
+        try:
+            self._ctx.make_current()
+            mujoco.mjr_render(self._rect, self.scene, self._con)
+            mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
+        finally:
+            flags[seg], flags[idc] = before
+        rgb = np.flipud(self._rgb).astype(np.int64)
+        ids = rgb[..., 0] + (rgb[..., 1] << 8) + (rgb[..., 2] << 16) - 1  # segid + 1 per pixel
+        by_segid = np.full(self.scene.ngeom + 1, -1, np.int64)
+        for i in range(self.scene.ngeom):
+            sid = int(self.scene.geoms[i].segid)
+            if 0 <= sid <= self.scene.ngeom:
+                by_segid[sid] = i
+        out = np.full(ids.shape, -1, np.int64)
+        ok = (ids >= 0) & (ids <= self.scene.ngeom)
+        out[ok] = by_segid[ids[ok]]
+        return out
+
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixel (column, row) of world points (..., 3) under the scene's current camera.
 

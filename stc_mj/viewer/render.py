@@ -46,6 +46,7 @@ from .scene import (
     make_overlay,
     run_camera,
     status_text,
+    tracking_camera,
 )
 
 __all__ = [  # with offscreen.py's names, re-exported: render.Offscreen etc. as before the split
@@ -106,26 +107,32 @@ def render_frames(
     *,
     camera: CameraView | None = None,
     text: bool = True,
+    fixed_camera: bool = False,
 ) -> Generator[np.ndarray, None, None]:
     """Frames (height, width, 3) uint8 of the run at `playback.frame_times(duration, fps)`.
 
     The main lamp is the plan (or with simulated=True the MuJoCo replay); the ghost is the
-    other path, and both base-point traces are drawn. camera: default `scene.run_camera`.
+    other path, and both base-point traces are drawn. camera: by default
+    `scene.tracking_camera` (it follows the figure at one distance), with fixed_camera
+    `scene.run_camera` (the whole motion in view).
     Arguments are checked at once; the GL context lives while the iterator runs.
     """
     size = check_size(size)
     run, model = _prepare(run_dir, simulated)
     times = frame_times(run.duration, fps)
-    return _frames(run, model, times, size, simulated, camera, text)
+    return _frames(run, model, times, size, simulated, camera, text, fixed_camera)
 
 
-def _frames(run, model, times, size, simulated, camera, text) -> Generator[np.ndarray, None, None]:
+def _frames(
+    run, model, times, size, simulated, camera, text, fixed_camera=False
+) -> Generator[np.ndarray, None, None]:
     poses = poses_at(run, times, simulated=simulated)
     overlay = make_overlay(run, model, simulated=simulated)
     arrows = contact_arrows(run, model)
     data, ghost = mujoco.MjData(model), Ghost(model)
     with Offscreen(model, size) as off:
-        view = camera or run_camera(run, model, off.aspect, simulated=simulated)
+        choose = run_camera if fixed_camera else tracking_camera
+        view = camera or choose(run, model, off.aspect, simulated=simulated)
         for k, t in enumerate(poses.t):
             _set_pose(model, data, poses.main[k], poses.ctrl[k], t)
             off.update(data, view)
@@ -171,14 +178,17 @@ def write_mp4(
     fps: float = 60,
     size: Sequence[int] = DEFAULT_SIZE,
     simulated: bool = False,
+    fixed_camera: bool = False,
 ) -> Path:
     """Write the run as an H.264 MP4 (see module docstring for the frame count); returns out.
+    The camera follows the figure (fixed_camera: the whole motion from one place).
 
     The file is written under a temporary name beside out and renamed when complete.
     """
     size = check_size(size, even=True)
     out = _check_output(out, ".mp4")
-    frames = render_frames(run_dir, fps, size, simulated)  # checks the rest before any work
+    # render_frames checks the rest before any work
+    frames = render_frames(run_dir, fps, size, simulated, fixed_camera=fixed_camera)
     try:
         import imageio_ffmpeg
     except ImportError:

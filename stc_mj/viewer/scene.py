@@ -17,6 +17,7 @@ moving body, else the centre of mass of its last body. The camera frames the mov
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -325,12 +326,16 @@ class CameraView:
     distance: float
     azimuth: float = 90.0  # looking along +y: world x runs left to right
     elevation: float = -5.0  # slightly from above
+    track_body: int = -1  # >= 0: MuJoCo's tracking camera, lookat the body's subtree centre of mass
 
     def apply(self, cam: mujoco.MjvCamera) -> mujoco.MjvCamera:
-        """Make cam this free camera (in place) and return it."""
+        """Make cam this camera (in place) and return it: free, or tracking track_body."""
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.fixedcamid = -1
         cam.trackbodyid = -1
+        if self.track_body >= 0:
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            cam.trackbodyid = self.track_body
         cam.lookat[:] = self.lookat
         cam.distance = self.distance
         cam.azimuth = self.azimuth
@@ -370,10 +375,50 @@ def fit_camera(
     return CameraView((cx, cy, cz), float(d), 90.0, float(elevation))
 
 
+def tracked_body(model: mujoco.MjModel) -> int:
+    """The body a tracking camera follows: the root of the moving bodies (its subtree is the
+    whole moving figure); -1 when nothing moves or several trees do."""
+    roots = {int(model.body_rootid[b]) for b in moving_bodies(model)}
+    return roots.pop() if len(roots) == 1 else -1
+
+
+def tracking_camera(
+    run: Run, model: mujoco.MjModel, aspect: float, *, simulated: bool = False
+) -> CameraView:
+    """A camera that follows the main figure (MuJoCo's tracking camera on its root body's
+    subtree centre of mass) at one distance for the whole motion: the largest extent of any
+    pose about its centre of mass fits the frame, so the figure stays large in every frame
+    however far it jumps. Falls back to run_camera when no single tree moves."""
+    body = tracked_body(model)
+    if body < 0:
+        return run_camera(run, model, aspect, simulated=simulated)
+    times = np.linspace(0.0, run.duration, 101)
+    if simulated and run.replay is not None:
+        rows = simulated_pose(run.replay, times)
+    else:
+        rows = planned_pose(run.solution, times)[0]
+    data = mujoco.MjData(model)
+    about = []
+    for q in rows:
+        if not np.all(np.isfinite(q)):
+            continue
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        pts = frame_points(model, q[None, :])
+        about.append(pts - data.subtree_com[body])
+    rel = np.concatenate(about) if about else np.zeros((1, 3))
+    half = np.abs(rel).max(axis=0)  # the box about the centre of mass every pose fits in
+    box = np.array([-half, half])
+    fovy = float(model.vis.global_.fovy)
+    view = fit_camera(box, aspect, fovy, min_half_extent=0.05)
+    return dataclasses.replace(view, track_body=body)
+
+
 def run_camera(
     run: Run, model: mujoco.MjModel, aspect: float, *, simulated: bool = False
 ) -> CameraView:
-    """The default camera: frames every site of the main lamp over the whole motion."""
+    """The fixed camera: frames every site of the main lamp over the whole motion."""
     times = np.linspace(0.0, run.duration, 101)
     if simulated and run.replay is not None:
         rows = simulated_pose(run.replay, times)

@@ -46,6 +46,7 @@ from .scene import (
     make_overlay,
     run_camera,
     status_text,
+    tracking_camera,
 )
 
 FRAME_SECONDS = 1.0 / 60.0  # wall-clock period of the loop
@@ -57,9 +58,12 @@ def view(
     *,
     max_seconds: float | None = None,
     state: PlaybackState | None = None,
+    fixed_camera: bool = False,
 ) -> PlaybackState:
     """Open the viewer on a run folder and play it until the window closes.
 
+    The camera follows the figure (`scene.tracking_camera`; fixed_camera: one camera framing
+    the whole motion); the mouse moves it as usual.
     max_seconds: close it after that many wall-clock seconds (for tests and scripts).
     state: the initial playback state (default: playing from t = 0, looping, speed 1).
     Returns the last playback state.
@@ -85,7 +89,8 @@ def view(
     ) as handle:
         with handle.lock():
             aspect = _aspect(handle)
-            run_camera(run, model, aspect, simulated=simulated).apply(handle.cam)
+            choose = run_camera if fixed_camera else tracking_camera
+            choose(run, model, aspect, simulated=simulated).apply(handle.cam)
         state = _play(handle, keys, frame, state, max_seconds)
     # Wait for the viewer's render thread to finish closing: leaving it to die at interpreter
     # exit crashed mujoco 4.0.1 (segmentation fault) under Xvfb.
