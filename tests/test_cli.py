@@ -136,3 +136,36 @@ def test_a_control_on_its_bound_is_said(tmp_path, capsys):
     on = json.loads((out / "summary.json").read_text())["controls_on_bounds"]
     assert 0.2 < on["spring2"]["upper_share"] < 0.5 and on["spring2"]["upper_is_resolution"]
     assert on["spring1"]["upper_share"] == 0.0 and on["spring1"]["lower_share"] > 0.9
+
+
+@pytest.mark.slow
+def test_a_long_solve_prints_a_heartbeat_at_most_once_a_second(tmp_path):
+    """Issue 18: `solve --progress` (a real process) prints a progress line on stderr once the
+    solve has run 2 s, then at most once a second, with increasing iteration counts; stdout
+    keeps only the result; --quiet silences it (and without a terminal it is off unless asked:
+    the other CLI tests see no such line). MTC1c at 64 partitions takes about 90 iterations
+    and 5-8 s here."""
+    import re
+
+    def run(*extra):
+        out = tmp_path / f"run{len(list(tmp_path.iterdir()))}"
+        args = ["solve", "--example", "MTC1c", "--partitions", "64", "--no-validate"]
+        return subprocess.run(
+            [sys.executable, "-m", "stc_mj.cli", *args, "--out", str(out), *extra],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+
+    r = run("--progress")
+    assert r.returncode == 0, r.stderr
+    pattern = r"stc-mj: solving MTC1c: iteration (\d+), objective \S+, violation \S+, ([\d.]+) s"
+    beats = [re.fullmatch(pattern, line) for line in r.stderr.splitlines()]
+    assert beats and all(beats), r.stderr
+    iterations = [int(b.group(1)) for b in beats if b]
+    seconds = [float(b.group(2)) for b in beats if b]
+    assert seconds[0] >= 2.0 - 0.05  # printed to 0.1 s
+    assert all(b - a >= 1.0 - 0.1 for a, b in zip(seconds, seconds[1:], strict=False))
+    assert iterations == sorted(set(iterations))
+    assert "solving" not in r.stdout and "converged" in r.stdout
+    assert "stc-mj: solving" not in run("--progress", "--quiet").stderr

@@ -78,6 +78,13 @@ def add_solve_parser(sub: argparse._SubParsersAction) -> None:
     )
     s.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     s.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
+    s.add_argument(
+        "--progress",
+        action="store_true",
+        help="a progress line on stderr at most once a second once a solve runs past 2 s "
+        "(default: when stderr is a terminal)",
+    )
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.add_argument("--no-validate", action="store_true", help="skip the MuJoCo replay verdict")
     s.add_argument(
         "--no-reference", action="store_true", help="skip the unpowered-flight reference solve"
@@ -139,6 +146,16 @@ def _verdict_keys(v, ref=None) -> dict:
     keys = ("verdict", "max_base_deviation_m", "max_angle_deviation_deg", "amplification")
     reasons = d["reasons"] + ([ref.summary] if ref is not None else [])
     return {k: d[k] for k in keys} | {"verdict_reasons": reasons, "feedback": d["feedback"]}
+
+
+def _progress(args, scenario):
+    """The command line's heartbeat (nlp.progress.Heartbeat), or None: off with --quiet or
+    --verbose (IPOPT prints its own), on with --progress or when stderr is a terminal."""
+    from ..nlp.progress import Heartbeat
+
+    if args.quiet or args.verbose or not (args.progress or sys.stderr.isatty()):
+        return None
+    return Heartbeat(scenario.problem.name)
 
 
 def _print_solution(sol, out, on_bounds: dict) -> None:
@@ -262,7 +279,7 @@ def _solve_locked(args, scenario, out: Path) -> int:
         from ..validation.refine import check_refinable
 
         check_refinable(scenario.options.partitions)  # before the solve, not after it
-    sol = solve(scenario, verbose=args.verbose, warm=warm)
+    sol = solve(scenario, verbose=args.verbose, warm=warm, progress=_progress(args, scenario))
     refine = None
     if args.refine_check and sol.success:
         from ..validation.refine import refine_check

@@ -4,6 +4,7 @@ IPOPT's return status onto `Status` with the measured constraint violation."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -13,6 +14,7 @@ from ..outcome import Status
 from ..solution import Solution
 from .build import Nlp
 from .interrupt import interruptible
+from .progress import IterationWatch, Progress
 
 # IPOPT return statuses that mean "stopped before convergence, the point may still be usable".
 STOPPED_EARLY = frozenset(
@@ -91,12 +93,20 @@ def ipopt_options(nlp: Nlp, *, verbose: bool, warm_started: bool) -> dict[str, A
 
 
 def run_ipopt(
-    nlp: Nlp, x0: np.ndarray, duals: dict[str, np.ndarray], opts: dict[str, Any]
+    nlp: Nlp,
+    x0: np.ndarray,
+    duals: dict[str, np.ndarray],
+    opts: dict[str, Any],
+    progress: Callable[[Progress], None] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any], float]:
     """(result, stats, seconds of the IPOPT call itself). Raises KeyboardInterrupt when
     interrupted (SIGINT or the cancellation token), so that no partial result is mistaken for
     an answer. solve() holds SIGINT for its whole length (see interrupt.py); called alone, this
-    holds it from IPOPT's set-up on."""
+    holds it from IPOPT's set-up on. progress: called with every iterate (progress.py)."""
+    watch = None
+    if progress is not None:
+        watch = IterationWatch(nlp.lbg, nlp.ubg, nlp.w.numel(), progress)
+        opts = opts | {"iteration_callback": watch}
     with interruptible(nlp.stop) as interrupts:
         solver = ca.nlpsol("stc", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, opts)
         interrupts.check()
@@ -105,4 +115,5 @@ def run_ipopt(
             res = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **duals)
         seconds = time.perf_counter() - start
         interrupts.check()
+    del watch  # kept alive until the solve is over (CasADi holds no Python reference)
     return res, solver.stats(), seconds

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -26,6 +27,7 @@ from . import lower_bound
 from .build import Nlp, build_nlp
 from .interrupt import interruptible
 from .ipopt import classify, ipopt_options, run_ipopt, warm_duals
+from .progress import Progress
 
 # IPOPT's per-iteration record as CasADi collects it (stats["iterations"]): the objective (with
 # any regulariser), primal and dual infeasibility, barrier parameter, step length and sizes.
@@ -113,6 +115,7 @@ def solve(
     warm: Solution | None = None,
     verbose: bool = False,
     cancel: threading.Event | None = None,
+    progress: Callable[[Progress], None] | None = None,
 ) -> Solution:
     """Solve a problem; never raises on a solver failure (the status says so).
 
@@ -124,6 +127,8 @@ def solve(
             transcription and mesh its IPOPT multipliers are reused too), else options.guess.
         verbose: print IPOPT's iterations.
         cancel: a cancellation token; set it (from another thread, say) to stop the solve.
+        progress: called after every IPOPT iteration with a `Progress` (iteration, objective,
+            violation, seconds); `nlp.progress.Heartbeat` prints a line at most once a second.
 
     Raises:
         ValueError: a problem the model cannot carry out (one line naming the field).
@@ -152,7 +157,7 @@ def solve(
                 spent, tried = at_zero.solve_seconds, at_zero.iterations
             x0, duals = warm_duals(nlp, warm)
             opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
-            res, stats, seconds = run_ipopt(nlp, x0, duals, opts)
+            res, stats, seconds = run_ipopt(nlp, x0, duals, opts, progress)
             solution = _unpack(nlp, res, stats, seconds + spent)
             if tried:  # the search for the bound's motion is part of this solve's work
                 solution = dataclasses.replace(
