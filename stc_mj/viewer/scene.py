@@ -375,6 +375,14 @@ def fit_camera(
     return CameraView((cx, cy, cz), float(d), 90.0, float(elevation))
 
 
+def main_poses(run: Run, simulated: bool, n: int = 101) -> np.ndarray:
+    """(n, nq) the main figure's poses at n times over the motion: the plan's, or the replay's."""
+    times = np.linspace(0.0, run.duration, n)
+    if simulated and run.replay is not None:
+        return simulated_pose(run.replay, times)
+    return planned_pose(run.solution, times)[0]
+
+
 def tracked_body(model: mujoco.MjModel) -> int:
     """The body a tracking camera follows: the root of the moving bodies (its subtree is the
     whole moving figure); -1 when nothing moves or several trees do."""
@@ -392,11 +400,7 @@ def tracking_camera(
     body = tracked_body(model)
     if body < 0:
         return run_camera(run, model, aspect, simulated=simulated)
-    times = np.linspace(0.0, run.duration, 101)
-    if simulated and run.replay is not None:
-        rows = simulated_pose(run.replay, times)
-    else:
-        rows = planned_pose(run.solution, times)[0]
+    rows = main_poses(run, simulated)
     data = mujoco.MjData(model)
     about = []
     for q in rows:
@@ -419,11 +423,7 @@ def run_camera(
     run: Run, model: mujoco.MjModel, aspect: float, *, simulated: bool = False
 ) -> CameraView:
     """The fixed camera: frames every site of the main lamp over the whole motion."""
-    times = np.linspace(0.0, run.duration, 101)
-    if simulated and run.replay is not None:
-        rows = simulated_pose(run.replay, times)
-    else:
-        rows = planned_pose(run.solution, times)[0]
+    rows = main_poses(run, simulated)
     points = frame_points(model, rows)
     elevation = -5.0
     if not is_lamp_like(model):
