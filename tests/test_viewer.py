@@ -417,3 +417,18 @@ def test_the_camera_keeps_the_figure_a_quarter_of_the_frame_high(gl, duration, t
     assert tracked.min() >= 0.25, tracked
     fixed = _figure_height_shares(run, model, scene.run_camera)
     assert fixed.min() < 0.25, fixed  # what the tracking camera fixes
+
+
+def test_the_verdict_is_in_the_overlay_and_the_trajectory_title(run_dir, plan_only_dir):
+    """Issue 18: the viewer's and renderer's legend ends with MuJoCo's verdict when the run was
+    validated (validation.json), and says nothing of one otherwise."""
+    import json
+
+    run, bare = playback.load_run(run_dir), playback.load_run(plan_only_dir)
+    expected = json.loads((run_dir / "validation.json").read_text())["verdict"]
+    assert run.verdict == expected and bare.verdict == ""
+    text = scene.legend_text(simulated=False, has_replay=True, verdict=run.verdict)
+    assert text.splitlines()[-1] == f"verdict: {expected}"
+    assert "verdict" not in scene.legend_text(simulated=False, has_replay=False)
+    texts = render._texts(run, load_model().mj, 0.5, np.zeros(2), simulated=False, held=False)
+    assert f"verdict: {expected}" in texts[1][1]

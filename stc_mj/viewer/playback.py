@@ -85,6 +85,7 @@ class Run:
     run_dir: Path
     solution: Solution
     replay: ReplayPath | None
+    verdict: str = ""  # validation.json's verdict ('' when the run was not validated)
 
     @property
     def duration(self) -> float:
@@ -101,7 +102,17 @@ def load_run(run_dir: str | Path) -> Run:
         if not (run_dir / name).is_file():
             raise FileNotFoundError(f"{run_dir} is not a run folder: it has no {name}")
     sol = read_run(run_dir)
-    return Run(run_dir, sol, _load_replay(run_dir / "replay.npz", sol))
+    return Run(run_dir, sol, _load_replay(run_dir / "replay.npz", sol), _verdict(run_dir))
+
+
+def _verdict(run_dir: Path) -> str:
+    """validation.json's verdict, '' without one (or an unreadable one)."""
+    import json
+
+    try:
+        return str(json.loads((run_dir / "validation.json").read_text()).get("verdict", ""))
+    except (OSError, ValueError, AttributeError):
+        return ""
 
 
 def _load_replay(path: Path, sol: Solution) -> ReplayPath | None:

@@ -147,18 +147,40 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
             r = stored.replay
             ax.step(r.t[:-1], r.ctrl[:, j], where="post", lw=1, ls="--", color=line.get_color(),
                     label=f"{labels[j]} as replayed")  # fmt: skip
+    _draw_ctrl_bounds(ax, sol, ctrl)
     ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
     ax.set_xlabel("t (s)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     axes[0].legend(fontsize=7, loc="best")
     p, o = sol.problem, sol.options
+    verdict = "not validated" if stored is None else f"verdict {stored.verdict}"
     axes[0].set_title(
-        f"{p.name}: {sol.status}, {o.transcription}, {o.partitions} partitions, {o.backend}"
+        f"{p.name}: {sol.status}, {verdict}; {o.transcription}, {o.partitions} partitions, "
+        f"{o.backend}"
     )
     fig.tight_layout()
     png = _png(fig)
     return png
+
+
+def _draw_ctrl_bounds(ax, sol, ctrl: np.ndarray) -> None:
+    """The controls' bounds as the solve had them (the resolution bound included), dotted in
+    each control's colour, where they lie near the data (within its span of it): a control on
+    a bound shows as a line on a line; bounds far from the data would flatten the plot."""
+    from ..nlp.resolution import resolved_ctrl_upper
+
+    lo = np.asarray(sol.problem.ctrl_lower, float)
+    hi = np.asarray(resolved_ctrl_upper(sol.problem, sol.options.partitions), float)
+    span = max(float(np.ptp(ctrl)), 1e-12)
+    near_lo, near_hi = float(ctrl.min()) - span, float(ctrl.max()) + span
+    labelled = False
+    for j in range(ctrl.shape[1]):
+        colour = f"C{j}"
+        for b in (lo[j], hi[j]):
+            if np.isfinite(b) and near_lo <= b <= near_hi:
+                ax.axhline(b, ls=":", lw=1, color=colour, label=None if labelled else "bounds")
+                labelled = True
 
 
 def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:

@@ -92,6 +92,7 @@ def _texts(run: Run, model, t: float, ctrl: np.ndarray, *, simulated: bool, held
         has_replay=run.replay is not None,
         body=body_word(model),
         forces=run.solution.problem.contact is not None,
+        verdict=run.verdict,
     )
     return [
         (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), left, right),
@@ -248,6 +249,7 @@ def strip_image(
             has_replay=run.replay is not None,
             ghost=False,
             body=body_word(model),
+            verdict=run.verdict,
         )
         label = f"{n_poses} poses, t = 0 .. {run.duration:g} s every {times[1]:.3g} s"
         grid = int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT)

@@ -300,13 +300,17 @@ def legend_text(
     ghost: bool = True,
     body: str = "lamp",
     forces: bool = False,
+    verdict: str = "",
 ) -> str:
     """Two lines saying which lamp (body: "model" for other models) and which trace is which;
-    forces: a third saying what the floor-force arrows are (`forces.ContactArrows`)."""
+    forces: a third saying what the floor-force arrows are (`forces.ContactArrows`); verdict:
+    MuJoCo's verdict on the run, a last line."""
     plan, replay = "optimised plan (green", "MuJoCo replay (magenta"
     arrows = ""
     if forces:
         arrows = "\narrows: floor force, plan green" + (", MuJoCo magenta" if has_replay else "")
+    if verdict:
+        arrows += f"\nverdict: {verdict}"
     if not has_replay:
         return f"{body}: {plan} trace)\nno replay.npz: no MuJoCo replay shown{arrows}"
     main, other = (replay, plan) if simulated else (plan, replay)

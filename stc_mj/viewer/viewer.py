@@ -129,6 +129,7 @@ class _Frame:
             has_replay=run.replay is not None,
             body=body_word(model),
             forces=self.arrows is not None,
+            verdict=run.verdict,
         )
 
     def show(self, scn, state: PlaybackState) -> list:
