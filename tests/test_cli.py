@@ -168,4 +168,13 @@ def test_a_long_solve_prints_a_heartbeat_at_most_once_a_second(tmp_path):
     assert all(b - a >= 1.0 - 0.1 for a, b in zip(seconds, seconds[1:], strict=False))
     assert iterations == sorted(set(iterations))
     assert "solving" not in r.stdout and "converged" in r.stdout
-    assert "stc-mj: solving" not in run("--progress", "--quiet").stderr
+    # --quiet (and --verbose: IPOPT prints its own) turn it off, whatever the terminal
+    from argparse import Namespace
+
+    from stc_mj import get_example
+    from stc_mj.cli.solve import _progress
+
+    sc = get_example("MTC1c")
+    for flags in ({"quiet": True}, {"verbose": True}):
+        args = Namespace(**({"quiet": False, "verbose": False, "progress": True} | flags))
+        assert _progress(args, sc) is None
