@@ -18,6 +18,7 @@ import sys  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from conftest import slow_after  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from stc_mj import example_problem, load_model, load_run, save_run, solve  # noqa: E402
@@ -401,7 +402,7 @@ def _figure_height_shares(run, model, camera, fps=8.0):
     return np.array(shares)
 
 
-@pytest.mark.parametrize("duration", [2.0, 3.0])
+@pytest.mark.parametrize("duration", slow_after([2.0, 3.0]))
 def test_the_camera_keeps_the_figure_a_quarter_of_the_frame_high(gl, duration, tmp_path):
     """Issue 18: in every frame of the default render the figure spans at least 25% of the
     frame height (measured from MuJoCo's segmentation pixels, so only the lamp's own geoms

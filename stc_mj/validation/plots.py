@@ -75,7 +75,9 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
     ax.set_xlabel("t (s)")
     lamp = v.stiffness_controls
     ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
-    ax.set_title(("stiffness" if lamp else "control") + " schedule as replayed")
+    ax.set_title(
+        ("stiffness" if lamp else "control") + f" schedule as replayed - verdict: {v.verdict}"
+    )
     if v.resolution.actuator_names:
         ax.legend()
     ax.grid(alpha=0.3)
@@ -97,6 +99,7 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
     a2.axhline(th_deg, color="k", ls=":", label=f"threshold {th_deg:g} deg")
     a2.set_ylabel("|angle deviation| (deg)")
     a2.set_xlabel("t (s)")
+    a1.set_title(f"deviation from the plan - verdict: {v.verdict}")
     for a, th in ((a1, th_m), (a2, th_deg)):
         a.set_yscale("log")
         a.set_ylim(bottom=th * 1e-9)
