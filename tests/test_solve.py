@@ -341,3 +341,25 @@ def test_every_constraint_row_has_its_unit():
     assert "" not in set(nlp.units)
     assert amount(0.01, "rad") == "0.01 rad (0.573 deg)"
     assert amount(2e-7, "N") == "2e-07 N"
+
+
+def test_a_partial_keyframe_below_the_floor_is_refused_before_solving():
+    """Issue 17, item 5: a keyframe that fixes only the base height still puts the base point
+    (whose height depends on base_z alone) below the floor: refused at once, one line naming
+    the keyframe, the site and the floor; a partial keyframe that fixes no site's height (one
+    joint angle) is accepted."""
+    from stc_mj import get_example
+    from stc_mj.nlp import build_nlp
+    from stc_mj.problem import Keyframe
+
+    ex = get_example("MPA1c")
+    nq = ex.problem.model.mj.nq
+    base_z = tuple(float(j == 1) for j in range(nq))
+    low = Keyframe(1.0, (base_z,), (-0.05,), "y0=-0.05m")
+    p = dataclasses.replace(ex.problem, keyframes=(*ex.problem.keyframes, low))
+    with pytest.raises(ValueError, match="keyframe 'y0=-0.05m' at t = 1 s puts site 'base'") as e:
+        build_nlp(p, ex.options)
+    assert "below the floor" in str(e.value) and "\n" not in str(e.value)
+    joint = tuple(float(j == nq - 1) for j in range(nq))
+    fine = Keyframe(1.0, (joint,), (0.3,), "q3")
+    build_nlp(dataclasses.replace(ex.problem, keyframes=(*ex.problem.keyframes, fine)), ex.options)

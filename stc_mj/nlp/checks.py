@@ -184,8 +184,38 @@ def _check_poses(problem: Problem, m: mujoco.MjModel, kin: Kinematics) -> None:
                     f"the {label} at t = {t:g} s puts site '{site}' at "
                     f"z = {z.min():.4g} m, below the floor (z >= {height:g} m)"
                 )
+        elif problem.floor and moving:  # a partial pose: the sites whose height it fixes
+            _check_partial_floor(problem, m, kin, a, x, label, t, height)
         if np.linalg.matrix_rank(a) == m.nq:
             _check_range(problem, m, x, label, t)
+
+
+def _check_partial_floor(problem, m, kin, a, x, label: str, t: float, height: float) -> None:
+    """A keyframe that fixes only some coordinates still fixes the height of a site whose
+    height depends on those alone (the lamp's base point on base_z): refuse it below the
+    floor. Dependencies from MuJoCo's site Jacobians at two generic poses; a coordinate is
+    fixed when the keyframe's rows determine it (it has no component in their null space)."""
+    from .contact import generic_poses
+
+    null = np.linalg.svd(a)[2][np.linalg.matrix_rank(a) :].T  # (nq, k) null space basis
+    fixed = np.abs(null).max(axis=1, initial=0.0) < 1e-9
+    d = mujoco.MjData(m)
+    jac = np.zeros((3, m.nv))
+    depends = np.zeros((m.nsite, m.nv), bool)
+    for q in generic_poses(m, 2):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        for s in kin.moving_sites:
+            mujoco.mj_jacSite(m, d, jac, None, s)
+            depends[s] |= np.abs(jac[2]) > 1e-12
+    z = np.array(kin.site_positions(x))[2]
+    for s in kin.moving_sites:
+        if depends[s].any() and fixed[depends[s]].all() and z[s] < height - 1e-9:
+            raise ValueError(
+                f"the {label} at t = {t:g} s puts site '{kin.site_names[s]}' at z = "
+                f"{z[s]:.4g} m whatever the other coordinates, below the floor (z >= {height:g} m)"
+            )
 
 
 def _check_range(problem: Problem, m: mujoco.MjModel, qpos: np.ndarray, label: str, t: float):
