@@ -586,3 +586,26 @@ def test_free_flight_invariants_are_reported_only_where_they_hold(swing_up):
     assert invariants_apply(mujoco.MjModel.from_xml_string(planar.format(mu=0))) == ""
     fluid = mujoco.MjModel.from_xml_string(planar.format(mu=0.01))
     assert "fluid" in invariants_apply(fluid)
+
+
+def test_inspect_shows_ref_springref_fluid_and_site_gears(tmp_path, capsys):
+    """Issue 17, item 7: inspect names a joint's ref (qpos0, the zero of the pose coordinates)
+    and springref in the units poses take, the medium's fluid forces (which the residual
+    includes), and a site actuator's whole gear (its first entry alone read 0)."""
+    from stc_mj.cli import main
+
+    path = _write(
+        tmp_path,
+        "features",
+        """<mujoco><option density="1.2" viscosity="0.001"/>
+        <worldbody><body><joint name="h" type="hinge" axis="0 1 0" ref="30" stiffness="2"
+        springref="10"/><geom size="0.1" fluidshape="ellipsoid"/><site name="s"/></body>
+        </worldbody><actuator><motor name="m" joint="h" gear="3"/>
+        <general name="st" site="s" gear="0 0 0 0 1 0"/></actuator></mujoco>""",
+    )
+    main(["inspect", str(path)])
+    out = capsys.readouterr().out
+    assert "joint h: hinge; stiffness 2, ref (qpos0) 30 deg, springref 10 deg" in out
+    assert "actuator m: joint, gear 3," in out
+    assert "actuator st: site, gear (0 0 0 0 1 0)," in out
+    assert "fluid: density 1.2 kg/m^3, viscosity 0.001 Pa.s; ellipsoid model on 1 geoms" in out

@@ -56,6 +56,13 @@ def _print_joints(m) -> None:
             )
             if x
         ]
+        adr = int(m.jnt_qposadr[j])
+        if kind in ("hinge", "slide"):
+            unit, scale = ("deg", 180 / np.pi) if kind == "hinge" else ("m", 1.0)
+            if m.qpos0[adr]:  # the joint's ref: qpos0, the pose coordinates' zero
+                passive.append(f"ref (qpos0) {m.qpos0[adr] * scale:.4g} {unit}")
+            if m.jnt_stiffness[j] and m.qpos_spring[adr] != m.qpos0[adr]:
+                passive.append(f"springref {m.qpos_spring[adr] * scale:.4g} {unit}")
         print(f"  joint {name}: {kind}{rng}" + (f"; {', '.join(passive)}" if passive else ""))
     for a in range(m.nu):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
@@ -63,11 +70,25 @@ def _print_joints(m) -> None:
         force = ""
         if m.actuator_forcelimited[a]:
             force = f", force in [{m.actuator_forcerange[a][0]:g}, {m.actuator_forcerange[a][1]:g}]"
-        print(f"  actuator {name}: gear {m.actuator_gear[a][0]:g}, ctrl in [{lo:g}, {hi:g}]{force}")
+        gear = m.actuator_gear[a]
+        trn = mujoco.mjtTrn(int(m.actuator_trntype[a])).name.removeprefix("mjTRN_").lower()
+        g = f"{gear[0]:g}" if not gear[1:].any() else "(" + " ".join(f"{x:g}" for x in gear) + ")"
+        print(f"  actuator {name}: {trn}, gear {g}, ctrl in [{lo:g}, {hi:g}]{force}")
     for t in range(m.ntendon):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TENDON, t) or f"#{t}"
         rng = f", length range {m.tendon_range[t][0]:g}..{m.tendon_range[t][1]:g} m"
         print(f"  tendon {name}" + (rng if m.tendon_limited[t] else ""))
+    fluid = [
+        f"{k} {x:g} {u}"
+        for k, x, u in (
+            ("density", m.opt.density, "kg/m^3"),
+            ("viscosity", m.opt.viscosity, "Pa.s"),
+        )
+        if x
+    ]
+    if fluid:  # MuJoCo's fluid forces are passive forces: part of the inverse dynamics
+        shaped = int(np.count_nonzero(m.geom_fluid[:, 0])) if m.geom_fluid.size else 0
+        print(f"  fluid: {', '.join(fluid)}; ellipsoid model on {shaped} geoms (in the residual)")
 
 
 def inspect_command(args) -> int:
