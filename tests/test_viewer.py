@@ -22,6 +22,7 @@ from conftest import slow_after  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from stc_mj import example_problem, load_model, load_run, save_run, solve  # noqa: E402
+from stc_mj.problem import Keyframe  # noqa: E402
 from stc_mj.transcription import get_transcription  # noqa: E402
 from stc_mj.validation import validate, write_validation  # noqa: E402
 from stc_mj.viewer import commands, playback, plots, render, scene  # noqa: E402
@@ -433,3 +434,14 @@ def test_the_verdict_is_in_the_overlay_and_the_trajectory_title(run_dir, plan_on
     assert "verdict" not in scene.legend_text(simulated=False, has_replay=False)
     texts = render._texts(run, load_model().mj, 0.5, np.zeros(2), simulated=False, held=False)
     assert f"verdict: {expected}" in texts[1][1]
+
+
+def test_the_strip_shows_the_keyframe_poses_too(run_dir, tmp_path):
+    """Issue 18: the strip's poses are the evenly spaced ones and every pose keyframe's (a
+    keyframe between two of them is drawn at its own time)."""
+    run = playback.load_run(run_dir)
+    assert np.array_equal(render.strip_times(run, 5), np.linspace(0.0, 2.0, 5))
+    key = Keyframe(0.7, ((1.0, 0.0, 0.0, 0.0, 0.0),), (1.4,), "x0=1.4m")
+    problem = dataclasses.replace(run.solution.problem, keyframes=(key,))
+    keyed = dataclasses.replace(run, solution=dataclasses.replace(run.solution, problem=problem))
+    np.testing.assert_array_equal(render.strip_times(keyed, 5), [0.0, 0.5, 0.7, 1.0, 1.5, 2.0])

@@ -62,6 +62,7 @@ __all__ = [  # with offscreen.py's names, re-exported: render.Offscreen etc. as 
     "gl_backend",
     "mp4_info",
     "parse_size",
+    "strip_times",
     "render_frames",
     "strip_image",
     "write_mp4",
@@ -232,17 +233,18 @@ def strip_image(
         )
     size = check_size(size)
     run, model = _prepare(run_dir, simulated)
-    times = np.linspace(0.0, run.duration, n_poses)
+    times = strip_times(run, n_poses)
     poses = poses_at(run, times, simulated=simulated)
     overlay = make_overlay(run, model, simulated=simulated)
     data = mujoco.MjData(model)
-    with Offscreen(model, size, max_geom=4000 + 10 * n_poses) as off:
+    count = len(times)
+    with Offscreen(model, size, max_geom=4000 + 10 * count) as off:
         view = run_camera(run, model, off.aspect, simulated=simulated)
         _set_pose(model, data, poses.main[-1], poses.ctrl[-1], times[-1])
         off.update(data, view)
-        for k in range(n_poses - 1):
+        for k in range(count - 1):
             _set_pose(model, data, poses.main[k], poses.ctrl[k], times[k])
-            off.add_pose(data, alpha=0.35 + 0.65 * k / (n_poses - 1))
+            off.add_pose(data, alpha=0.35 + 0.65 * k / (count - 1))
         draw_overlay(off.scene, overlay, None)
         legend = legend_text(
             simulated=simulated,
@@ -251,9 +253,24 @@ def strip_image(
             body=body_word(model),
             verdict=run.verdict,
         )
-        label = f"{n_poses} poses, t = 0 .. {run.duration:g} s every {times[1]:.3g} s"
+        keys = keyframe_times(run)
+        every = run.duration / (n_poses - 1)
+        label = f"{n_poses} poses, t = 0 .. {run.duration:g} s every {every:.3g} s"
+        if keys.size:
+            label += " + keyframes at t = " + ", ".join(f"{t:g}" for t in keys) + " s"
         grid = int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT)
         return off.render([(grid, f"{label}\n{legend}", "")])
+
+
+def keyframe_times(run: Run) -> np.ndarray:
+    """The pose keyframes' times, s, sorted, each once."""
+    return np.unique(np.round([k.t for k in run.solution.problem.keyframes if k.order == 0], 9))
+
+
+def strip_times(run: Run, n_poses: int) -> np.ndarray:
+    """The strip's pose times, s: n_poses evenly spaced (first and last included) and every
+    pose keyframe's time, sorted."""
+    return np.union1d(np.linspace(0.0, run.duration, n_poses), keyframe_times(run))
 
 
 def write_strip_png(
