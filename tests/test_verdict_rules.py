@@ -26,11 +26,12 @@ def test_an_infeasible_plan_says_so_first_and_is_not_realisable():
         status=stc_mj.Status.INFEASIBLE,
         max_constraint_violation=0.123,
         worst_constraint="initial pose[joint3] at t=0",
+        worst_constraint_unit="rad",
     )
     v = stc_mj.validate(bad)
     assert v.verdict is stc_mj.Verdict.NOT_REALISABLE
     assert v.reasons[0].startswith("the plan is not a solution: the solve ended infeasible")
-    assert "0.123 (initial pose[joint3] at t=0)" in v.reasons[0]
+    assert "0.123 rad (7.05 deg) (initial pose[joint3] at t=0)" in v.reasons[0]
 
 
 @pytest.mark.slow

@@ -406,6 +406,7 @@ def tracking_camera(
         return run_camera(run, model, aspect, simulated=simulated)
     rows = main_poses(run, simulated)
     data = mujoco.MjData(model)
+    moving = list(moving_bodies(model))
     about = []
     for q in rows:
         if not np.all(np.isfinite(q)):
@@ -413,7 +414,8 @@ def tracking_camera(
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        pts = frame_points(model, q[None, :])
+        # the geoms' extents, and every moving body's centre of mass (a body may have no geom)
+        pts = np.vstack([frame_points(model, q[None, :]).reshape(-1, 3), data.xipos[moving]])
         about.append(pts - data.subtree_com[body])
     rel = np.concatenate(about) if about else np.zeros((1, 3))
     half = np.abs(rel).max(axis=0)  # the box about the centre of mass every pose fits in
