@@ -84,18 +84,22 @@ def view(
     )
     print("keys:\n" + keymap_text())
     before = set(threading.enumerate())
-    with mj_viewer.launch_passive(
-        model, frame.data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
-    ) as handle:
-        with handle.lock():
-            aspect = _aspect(handle)
-            choose = run_camera if fixed_camera else tracking_camera
-            choose(run, model, aspect, simulated=simulated).apply(handle.cam)
-        state = _play(handle, keys, frame, state, max_seconds)
-    # Wait for the viewer's render thread to finish closing: leaving it to die at interpreter
-    # exit crashed mujoco 4.0.1 (segmentation fault) under Xvfb.
-    for thread in set(threading.enumerate()) - before:
-        thread.join(timeout=5.0)
+    try:
+        with mj_viewer.launch_passive(
+            model, frame.data, key_callback=keys.put, show_left_ui=False, show_right_ui=False
+        ) as handle:
+            with handle.lock():
+                aspect = _aspect(handle)
+                choose = run_camera if fixed_camera else tracking_camera
+                choose(run, model, aspect, simulated=simulated).apply(handle.cam)
+            state = _play(handle, keys, frame, state, max_seconds)
+    finally:
+        # Wait for the viewer's render thread to finish closing, an error's way out included:
+        # leaving it to die at interpreter exit crashed mujoco 4.0.1 (segmentation fault)
+        # under Xvfb (seen after an error inside the viewer: the one-line message, then the
+        # crash, exit 139).
+        for thread in set(threading.enumerate()) - before:
+            thread.join(timeout=5.0)
     return state
 
 
