@@ -325,11 +325,15 @@ def test_scenario_contact_tables_are_checked(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("transcription", ["hermite_simpson", "trapezoidal"])
-def test_hopper_hop_plan(transcription):
+def test_hopper_hop_plan(transcription, hop):
     """The example hop (0.3 m, 1.5 s, 60 partitions, toe-off, 0.3 s flight) converges with
     both transcriptions; the plan keeps its own contact rules."""
     sc = stc_mj.load_scenario(HOP)
-    sol = stc_mj.solve(sc.replace(transcription=transcription))
+    sol = (
+        hop
+        if transcription == "hermite_simpson"
+        else stc_mj.solve(sc.replace(transcription=transcription))
+    )
     assert sol.status.value == "converged", sol
     f = sol.trajectory.contact_force
     t = sol.trajectory.t
@@ -349,15 +353,14 @@ def test_hopper_hop_plan(transcription):
 
 
 @pytest.mark.slow
-def test_hopper_hop_judged_with_contacts_on():
+def test_hopper_hop_judged_with_contacts_on(hop):
     """The hop's stabilised replay with MuJoCo's contacts on: the take-offs happen within one
     mesh step of the plan's (heel at 0.5 s, toe at 0.6 s); the tracker keeps the replay 5x
     closer to the plan than the open-loop replay and within 3 cm (measured: 1.01 cm).
     The heel's landing (50 ms late) and issue 14's slip and force targets are not met yet
     (README, Contact):
     this test states what holds, so that a regression shows."""
-    sc = stc_mj.load_scenario(HOP)
-    sol = stc_mj.solve(sc)
+    sol = hop
     v = stc_mj.validate(sol)
     j = v.contact
     assert j is not None
@@ -424,14 +427,19 @@ def test_free_phase_durations_are_checked_with_one_line_errors(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def free_hop(tmp_path_factory):
+def hop():
+    """The example hop as written (Hermite-Simpson, 60 partitions), solved once."""
+    return stc_mj.solve(stc_mj.load_scenario(HOP))
+
+
+@pytest.fixture(scope="module")
+def free_hop(tmp_path_factory, hop):
     """The example hop with the crouch, the flight and the landing free, warm-started from the
     fixed-schedule hop (a feasible point of the free problem), and that fixed hop."""
     path = tmp_path_factory.mktemp("free") / "free_hop.toml"
     path.write_text(_free_hop_text(**FREE_RANGES))
-    fixed = stc_mj.solve(stc_mj.load_scenario(HOP))
     sc = stc_mj.load_scenario(path)
-    return stc_mj.solve(sc.problem, sc.options, warm=fixed), fixed
+    return stc_mj.solve(sc.problem, sc.options, warm=hop), hop
 
 
 @pytest.mark.slow
