@@ -327,13 +327,14 @@ def test_scenario_contact_tables_are_checked(tmp_path):
 @pytest.mark.parametrize("transcription", ["hermite_simpson", "trapezoidal"])
 def test_hopper_hop_plan(transcription, hop):
     """The example hop (0.3 m, 1.5 s, 60 partitions, toe-off, 0.3 s flight) converges with
-    both transcriptions; the plan keeps its own contact rules."""
+    both transcriptions; the plan keeps its own contact rules. The trapezoidal plan starts
+    from the Hermite-Simpson one (77 iterations, 6 s; from the default guess it takes 344
+    iterations and 24 s, README, Contact: too long for CI on every stop)."""
     sc = stc_mj.load_scenario(HOP)
-    sol = (
-        hop
-        if transcription == "hermite_simpson"
-        else stc_mj.solve(sc.replace(transcription=transcription))
-    )
+    if transcription == "hermite_simpson":
+        sol = hop
+    else:
+        sol = stc_mj.solve(sc.replace(transcription=transcription), warm=hop)
     assert sol.status.value == "converged", sol
     f = sol.trajectory.contact_force
     t = sol.trajectory.t
@@ -353,15 +354,14 @@ def test_hopper_hop_plan(transcription, hop):
 
 
 @pytest.mark.slow
-def test_hopper_hop_judged_with_contacts_on(hop):
+def test_hopper_hop_judged_with_contacts_on(hop, hop_validation):
     """The hop's stabilised replay with MuJoCo's contacts on: the take-offs happen within one
     mesh step of the plan's (heel at 0.5 s, toe at 0.6 s); the tracker keeps the replay 5x
     closer to the plan than the open-loop replay and within 3 cm (measured: 1.01 cm).
     The heel's landing (50 ms late) and issue 14's slip and force targets are not met yet
     (README, Contact):
     this test states what holds, so that a regression shows."""
-    sol = hop
-    v = stc_mj.validate(sol)
+    sol, v = hop, hop_validation
     j = v.contact
     assert j is not None
     h = sol.h
@@ -433,6 +433,12 @@ def hop():
 
 
 @pytest.fixture(scope="module")
+def hop_validation(hop):
+    """MuJoCo's judgement of the example hop, once."""
+    return stc_mj.validate(hop)
+
+
+@pytest.fixture(scope="module")
 def free_hop(tmp_path_factory, hop):
     """The example hop with the crouch, the flight and the landing free, warm-started from the
     fixed-schedule hop (a feasible point of the free problem), and that fixed hop."""
@@ -489,16 +495,16 @@ def test_free_phase_durations_choose_the_schedule(free_hop, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_flight_that_does_not_keep_its_momentum_is_named(free_hop):
+def test_a_flight_that_does_not_keep_its_momentum_is_named(hop, hop_validation):
     """The plan's own flight invariants: the hop's flight keeps its momentum to 1% of M v
-    (measured 0.2%: the discretisation); a plan whose base rises 0.3 m/s too fast at one point
+    (measured 0.3%: the discretisation); a plan whose base rises 0.3 m/s too fast at one point
     of its flight (15.8 kg x 0.3 m/s = 4.7 N.s, 15% of M v) is beyond the 5% limit, and the
     verdict's reason names the flight."""
     import dataclasses
 
     from stc_mj.validation.contact_judge import ContactLimits, contact_verdict, flight_drifts
 
-    sol = free_hop[0]
+    sol = hop
     (f,) = flight_drifts(sol)
     assert max(f["momentum_x_Ns"], f["momentum_z_plus_Mgt_Ns"]) <= 0.01 * f["momentum_scale_Ns"]
     tr = sol.trajectory
@@ -509,9 +515,8 @@ def test_a_flight_that_does_not_keep_its_momentum_is_named(free_hop):
     (g,) = flight_drifts(bad)
     assert g["momentum_z_plus_Mgt_Ns"] == pytest.approx(4.75, rel=0.05)
     assert g["momentum_z_plus_Mgt_Ns"] > 0.05 * g["momentum_scale_Ns"]
-    v = stc_mj.validate(sol)
-    assert v.contact is not None
-    j = dataclasses.replace(v.contact, flights=(g,))
+    assert hop_validation.contact is not None
+    j = dataclasses.replace(hop_validation.contact, flights=(g,))
     lim = ContactLimits(0.01, 1.0, 0.002, 0.002, 0.1)
     _, reasons = contact_verdict(bad, j, lim)
     assert any("does not keep its momentum" in r for r in reasons), reasons
