@@ -195,19 +195,14 @@ def _check_partial_floor(problem, m, kin, a, x, label: str, t: float, height: fl
     height depends on those alone (the lamp's base point on base_z): refuse it below the
     floor. Dependencies from MuJoCo's site Jacobians at two generic poses; a coordinate is
     fixed when the keyframe's rows determine it (it has no component in their null space)."""
-    from .contact import generic_poses
+    from .contact import generic_poses, site_jacobians
 
     null = np.linalg.svd(a)[2][np.linalg.matrix_rank(a) :].T  # (nq, k) null space basis
     fixed = np.abs(null).max(axis=1, initial=0.0) < 1e-9
-    d = mujoco.MjData(m)
-    jac = np.zeros((3, m.nv))
+    sites = list(kin.moving_sites)
     depends = np.zeros((m.nsite, m.nv), bool)
     for q in generic_poses(m, 2):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        for s in kin.moving_sites:
-            mujoco.mj_jacSite(m, d, jac, None, s)
+        for s, jac in zip(sites, site_jacobians(m, q, sites), strict=True):
             depends[s] |= np.abs(jac[2]) > 1e-12
     z = np.array(kin.site_positions(x))[2]
     for s in kin.moving_sites:

@@ -95,14 +95,12 @@ class Heartbeat:
     after: float = 2.0
     every: float = 1.0
     _last: float = float("-inf")
-    lines: int = 0
 
     def __call__(self, p: Progress) -> None:
         """Print p if due."""
         if p.seconds < self.after or p.seconds - self._last < self.every:
             return
         self._last = p.seconds
-        self.lines += 1
         out = self.stream if self.stream is not None else sys.stderr
         print(
             f"stc-mj: solving {self.name}: iteration {p.iteration}, objective "

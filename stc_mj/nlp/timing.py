@@ -29,8 +29,6 @@ class PhaseTiming:
 
     Attributes:
         durations: (nfree, 1) the free phases' durations, s (NLP variables, scaled by 1).
-        free: index of every free phase in problem.phases.
-        intervals: (nphase,) mesh intervals of every phase.
         steps: (partitions, 1) every interval's length, s, as expressions of durations.
         weights: (npts, 1) the quadrature weights, s. times: (npts, 1) the points' times, s.
         fixed_total: the fixed phases' total duration, s.
@@ -38,8 +36,6 @@ class PhaseTiming:
     """
 
     durations: ca.MX
-    free: tuple[int, ...]
-    intervals: np.ndarray
     steps: ca.MX
     weights: ca.MX
     times: ca.MX
@@ -102,8 +98,6 @@ def phase_timing(
     guess = np.array([ph.duration for ph in phases], float) if start is None else start
     return PhaseTiming(
         durations=durations,
-        free=free,
-        intervals=n,
         steps=steps,
         weights=ca.mtimes(ca.DM(w_mat), steps),
         times=ca.mtimes(ca.DM(t_mat), steps),
@@ -112,11 +106,3 @@ def phase_timing(
         ubx=np.array([phases[i].max_duration for i in free], float),
         x0=np.array([guess[i] for i in free], float),
     )
-
-
-def solved_durations(problem: Problem, free_values) -> np.ndarray:
-    """(nphase,) every phase's duration, s, with the free ones from the solve."""
-    out = np.array([ph.duration for ph in problem.phases], float)
-    free = [i for i, ph in enumerate(problem.phases) if ph.free]
-    out[free] = np.asarray(free_values, float).ravel()
-    return out

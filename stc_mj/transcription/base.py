@@ -177,18 +177,12 @@ class Transcription(ABC):
         times = np.asarray(times, float)
         if times.size and (times.min() < -1e-12 or times.max() > layout.duration + 1e-12):
             raise ValueError(f"sample times outside [0, {layout.duration}] s")
-        if layout.uniform:
-            idx = np.floor(times / layout.h + 1e-9).astype(int)
-            starts = np.arange(layout.partitions) * layout.h
-        else:
-            starts = layout.nodes[:-1]
-            idx = np.searchsorted(layout.nodes, times + 1e-9 * layout.duration, side="right") - 1
-        idx = np.clip(idx, 0, layout.partitions - 1)
+        idx, starts = intervals_holding(layout, times)
         rows = [p.q.shape[0], p.v.shape[0], p.ctrl.shape[0]]
         out = [np.empty((times.size, r)) for r in rows]
         for i in np.unique(idx):
             sel = idx == i
-            tau = (times[sel] - starts[i])[None, :]
+            tau = (times[sel] - starts[sel])[None, :]
             for o, x in zip(out, self.segment(layout, p, int(i), tau), strict=True):
                 o[sel] = np.asarray(x).T
         return tuple(out)
@@ -199,17 +193,23 @@ class Transcription(ABC):
         return np.concatenate([np.asarray(getattr(p, b)).ravel(order="F") for b in d.blocks])
 
 
+def intervals_holding(layout: Layout, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index of the interval holding each time (the last one for t = duration), that
+    interval's start time, s), arrays like times."""
+    if layout.uniform:
+        idx = np.floor(times / layout.h + 1e-9).astype(int)
+    else:
+        idx = np.searchsorted(layout.nodes, times + 1e-9 * layout.duration, side="right") - 1
+    idx = np.clip(idx, 0, layout.partitions - 1)
+    return idx, (idx * layout.h if layout.uniform else layout.nodes[idx])
+
+
 def interval_of(layout: Layout, t: float) -> tuple[int, float]:
     """Index i of the interval holding t (the last one for t = duration) and tau = t - t_i."""
     if not -1e-12 <= t <= layout.duration + 1e-12:
         raise ValueError(f"time {t} s is outside the motion's span [0, {layout.duration}] s")
-    if layout.uniform:
-        i = max(min(int(np.floor(t / layout.h + 1e-9)), layout.partitions - 1), 0)
-        return i, t - i * layout.h
-    nodes = layout.nodes
-    i = int(np.searchsorted(nodes, t + 1e-9 * layout.duration, side="right")) - 1
-    i = max(min(i, layout.partitions - 1), 0)
-    return i, t - float(nodes[i])
+    idx, start = intervals_holding(layout, np.array([t], float))
+    return int(idx[0]), t - float(start[0])
 
 
 def checked_steps(duration: float, partitions: int, steps) -> np.ndarray:

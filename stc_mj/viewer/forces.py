@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ..validation.contact_sites import site_ids
 from .playback import Run
 from .scene import PLAN_RGBA, REPLAY_RGBA, Style, add_connector
 
@@ -88,9 +89,7 @@ def contact_arrows(
     p = run.solution.problem
     if p.contact is None or run.solution.trajectory.contact_force is None:
         return None
-    ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in p.contact.sites])
-    if (ids < 0).any():
-        raise ValueError(f"the run's model lacks a contact site of {list(p.contact.sites)}")
+    ids = site_ids(model, p.contact.sites)  # ValueError naming a site the model lacks
     weight = float(mujoco.mj_getTotalmass(model) * np.linalg.norm(model.opt.gravity))
     extent = float(model.stat.extent)
     return ContactArrows(

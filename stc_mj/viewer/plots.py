@@ -90,7 +90,7 @@ def stored_validation(run: Run) -> StoredValidation | None:
         names = actuator_names(model)
     thresholds = Thresholds(**info["thresholds"]) if "thresholds" in info else Thresholds()
     return StoredValidation(
-        info.get("verdict", "unknown"),
+        run.verdict or "unknown",  # validation.json's, read once by load_run
         thresholds,
         replay,
         StoredResolution(names),

@@ -405,18 +405,17 @@ def tracking_camera(
     if body < 0:
         return run_camera(run, model, aspect, simulated=simulated)
     rows = main_poses(run, simulated)
+    rows = rows[np.all(np.isfinite(rows), axis=1)]
+    extents = frame_points(model, rows).reshape(len(rows), -1, 3)  # the same count per pose
     data = mujoco.MjData(model)
     moving = list(moving_bodies(model))
     about = []
-    for q in rows:
-        if not np.all(np.isfinite(q)):
-            continue
+    for q, pts in zip(rows, extents, strict=True):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         # the geoms' extents, and every moving body's centre of mass (a body may have no geom)
-        pts = np.vstack([frame_points(model, q[None, :]).reshape(-1, 3), data.xipos[moving]])
-        about.append(pts - data.subtree_com[body])
+        about.append(np.vstack([pts, data.xipos[moving]]) - data.subtree_com[body])
     rel = np.concatenate(about) if about else np.zeros((1, 3))
     half = np.abs(rel).max(axis=0)  # the box about the centre of mass every pose fits in
     box = np.array([-half, half])
