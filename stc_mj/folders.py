@@ -226,18 +226,36 @@ def temporary_sibling(target: Path) -> Path:
 
 # -- the swap -----------------------------------------------------------------------------
 @contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block ends (the main thread only)."""
-    held = {signal.SIGINT, signal.SIGTERM}
+def signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM wait until the block ends; the first that came is then handed to the
+    handler it would have met (a Python handler is called, a default action re-sent).
+
+    The Python handlers are swapped for one that notes the signal: Python runs its handlers in
+    the main thread whichever thread the system delivered to, while a thread's signal mask
+    would not hold a signal the system hands to another thread (numpy's and MuJoCo's). Off the
+    main thread nothing can be held and the block runs as it is."""
+    hits: list[tuple[signal.Signals, Any]] = []
+
+    def note(signum: int, frame: Any) -> None:
+        hits.append((signal.Signals(signum), frame))
+
     try:
-        previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    except (ValueError, OSError):  # not the main thread or no signals here
+        previous = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread
         yield
         return
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if hits:
+            signum, frame = hits[0]
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, frame)
+            elif handler != signal.SIG_IGN:
+                os.kill(os.getpid(), signum)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -260,7 +278,7 @@ def _exchange(a: Path, b: Path) -> bool:
 def install(new: Path, target: Path) -> None:
     """Put the complete folder `new` at `target`, replacing an old one: one atomic exchange
     where possible; signals held off so that the path is never left without a result."""
-    with _signals_held():
+    with signals_held():
         if not target.exists():
             new.rename(target)
             return

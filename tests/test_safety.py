@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import re
 import subprocess
 import sys
@@ -426,6 +427,62 @@ def test_fault_injection_50_solves_killed_at_random_moments(tmp_path):
             pass
         assert sorted(q.name for q in tmp_path.iterdir()) == ["r"], (trial, sig)
     assert outcomes["old"] > 0 and outcomes["new"] > 0, outcomes  # both moments were hit
+
+
+@pytest.mark.parametrize(
+    ("moment", "name"),
+    [("before the swap", "SIGINT"), ("during the swap", "SIGINT"),
+     ("during the swap", "SIGTERM"), ("after the swap", "SIGINT")],
+)  # fmt: skip
+def test_an_interrupt_at_the_folder_swap_says_what_is_on_disk(tmp_path, monkeypatch, capsys,
+                                                              moment, name):  # fmt: skip
+    """The fault-injection test once caught a SIGTERM held through the swap of the new run
+    folder into place: delivered as the swap ended, it made the command say "no result was
+    written" above a folder holding the new result. Here the signal is sent to this process at
+    three fixed moments of the write (just before the swap, while the swap holds signals,
+    just after it): the exit is 130 each time, and the message matches the folder."""
+    import signal
+
+    from stc_mj import folders, load_run, runs
+
+    run = tmp_path / "r"
+    assert main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate"]) == 0
+    before = (run / "solution.npz").read_bytes()
+    sig = getattr(signal, name)
+
+    def hit() -> None:
+        os.kill(os.getpid(), sig)
+
+    def wrap(module, attr: str, first: bool) -> None:
+        real = getattr(module, attr)
+
+        def wrapped(*a, **k):
+            if first:
+                hit()
+            out = real(*a, **k)
+            if not first:
+                hit()
+            return out
+
+        monkeypatch.setattr(module, attr, wrapped)
+
+    if moment == "before the swap":
+        wrap(runs, "write_manifest", first=False)
+    elif moment == "during the swap":  # signals are held here: delivered as the swap ends
+        wrap(folders, "_exchange", first=True)
+    else:
+        wrap(runs, "install", first=False)
+    capsys.readouterr()
+    argv = ["solve", "--example", "MPA2a", "--out", str(run), "--overwrite", "--no-validate"]
+    assert main(argv) == 130
+    err = capsys.readouterr().err
+    assert load_run(run).problem.name == ("MPA1a" if moment == "before the swap" else "MPA2a")
+    if moment == "before the swap":
+        assert "no result was written" in err, err
+        assert (run / "solution.npz").read_bytes() == before
+    else:
+        assert f"interrupted after the result was written to {run}" in err, err
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["r"]
 
 
 @pytest.mark.slow

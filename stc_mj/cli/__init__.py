@@ -11,6 +11,7 @@ Errors are one line on stderr (traceback with --debug).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from .. import __version__
@@ -78,28 +79,10 @@ def _load_commands() -> tuple[argparse.ArgumentParser, dict]:
     SIGTERM that main() turns into an interrupt, while they load is held until they are done (an
     interrupt inside a C extension's initialisation surfaces as an ImportError: measured, a
     SIGTERM during `import mujoco._specs`), then raised as KeyboardInterrupt."""
-    import signal
+    from ..folders import signals_held
 
-    hits: list[int] = []
-
-    def hold(signum, frame) -> None:
-        hits.append(signum)
-
-    held = [signal.SIGINT]
-    if callable(signal.getsignal(signal.SIGTERM)):
-        held.append(signal.SIGTERM)
-    try:
-        previous = {sig: signal.signal(sig, hold) for sig in held}
-    except ValueError:  # not the main thread: nothing to hold
+    with signals_held():
         return _parser(), _handlers()
-    try:
-        loaded = _parser(), _handlers()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    if hits:
-        raise KeyboardInterrupt
-    return loaded
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"stc-mj: {exc}", file=sys.stderr)
         return EXIT_INPUT
     finally:
+        with contextlib.suppress(OSError, ValueError):  # what was said is out before SIGTERM's
+            sys.stdout.flush()  # default action is back (it would drop a buffered line)
         if previous is not None:
             import signal
 

@@ -258,7 +258,27 @@ def solve_command(args) -> int:
 
         check_replay_size(scenario.problem.duration, args.replay_timestep)
     with output_lock(out):
-        return _solve_locked(args, scenario, out)
+        before = _identity(out)
+        try:
+            return _solve_locked(args, scenario, out)
+        except KeyboardInterrupt:
+            # What is on disk decides the message, not where the interrupt landed: a signal
+            # held through the folder's swap is delivered as it ends, and one may land between
+            # the swap and the lines that follow it. The lock is held, so a new folder at
+            # `out` is this command's result.
+            if _identity(out) != before:
+                raise Interrupted(f"interrupted after the result was written to {out}") from None
+            raise
+
+
+def _identity(folder: Path) -> tuple[int, int] | None:
+    """The (device, inode) of folder, None if there is none: a swapped-in folder is a new inode
+    (it was made while the old one still existed)."""
+    try:
+        st = folder.stat()
+    except FileNotFoundError:
+        return None
+    return st.st_dev, st.st_ino
 
 
 def _solve_locked(args, scenario, out: Path) -> int:
@@ -295,14 +315,11 @@ def _solve_locked(args, scenario, out: Path) -> int:
     if refine is not None:
         summary["refine_check"] = refine.to_dict()
     save_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=summary, lock=False)
-    try:
-        _print_solution(sol, out, on_bounds)
-        if refine is not None:
-            print(f"  {refine.summary}")
-        if v is not None:
-            _print_validation(v, ref)
-    except KeyboardInterrupt:
-        raise Interrupted(f"interrupted after the result was written to {out}") from None
+    _print_solution(sol, out, on_bounds)
+    if refine is not None:
+        print(f"  {refine.summary}")
+    if v is not None:
+        _print_validation(v, ref)
     return Status(sol.status).exit_code
 
 
