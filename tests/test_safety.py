@@ -485,6 +485,28 @@ def test_an_interrupt_at_the_folder_swap_says_what_is_on_disk(tmp_path, monkeypa
     assert sorted(q.name for q in tmp_path.iterdir()) == ["r"]
 
 
+def test_an_interrupt_after_validate_swapped_its_files_in_says_so(tmp_path, monkeypatch, capsys):
+    """validate adds its files to a run folder by one swap; a Ctrl-C just after it said "no
+    result was written" above the validated folder. Now the folder decides the line."""
+    import signal
+
+    from stc_mj import load_run, runs
+
+    run = tmp_path / "r"
+    assert main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate"]) == 0
+    real = runs.install
+
+    def install_then_hit(*a, **k):
+        real(*a, **k)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(runs, "install", install_then_hit)
+    capsys.readouterr()
+    assert main(["validate", str(run), "--no-reference"]) == 130
+    assert f"interrupted after the result was written to {run}" in capsys.readouterr().err
+    assert (run / "validation.json").exists() and load_run(run).problem.name == "MPA1a"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
 def test_ctrl_c_during_start_up_is_an_ordinary_interrupt(tmp_path, name):

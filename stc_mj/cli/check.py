@@ -170,11 +170,17 @@ def check_command(args) -> int:
         rows, wall = _run_into(args, tasks, out, settings)
     else:
         rows, wall = _run(args, tasks)
-    from ..check.report import case_state, summary_line
+        _print_summary(rows, wall)
+    from ..check.report import case_state
 
-    print(summary_line(rows, wall), flush=True)
     _write_reports(rows, wall, settings, junit, report)
     return 0 if all(case_state(r) == "passed" for r in rows) else EXIT_MISSED
+
+
+def _print_summary(rows: list, wall: float) -> None:
+    from ..check.report import summary_line
+
+    print(summary_line(rows, wall), flush=True)
 
 
 def _run(args, tasks: list) -> tuple[list[dict[str, Any]], float]:
@@ -201,12 +207,13 @@ def _run(args, tasks: list) -> tuple[list[dict[str, Any]], float]:
 def _run_into(args, tasks: list, out: Path, settings: dict) -> tuple[list[dict], float]:
     """Run the tasks writing their run folders into a hidden sibling of out, then swap it in
     as one folder (out locked meanwhile; an earlier check's out replaced only with
-    --overwrite, any other folder never)."""
+    --overwrite, any other folder never). Prints the summary line."""
     from ..folders import check_output, install, output_lock, temporary_sibling, write_manifest
     from ..runs import atomic_write
+    from .solve import reporting_written
 
     check_output(out, overwrite=args.overwrite, kind=CHECK)
-    with output_lock(out):
+    with output_lock(out), reporting_written(out):
         check_output(out, overwrite=args.overwrite, kind=CHECK)  # as it is now, under the lock
         tmp = temporary_sibling(out)
         try:
@@ -222,6 +229,7 @@ def _run_into(args, tasks: list, out: Path, settings: dict) -> tuple[list[dict],
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        _print_summary(rows, wall)
     return rows, wall
 
 

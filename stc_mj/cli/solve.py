@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from ..folders import output_lock
@@ -257,18 +259,24 @@ def solve_command(args) -> int:
         from ..validation.replay import check_replay_size
 
         check_replay_size(scenario.problem.duration, args.replay_timestep)
-    with output_lock(out):
-        before = _identity(out)
-        try:
-            return _solve_locked(args, scenario, out)
-        except KeyboardInterrupt:
-            # What is on disk decides the message, not where the interrupt landed: a signal
-            # held through the folder's swap is delivered as it ends, and one may land between
-            # the swap and the lines that follow it. The lock is held, so a new folder at
-            # `out` is this command's result.
-            if _identity(out) != before:
-                raise Interrupted(f"interrupted after the result was written to {out}") from None
-            raise
+    with output_lock(out), reporting_written(out):
+        return _solve_locked(args, scenario, out)
+
+
+@contextlib.contextmanager
+def reporting_written(out: Path) -> Iterator[None]:
+    """An interrupt inside the block says whether `out` now holds a new result ("interrupted
+    after the result was written to OUT") or not (the default line). What is on disk decides,
+    not where the interrupt landed: a signal held through the folder's swap is delivered as it
+    ends, and one may land between the swap and the lines after it. Entered with out's lock
+    held, so a new folder at `out` is this command's."""
+    before = _identity(out)
+    try:
+        yield
+    except KeyboardInterrupt as exc:
+        if not isinstance(exc, Interrupted) and _identity(out) != before:
+            raise Interrupted(f"interrupted after the result was written to {out}") from None
+        raise
 
 
 def _identity(folder: Path) -> tuple[int, int] | None:
@@ -336,7 +344,7 @@ def validate_command(args) -> int:
         sol = table_solution(args.thesis_table)
         out = Path(args.out or f"runs/thesis-{args.thesis_table}")
         check_writable(out, overwrite=args.overwrite)
-        with output_lock(out):
+        with output_lock(out), reporting_written(out):
             v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
             save_run(
                 sol,
@@ -346,16 +354,21 @@ def validate_command(args) -> int:
                 summary_extra=_verdict_keys(v, ref),
                 lock=False,
             )
+            _print_validated(sol, v, ref, out)
     elif args.run_dir:
         out = Path(args.run_dir)
         load_run(out)  # a damaged, changed or incomplete folder is refused before the lock
-        with output_lock(out):
+        with output_lock(out), reporting_written(out):
             sol = load_run(out)
             v, ref, extra = _validate_into(sol, args, reference=not args.no_reference)
             update_run(out, extra, lock=False)  # validation files as one set, swapped in
+            _print_validated(sol, v, ref, out)
     else:
         raise ValueError("give a run folder or --thesis-table NAME")
+    return 0 if v.verdict is Verdict.REALISABLE else EXIT_NOT_REALISABLE
+
+
+def _print_validated(sol, v, ref, out: Path) -> None:
     print(f"{sol.problem.name}: solution {sol.status}; {sol.message}")
     _print_validation(v, ref)
     print(f"  written to {out}")
-    return 0 if v.verdict is Verdict.REALISABLE else EXIT_NOT_REALISABLE
