@@ -113,3 +113,54 @@ def test_a_pose_outside_a_joint_range_is_refused_before_solving(tmp_path, capsys
         "stc-mj: the final pose at t = 1 s puts joint 'elbow' at 120 deg, outside its range "
         "[-90, 90] deg"
     ], errors
+
+
+POLE = """<mujoco>
+  <option timestep="0.002"/>
+  <worldbody>
+    <body name="pole" pos="0 0 1">
+      <joint name="hinge" type="hinge" axis="0 1 0" range="-30 30" damping="0.01"/>
+      <inertial pos="0 0 0.25" mass="1" diaginertia="1e-4 1e-4 1e-4"/>
+    </body>
+  </worldbody>
+  <actuator><motor name="torque" joint="hinge" ctrlrange="-5 5"/></actuator>
+</mujoco>
+"""
+
+
+def test_a_replay_that_meets_a_joint_limit_names_it_and_the_time(tmp_path):
+    """A pole balanced upright (unstable: errors grow as exp(6.3 t)) moved from 2 deg to -2 deg
+    in 3 s: the open-loop replay falls onto a stop at +-30 deg that the plan never comes near.
+    The verdict named only the deviation; now a reason names the joint, the side, the limit in
+    degrees and the first time the limit acts, and validation.json keeps it."""
+    path = tmp_path / "pole.xml"
+    path.write_text(POLE)
+    problem = stc_mj.scenario.scenario_problem(
+        {
+            "model": str(path),
+            "duration": 3.0,
+            "partitions": 60,
+            "objective": "effort",
+            "initial": {"hinge": 2.0, "velocity": {"hinge": 0.0}},
+            "final": {"hinge": -2.0, "velocity": {"hinge": 0.0}},
+        }
+    )
+    sol = stc_mj.solve(problem)
+    assert sol.status == "converged"
+    v = stc_mj.validate(sol)
+    assert v.verdict == "not_realisable"
+    assert np.abs(sol.trajectory.qpos[:, 0]).max() < np.radians(2.5)  # the plan stays near 0
+    # The first replay step at or beyond +-30 deg, read off the replay independently.
+    q = np.degrees(v.replay.simulated_qpos[:, 0])
+    beyond = np.abs(q) >= 30.0
+    assert beyond.any(), "the replay did not fall onto the stop"
+    first = int(np.argmax(beyond))
+    side = "upper" if q[first] > 0 else "lower"
+    assert len(v.limits_met) == 1
+    hit = v.limits_met[0]
+    assert (hit.joint, hit.side, hit.unit, hit.plan_t) == ("hinge", side, "deg", None)
+    assert hit.limit == pytest.approx(30.0 if side == "upper" else -30.0, abs=1e-9)
+    assert hit.t == v.replay.t[first]  # the same step (jnt_margin is 0 here)
+    text = f"the replay meets joint 'hinge''s {side} limit {hit.limit:.4g} deg at t = "
+    assert any(r.startswith(text) for r in v.reasons), v.reasons
+    assert v.to_dict()["joint_limits_met"][0]["t_s"] == hit.t

@@ -1,8 +1,9 @@
 """The README cannot drift from the command line: every `stc-mj SUBCOMMAND ... --flag` it
 shows names a subcommand and flags that exist.
 
+Every command of a code block, in its shortest form, is parsed by the real parser too.
 (Issue 17 asks for every README command to run in the tests; running them all would cost
-minutes of CI, so this checks what drifts most: the subcommands and their flags.)
+minutes of CI, so this checks what drifts most: subcommands, flags, required arguments.)
 """
 
 from __future__ import annotations
@@ -45,3 +46,47 @@ def test_every_readme_command_uses_flags_that_exist(sub, rest):
     options = {o for a in parsers[sub]._actions for o in a.option_strings}
     for flag in re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", rest):
         assert flag in options, f"README: 'stc-mj {sub} ... {flag}': no such option"
+
+
+def _code_block_commands() -> list[str]:
+    """The `stc-mj ...` lines of the README's code blocks in their shortest form: continuation
+    lines joined, comments, shell redirections and every [optional part] removed."""
+    lines, inside, out = README.splitlines(), False, []
+    joined: list[str] = []
+    for line in lines:
+        if line.startswith("```"):
+            inside = not inside
+            continue
+        if inside:
+            if joined and joined[-1].endswith("\\"):
+                joined[-1] = joined[-1][:-1] + " " + line.strip()
+            else:
+                joined.append(line)
+    for line in joined:
+        m = re.search(r"(?<![`\w-])stc-mj (.*)", line)  # not `stc-mj x` named in a file tree
+        if m is None:
+            continue
+        rest = m.group(1).split("  #", 1)[0].split(" > ", 1)[0]
+        while re.search(r"\[[^\[\]]*\]", rest):
+            rest = re.sub(r"\[[^\[\]]*\]", "", rest)
+        out.append(rest.strip())
+    return out
+
+
+def test_the_readme_has_code_block_commands():
+    """The extraction finds the first command and the builder's two-line one."""
+    found = _code_block_commands()
+    assert "solve --example MPA1c --out runs/MPA1c --overwrite" in found
+    assert any(c.startswith("model --links 4") and c.endswith("--out figure.xml") for c in found)
+
+
+@pytest.mark.parametrize("rest", _code_block_commands())
+def test_every_readme_code_block_command_parses(rest, capsys):
+    """Each command of a code block, in its shortest form, is accepted by the real parser: the
+    subcommand exists, every required argument is given and every value has its type."""
+    import shlex
+
+    try:
+        _parser().parse_args(shlex.split(rest))
+    except SystemExit:
+        pytest.fail(f"README: 'stc-mj {rest}' is refused: {capsys.readouterr().err.strip()}")

@@ -217,6 +217,7 @@ def as_replay(sol: Solution, j: ContactJudgement, tracking: ContactTracking) -> 
         diverged=tracking.diverged,
         divergence=tracking.divergence,
         warnings=tracking.warnings,
+        planned_qpos=j.reference.qpos,
     )
 
 

@@ -208,6 +208,7 @@ class Replay:
     diverged: bool
     divergence: str
     warnings: tuple[str, ...]
+    planned_qpos: np.ndarray | None = None  # (nstep + 1, nq) MuJoCo units; None: not kept
 
     @property
     def deviation(self) -> np.ndarray:
@@ -265,6 +266,7 @@ def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None
         diverged=bool(why),
         divergence=why,
         warnings=tuple(messages),
+        planned_qpos=sch.planned_qpos,
     )
 
 

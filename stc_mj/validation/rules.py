@@ -18,6 +18,7 @@ from ..nlp.ipopt import FEASIBILITY_TOL
 from ..outcome import Status, Verdict
 from ..units import amount
 from .checks import Resolution
+from .limits import LimitMet
 from .replay import IntervalErrors, Replay
 
 
@@ -45,6 +46,7 @@ class Evidence:
     judge_base_m: float = 0.0  # the replay's own integration error (judge.py), m
     judge_angle_deg: float = 0.0  # and deg
     judge_estimated: bool = True  # False: not estimated (a replay far off the plan, diverged)
+    limits: tuple[LimitMet, ...] = ()  # the joint limits the replay meets (limits.py)
 
 
 @dataclass(frozen=True)
@@ -149,6 +151,10 @@ def _below_bound(e: Evidence, t: Limits) -> list[str]:
     return out
 
 
+def _limits(e: Evidence, t: Limits) -> list[str]:
+    return [hit.text() for hit in e.limits]
+
+
 @dataclass(frozen=True)
 class Rule:
     """When `applies`, the rule implies `verdict` (None: it only explains) and says `reasons`."""
@@ -180,6 +186,7 @@ RULES: tuple[Rule, ...] = (
         Verdict.NOT_REALISABLE,
         _amplified,
     ),
+    Rule("joint limits met", lambda e, t: bool(e.limits), None, _limits),
     Rule("infeasible plan", infeasible_plan, Verdict.NOT_REALISABLE, lambda e, t: []),
     Rule("unresolved springs", lambda e, t: True, None, _unresolved),
     Rule("controls below their bounds", lambda e, t: True, None, _below_bound),

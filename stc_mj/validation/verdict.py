@@ -40,6 +40,7 @@ from .contact_judge import (
 )
 from .feedback import Tracking, track
 from .judge import JudgeError, judged_replay
+from .limits import LimitMet, limits_met
 from .replay import (
     IntervalErrors,
     Replay,
@@ -153,6 +154,7 @@ class Validation:
     contact: ContactJudgement | None = None  # motions with contact phases: replay is the
     # stabilised replay with MuJoCo's contacts on (contact_judge.py)
     invariants_why: str = ""  # why the free-flight invariants do not hold ('' when they do)
+    limits_met: tuple[LimitMet, ...] = ()  # joint limits the replay meets (limits.py)
 
     @property
     def invariants_apply(self) -> bool:
@@ -203,6 +205,7 @@ class Validation:
                 if self.contact is None
                 else "stabilised (time-varying LQR), MuJoCo contacts on",
                 "contact": None if self.contact is None else self.contact.to_dict(),
+                "joint_limits_met": [hit.to_dict() for hit in self.limits_met],
             }
         )
 
@@ -305,7 +308,14 @@ def _evidence(c: _Context, measured: dict[str, Any]) -> Evidence:
         judge_base_m=judge_err[0],
         judge_angle_deg=judge_err[1],
         judge_estimated=math.isfinite(err.base_m) and math.isfinite(err.angle_deg),
+        limits=_limits_met(sol, rep),
     )
+
+
+def _limits_met(sol: Solution, rep: Replay) -> tuple[LimitMet, ...]:
+    if rep.planned_qpos is None:
+        return ()
+    return limits_met(sol.model, rep.t, rep.simulated_qpos, rep.planned_qpos)
 
 
 def _or_zero(x: float) -> float:
@@ -401,6 +411,7 @@ def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Valid
         judge_base_m=0.0,
         judge_angle_deg=0.0,
         judge_estimated=False,
+        limits=_limits_met(sol, rep),
     )
     out = _validation(c, measured, evidence, verdict, reasons, None)
     floor = "contact phases: the floor's impulses change the momentum"
@@ -453,4 +464,5 @@ def _validation(
         feedback=tracking,
         judge_error=measured["judge"].error if "judge" in measured else None,
         invariants_why=invariants_apply(sol.model.mj),
+        limits_met=e.limits,
     )
