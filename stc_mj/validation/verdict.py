@@ -434,14 +434,14 @@ def _validation(
     )
     with np.errstate(all="ignore"):
         rms = {n: float(np.sqrt(np.mean(dev[:, k] ** 2))) for k, n in enumerate(cs.names)}
-    h = sol.h
+    starts = sol.layout.nodes  # interval i starts at nodes()[i] (unequal steps too)
     local = {
         "base_m": e.local_base_m,
         "base_interval": e.local_base_interval,
-        "base_t_s": e.local_base_interval * h,
+        "base_t_s": float(starts[e.local_base_interval]),
         "angle_deg": e.local_angle_deg,
         "angle_interval": e.local_angle_interval,
-        "angle_t_s": e.local_angle_interval * h,
+        "angle_t_s": float(starts[e.local_angle_interval]),
     }
     return Validation(
         verdict=verdict,
