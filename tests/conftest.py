@@ -12,6 +12,16 @@ from stc_mj.dynamics.planar import planar_chain
 from stc_mj.dynamics.symbolic import symbolic_model
 
 
+def pytest_configure(config) -> None:
+    """Ctrl-C as Python sets it up, whatever the suite inherited: a shell without job control
+    starts a background command with SIGINT ignored (`pytest &` in a script), and the signal
+    tests, and the children they start, would then never see one (8 failures, measured)."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 @pytest.fixture(scope="session")
 def model() -> mujoco.MjModel:
     return load_model().mj
