@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Set up stc_mj from scratch: Debian's offscreen OpenGL libraries (for headless rendering) and xvfb
-# (a virtual display for the interactive viewer's test), then a virtual environment in .venv with
+# (a virtual display for the interactive viewer's test), Chromium (report.html's test opens it
+# headless), then a virtual environment in .venv with
 # the package, its test tools and the media extra (MP4).
 # Used by the README's first command and by CI (.ci/run).
 set -euo pipefail
 cd "$(dirname "$0")"
 GL_PACKAGES="libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libosmesa6"
-PACKAGES="$GL_PACKAGES xvfb"
+PACKAGES="$GL_PACKAGES xvfb chromium"
 if command -v apt-get >/dev/null 2>&1; then
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO="sudo"

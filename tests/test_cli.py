@@ -23,12 +23,13 @@ def test_solve_writes_a_run_folder(tmp_path, capsys):
         "model.xml",
         "replay.npz",
         "replay.png",
+        "report.html",
         "solution.npz",
         "stiffness.png",
         "summary.json",
         "table.csv",
         "validation.json",
-    ]  # solve validates by default
+    ]  # solve validates and writes its report by default
     summary = json.loads((out / "summary.json").read_text())
     assert summary["verdict"] == "realisable"
     for key in (

@@ -395,7 +395,16 @@ def test_fault_injection_50_solves_killed_at_random_moments(tmp_path):
         new_example = examples[(examples.index(old_example) + 1) % 2]
         sig = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
         p = _spawn(
-            ["solve", "--example", new_example, "--out", "r", "--overwrite", "--no-validate"],
+            [
+                "solve",
+                "--example",
+                new_example,
+                "--out",
+                "r",
+                "--overwrite",
+                "--no-validate",
+                "--no-report",
+            ],
             tmp_path,
         )
         time.sleep(rng.uniform(0.0, 2.0))

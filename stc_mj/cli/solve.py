@@ -89,6 +89,9 @@ def add_solve_parser(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.add_argument("--no-validate", action="store_true", help="skip the MuJoCo replay verdict")
     s.add_argument(
+        "--no-report", action="store_true", help="do not write report.html into the run folder"
+    )
+    s.add_argument(
         "--no-reference", action="store_true", help="skip the unpowered-flight reference solve"
     )
     s.add_argument(
@@ -322,13 +325,36 @@ def _solve_locked(args, scenario, out: Path) -> int:
     on_bounds = summary["controls_on_bounds"] = controls_on_bounds(sol)
     if refine is not None:
         summary["refine_check"] = refine.to_dict()
-    save_run(sol, out, overwrite=args.overwrite, extra=extra, summary_extra=summary, lock=False)
+    save_run(
+        sol,
+        out,
+        overwrite=args.overwrite,
+        extra=_with_report(extra, sol, args),
+        summary_extra=summary,
+        lock=False,
+    )
     _print_solution(sol, out, on_bounds)
     if refine is not None:
         print(f"  {refine.summary}")
     if v is not None:
         _print_validation(v, ref)
     return Status(sol.status).exit_code
+
+
+def _with_report(extra, sol, args):
+    """The files solve adds to the run folder being written: the validation's (extra), then
+    report.html unless --no-report (it reads them: viewer/report.py)."""
+    if args.no_report:
+        return extra
+
+    def write(folder: Path) -> None:
+        from ..viewer.report import write_report_into
+
+        if extra is not None:
+            extra(folder)
+        write_report_into(folder, sol)
+
+    return write
 
 
 class Interrupted(KeyboardInterrupt):

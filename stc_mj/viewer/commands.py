@@ -47,6 +47,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="video: one camera framing the whole motion (default: follow the figure)",
     )
 
+    h = sub.add_parser("report", help="write a run folder's report.html (one self-contained page)")
+    h.add_argument("run_dir", help="run folder written by solve")
+    h.add_argument(
+        "--out", metavar="FILE.html", help="write it here (default: into the run folder)"
+    )
+    h.add_argument("--no-strip", action="store_true", help="leave out the strip of poses (OpenGL)")
+
     p = sub.add_parser("plot", help="draw a run folder's trajectory and validation figures")
     p.add_argument("run_dir", help="run folder written by solve")
     p.add_argument("--out", metavar="DIR", help="folder for the PNGs (default: the run folder)")
@@ -111,4 +118,32 @@ def plot_command(args: argparse.Namespace) -> int:
     return 0
 
 
-HANDLERS = {"view": view_command, "render": render_command, "plot": plot_command}
+def report_command(args: argparse.Namespace) -> int:
+    """`stc-mj report`: write report.html into the run folder (as one set with its manifest) or
+    to --out; returns 0."""
+    from ..folders import output_lock
+    from ..runs import atomic_write, load_run, update_run
+    from .report import REPORT, report_html, write_report_into
+
+    strip = not args.no_strip
+    if args.out:
+        out = Path(args.out)
+        if out.suffix != ".html":
+            raise ValueError(f"--out {out}: the report is an .html file")
+        atomic_write(out, report_html(args.run_dir, strip=strip).encode())
+    else:
+        run_dir = Path(args.run_dir)
+        sol = load_run(run_dir)  # a damaged or changed folder is refused before the lock
+        with output_lock(run_dir):
+            update_run(run_dir, lambda tmp: write_report_into(tmp, sol, strip=strip), lock=False)
+        out = run_dir / REPORT
+    print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB)")
+    return 0
+
+
+HANDLERS = {
+    "view": view_command,
+    "render": render_command,
+    "plot": plot_command,
+    "report": report_command,
+}

@@ -75,7 +75,7 @@ N_POSES_MIN, N_POSES_MAX = 2, 64
 
 
 def _prepare(run_dir, simulated):
-    run = load_run(run_dir)
+    run = run_dir if isinstance(run_dir, Run) else load_run(run_dir)
     if simulated and run.replay is None:
         raise FileNotFoundError(
             f"{run.run_dir} has no replay.npz for --simulated; run `stc-mj validate {run_dir}`"
@@ -217,7 +217,7 @@ def write_mp4(
 
 
 def strip_image(
-    run_dir: str | Path,
+    run_dir: str | Path | Run,
     n_poses: int = 8,
     size: Sequence[int] = DEFAULT_SIZE,
     simulated: bool = False,

@@ -1,0 +1,72 @@
+"""report.html: one self-contained page per run, opened in a real headless browser (Chromium,
+installed by setup.sh): it loads without a console message, shows the verdict and draws the
+figure in its animation (issue 18)."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from stc_mj.cli import main
+from stc_mj.folders import verify_manifest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    """MPA1c solved and validated by the command line, which writes report.html."""
+    run = tmp_path_factory.mktemp("report") / "MPA1c"
+    assert main(["solve", "--example", "MPA1c", "--out", str(run), "--no-reference"]) == 0
+    return run / "report.html"
+
+
+def test_solve_writes_a_self_contained_report_in_the_manifest(report):
+    """In the run folder and its manifest (a reader refuses a changed one); nothing is fetched:
+    every image is a data URI, no script or style comes from elsewhere."""
+    verify_manifest(report.parent)
+    text = report.read_text()
+    assert re.search(r"""(src|href)=["'](?!data:)""", text) is None
+    assert "http://" not in text and "https://" not in text
+    assert 'id="verdict">realisable<' in text
+    assert text.count("data:image/png;base64,") >= 5  # trajectory, 3 validation, IPOPT, poses
+
+
+def _browser(*args: str, url: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr",
+         "--v=0", *args, url],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is absent (setup.sh installs it)")
+def test_the_report_opens_in_a_headless_browser(report, tmp_path):
+    """Chromium loads the page, runs its script (body data-ready="1", the clock set) with no
+    console message at all, and the verdict is on the page. Its screenshot shows the lamp in
+    the animation: pixels of link 1's colour (rgba 0.8 0.3 0.2, #cc4d33) in the canvas; a
+    broken script would leave the canvas blank."""
+    from PIL import Image
+
+    url = report.as_uri()
+    start = time.perf_counter()
+    dom = _browser("--dump-dom", url=url)
+    load_s = time.perf_counter() - start
+    assert dom.returncode == 0, dom.stderr
+    assert "CONSOLE" not in dom.stderr, dom.stderr
+    assert 'data-ready="1"' in dom.stdout
+    assert re.search(r'id="clock">t = \d\.\d{3} s<', dom.stdout)
+    assert 'id="verdict">realisable<' in dom.stdout
+    shot = tmp_path / "shot.png"
+    done = _browser(f"--screenshot={shot}", "--window-size=1000,1400", url=url)
+    assert done.returncode == 0 and shot.is_file(), done.stderr
+    rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    link1 = np.abs(rgb - np.array([204, 77, 51])).sum(axis=2) < 40
+    # measured about 600 pixels (link 1 is 0.4 m long, drawn 6 px wide at the canvas's scale)
+    assert link1.sum() > 200, link1.sum()
+    print(f"report.html {report.stat().st_size / 1e3:.0f} kB, loaded in {load_s:.2f} s")
