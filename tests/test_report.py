@@ -39,8 +39,8 @@ def test_solve_writes_a_self_contained_report_in_the_manifest(report):
 
 def _browser(*args: str, url: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr",
-         "--v=0", *args, url],
+        [str(CHROMIUM), "--headless", "--no-sandbox", "--enable-logging=stderr", "--v=0", *args,
+         url],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
 
@@ -55,7 +55,7 @@ def test_the_report_opens_in_a_headless_browser(report, tmp_path):
 
     url = report.as_uri()
     start = time.perf_counter()
-    dom = _browser("--dump-dom", url=url)
+    dom = _browser("--disable-gpu", "--dump-dom", url=url)
     load_s = time.perf_counter() - start
     assert dom.returncode == 0, dom.stderr
     assert "CONSOLE" not in dom.stderr, dom.stderr
@@ -63,10 +63,92 @@ def test_the_report_opens_in_a_headless_browser(report, tmp_path):
     assert re.search(r'id="clock">t = \d\.\d{3} s<', dom.stdout)
     assert 'id="verdict">realisable<' in dom.stdout
     shot = tmp_path / "shot.png"
-    done = _browser(f"--screenshot={shot}", "--window-size=1000,1400", url=url)
+    done = _browser("--disable-gpu", f"--screenshot={shot}", "--window-size=1000,1400", url=url)
     assert done.returncode == 0 and shot.is_file(), done.stderr
     rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     link1 = np.abs(rgb - np.array([204, 77, 51])).sum(axis=2) < 40
     # measured about 600 pixels (link 1 is 0.4 m long, drawn 6 px wide at the canvas's scale)
     assert link1.sum() > 200, link1.sum()
     print(f"report.html {report.stat().st_size / 1e3:.0f} kB, loaded in {load_s:.2f} s")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is absent (setup.sh installs it)")
+def test_view_web_serves_the_run_to_a_headless_browser(report, tmp_path):
+    """`stc-mj view --web` plays the run in MuJoCo Studio's web viewer: headless Chromium
+    (software WebGL) shows the lamp following the plan with the tracking camera. Link 1's red
+    covers about 2000 pixels of an 800x600 screenshot and a sixth of its height (measured);
+    before the poses stream in, the page shows the model's rest pose from the default camera
+    (0-70 such pixels, measured), so this fails unless the run is played."""
+    import signal
+    import sys
+    import urllib.request
+
+    from stc_mj.viewer.web import free_port
+
+    port = free_port()
+    log = (tmp_path / "server.log").open("w")
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "stc_mj.cli",
+            "view",
+            "--web",
+            str(report.parent),
+            "--port",
+            str(port),
+            "--max-seconds",
+            "90",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=log,
+        text=True,
+    )  # fmt: skip  (Studio's log to a file: an unread pipe once held the server up)
+    try:
+        assert server.stdout is not None
+        while "serving" not in (line := server.stdout.readline()):  # the model is loaded
+            assert line, server.communicate()
+        end = time.monotonic() + 60  # Studio's HTTP server comes up on its own thread
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as r:
+                    assert r.status == 200
+                    break
+            except OSError:
+                assert time.monotonic() < end, "the web viewer did not answer within 60 s"
+                time.sleep(0.2)
+        # Headless Chromium takes its screenshot when the page has loaded, which can be
+        # before Studio's client has drawn its first frame (a blank page, seen 1 time in 3):
+        # up to three screenshots, each a fresh page; the rest pose never passes (above).
+        for attempt in range(3):
+            shot = tmp_path / f"web{attempt}.png"
+            done = _browser(
+                "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                "--window-size=800,600", "--timeout=8000", f"--screenshot={shot}",
+                url=f"http://127.0.0.1:{port}/",
+            )  # fmt: skip
+            assert done.returncode == 0 and shot.is_file(), done.stderr
+            red, rows = _red(shot)
+            if red > 500:
+                break
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            assert server.wait(timeout=30) == 0  # Ctrl-C is how the web viewer is stopped
+        finally:
+            server.kill()
+            log.close()
+    assert red > 500, red
+    assert rows > 0.1 * 600, rows
+
+
+def _red(shot) -> tuple[int, int]:
+    """(pixels of link 1's red, the rows they span) in a screenshot."""
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    red = (r > 150) & (r - g > 60) & (r - b > 60)
+    rows = np.flatnonzero(red.any(axis=1))
+    return int(red.sum()), int(rows.max() - rows.min()) if rows.size else 0

@@ -32,6 +32,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="one camera framing the whole motion (default: follow the figure)",
     )
+    v.add_argument(
+        "--web",
+        action="store_true",
+        help="serve it in MuJoCo Studio's web viewer (a browser, local or remote) instead",
+    )
+    v.add_argument("--port", type=int, default=0, help="--web: the HTTP port (default: a free one)")
+    v.add_argument(
+        "--public", action="store_true", help="--web: accept connections from other machines"
+    )
 
     r = sub.add_parser("render", help="render a run folder headless to an MP4 and/or a PNG strip")
     r.add_argument("run_dir", help="run folder written by solve")
@@ -69,6 +78,18 @@ def view_command(args: argparse.Namespace) -> int:
     from .render import GLUnavailableError
     from .viewer import view
 
+    if args.web:
+        from .web import serve
+
+        serve(
+            args.run_dir,
+            port=args.port,
+            simulated=args.simulated,
+            max_seconds=args.max_seconds,
+            public=args.public,
+            fixed_camera=args.fixed_camera,
+        )
+        return 0
     try:
         view(
             args.run_dir,
