@@ -32,15 +32,19 @@ from stc_mj.nlp.ipopt import ipopt_options
 
 PYTHON = sys.executable
 
-# Peak memory (ru_maxrss) of one solve in a fresh process: build, IPOPT's set-up, 3 iterations.
+# Peak memory of one solve in a fresh process (build, IPOPT's set-up, 3 iterations): the
+# process image's high-water mark, VmHWM. Not ru_maxrss: Linux carries it over from the parent
+# through fork and exec, so a child of a 600 MB test process "peaked" at 624 MB (measured,
+# under pytest-xdist) where it takes 310 MB.
 PEAK = """
-import json, resource, sys
+import json, sys
 import stc_mj
 n, backend = int(sys.argv[1]), sys.argv[2]
 sc = stc_mj.get_example("MPA1c", partitions=n, max_iter=3, backend=backend)
 sol = stc_mj.solve(sc.replace(lower_bound="off"))  # the NLP as stated: one IPOPT run
-print(json.dumps({"iterations": sol.iterations,
-                  "mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+with open("/proc/self/status") as f:
+    kb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:"))
+print(json.dumps({"iterations": sol.iterations, "mb": kb / 1024}))
 """
 
 
@@ -252,7 +256,7 @@ def chain_problem(links: int) -> Problem:
 
 @pytest.mark.slow
 def test_memory_estimate_is_near_the_measured_peak():
-    """The estimate against ru_maxrss of a real solve (lamp, 768 partitions: ~310 MB against
+    """The estimate against the peak (VmHWM) of a real solve (lamp, 768 partitions: ~310 MB against
     411 MB estimated; at 4096, 1.22 GB against 1.54 GB)."""
     scenario = stc_mj.get_example("MPA1c", partitions=768)
     estimate = memory_estimate(scenario.problem, scenario.options) / 1e6

@@ -352,7 +352,14 @@ def _with_report(extra, sol, args):
 
         if extra is not None:
             extra(folder)
-        write_report_into(folder, sol)
+        try:
+            write_report_into(folder, sol)
+        except Exception as exc:  # a page that cannot be drawn never costs the result
+            if args.debug:
+                raise
+            (folder / "report.html").unlink(missing_ok=True)
+            first = (str(exc).splitlines() or [type(exc).__name__])[0]
+            print(f"stc-mj: note: report.html not written: {first}", file=sys.stderr)
 
     return write
 

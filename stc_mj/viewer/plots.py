@@ -170,6 +170,8 @@ def _draw_ctrl_bounds(ax, sol, ctrl: np.ndarray) -> None:
     a bound shows as a line on a line; bounds far from the data would flatten the plot."""
     from ..nlp.resolution import resolved_ctrl_upper
 
+    if ctrl.size == 0:  # no actuators: nothing to bound
+        return
     lo = np.asarray(sol.problem.ctrl_lower, float)
     hi = np.asarray(resolved_ctrl_upper(sol.problem, sol.options.partitions), float)
     span = max(float(np.ptp(ctrl)), 1e-12)
