@@ -92,7 +92,8 @@ def try_fatrop(name: str) -> str:
         res = s(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=lbg, ubg=ubg)
     except RuntimeError as exc:
         lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-        return "refused: " + " / ".join(lines[-2:])[:300]
+        why = [ln for ln in lines if "Fatrop:" in ln or "Assertion" in ln] or lines[-1:]
+        return "refused: " + " / ".join(why)[:300]
     return f"solved: {s.stats().get('return_status')}, objective {float(res['f']):.6g}"
 
 

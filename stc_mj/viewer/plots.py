@@ -151,7 +151,8 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
     ax.set_xlabel("t (s)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    if ax.get_legend_handles_labels()[0]:  # a model without actuators has no control lines
+        ax.legend(fontsize=7, loc="best")
     axes[0].legend(fontsize=7, loc="best")
     p, o = sol.problem, sol.options
     verdict = "not validated" if stored is None else f"verdict {stored.verdict}"
