@@ -26,6 +26,7 @@ def report(tmp_path_factory):
     return run / "report.html"
 
 
+@pytest.mark.slow
 def test_solve_writes_a_self_contained_report_in_the_manifest(report):
     """In the run folder and its manifest (a reader refuses a changed one); nothing is fetched:
     every image is a data URI, no script or style comes from elsewhere."""
@@ -45,6 +46,7 @@ def _browser(*args: str, url: str) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is absent (setup.sh installs it)")
 def test_the_report_opens_in_a_headless_browser(report, tmp_path):
     """Chromium loads the page, runs its script (body data-ready="1", the clock set) with no

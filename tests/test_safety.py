@@ -455,7 +455,10 @@ def test_an_interrupt_at_the_folder_swap_says_what_is_on_disk(tmp_path, monkeypa
     from stc_mj import folders, load_run, runs
 
     run = tmp_path / "r"
-    assert main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate"]) == 0
+    assert (
+        main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate", "--no-report"])
+        == 0
+    )
     before = (run / "solution.npz").read_bytes()
     sig = getattr(signal, name)
 
@@ -482,7 +485,16 @@ def test_an_interrupt_at_the_folder_swap_says_what_is_on_disk(tmp_path, monkeypa
     else:
         wrap(runs, "install", first=False)
     capsys.readouterr()
-    argv = ["solve", "--example", "MPA2a", "--out", str(run), "--overwrite", "--no-validate"]
+    argv = [
+        "solve",
+        "--example",
+        "MPA2a",
+        "--out",
+        str(run),
+        "--overwrite",
+        "--no-validate",
+        "--no-report",
+    ]
     assert main(argv) == 130
     err = capsys.readouterr().err
     assert load_run(run).problem.name == ("MPA1a" if moment == "before the swap" else "MPA2a")
@@ -502,7 +514,10 @@ def test_an_interrupt_after_validate_swapped_its_files_in_says_so(tmp_path, monk
     from stc_mj import load_run, runs
 
     run = tmp_path / "r"
-    assert main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate"]) == 0
+    assert (
+        main(["solve", "--example", "MPA1a", "--out", str(run), "--no-validate", "--no-report"])
+        == 0
+    )
     real = runs.install
 
     def install_then_hit(*a, **k):
