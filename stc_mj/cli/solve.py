@@ -357,7 +357,6 @@ def _with_report(extra, sol, args):
         except Exception as exc:  # a page that cannot be drawn never costs the result
             if args.debug:
                 raise
-            (folder / "report.html").unlink(missing_ok=True)
             first = (str(exc).splitlines() or [type(exc).__name__])[0]
             print(f"stc-mj: note: report.html not written: {first}", file=sys.stderr)
 

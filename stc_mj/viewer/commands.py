@@ -154,8 +154,9 @@ def report_command(args: argparse.Namespace) -> int:
         atomic_write(out, report_html(args.run_dir, strip=strip).encode())
     else:
         run_dir = Path(args.run_dir)
-        sol = load_run(run_dir)  # a damaged or changed folder is refused before the lock
+        load_run(run_dir)  # a damaged or changed folder is refused before the lock
         with output_lock(run_dir):
+            sol = load_run(run_dir)  # as it is now, under the lock (as validate does)
             update_run(run_dir, lambda tmp: write_report_into(tmp, sol, strip=strip), lock=False)
         out = run_dir / REPORT
     print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB)")

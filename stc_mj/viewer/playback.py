@@ -101,8 +101,13 @@ def load_run(run_dir: str | Path) -> Run:
     for name in ("solution.npz", "summary.json"):
         if not (run_dir / name).is_file():
             raise FileNotFoundError(f"{run_dir} is not a run folder: it has no {name}")
-    sol = read_run(run_dir)
-    return Run(run_dir, sol, _load_replay(run_dir / "replay.npz", sol), _verdict(run_dir))
+    return run_in(run_dir, read_run(run_dir))
+
+
+def run_in(folder: Path, sol: Solution) -> Run:
+    """The Run of solution sol whose files (replay.npz, validation.json, when validated) are in
+    folder: a loaded run folder, or the hidden one a writer is filling (viewer/report.py)."""
+    return Run(folder, sol, _load_replay(folder / "replay.npz", sol), _verdict(folder))
 
 
 def _verdict(run_dir: Path) -> str:

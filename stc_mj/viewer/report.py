@@ -23,12 +23,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .playback import Run, load_run, poses_at
+from .playback import Run, load_run, poses_at, run_in
 
 ANIMATION_FPS = 30.0  # frames per second of the embedded animation
 MAX_FRAMES = 400  # at most this many frames (a long motion is sampled more coarsely)
 _LINE_GEOMS = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
-_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+_DOT_GEOMS = (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_ELLIPSOID))
 
 
 def animation_frames(run: Run) -> dict:
@@ -54,7 +54,7 @@ def animation_frames(run: Run) -> dict:
                 a, b = c - axis * size[1], c + axis * size[1]
                 lines.append([round(float(v), 5) for v in (a[0], a[2], b[0], b[2], size[0])]
                              + [int(g)])  # fmt: skip
-            elif kind == _SPHERE or kind in (int(mujoco.mjtGeom.mjGEOM_ELLIPSOID),):
+            elif kind in _DOT_GEOMS:
                 dots.append([round(float(v), 5) for v in (c[0], c[2], size[0])] + [int(g)])
             else:  # boxes, meshes: a dot of the geom's bounding radius at its centre
                 r = float(m.geom_rbound[g]) or 0.01
@@ -162,7 +162,7 @@ def page(run: Run, *, strip: bool = True) -> str:
     summary = json.loads((folder / "summary.json").read_text())
     vpath = folder / "validation.json"
     validation = json.loads(vpath.read_text()) if vpath.is_file() else {}
-    verdict = validation.get("verdict") or "not validated"
+    verdict = run.verdict or "not validated"  # validation.json's, read once by run_in
     reasons = validation.get("reasons") or []
     name = summary.get("example") or folder.name
     figures, note = _figures(run, strip)
@@ -222,11 +222,9 @@ def write_report_into(folder: Path, sol, *, strip: bool = True) -> Path:
     """Write folder/report.html for the solution whose files are being written into folder (a
     run folder's hidden temporary, before its manifest: see runs.save_run's extra)."""
     from ..runs import atomic_write
-    from .playback import _load_replay, _verdict
 
-    run = Run(folder, sol, _load_replay(folder / "replay.npz", sol), _verdict(folder))
     target = folder / REPORT
-    atomic_write(target, page(run, strip=strip).encode())
+    atomic_write(target, page(run_in(folder, sol), strip=strip).encode())
     return target
 
 

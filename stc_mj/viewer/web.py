@@ -25,7 +25,7 @@ from .scene import CameraView, run_camera, tracking_camera
 POSE_RATE = 60.0  # poses per second of wall time
 
 
-class SideCamera(plugin.ViewerPlugin):
+class RunCamera(plugin.ViewerPlugin):
     """A Studio viewer plugin that puts the browser's camera at `view` (scene.tracking_camera or
     run_camera) whenever the model is loaded."""
 
@@ -92,7 +92,7 @@ def _play(config, view, model, data, qpos, times, max_seconds) -> None:
     """Set the pose of the wall-clock time (looping) at every sync until the viewer closes."""
     n, duration = len(times), float(times[-1])
     start = time.monotonic()
-    with launch_web.launch(config, plugins=[SideCamera(view)]) as handle:
+    with launch_web.launch(config, plugins=[RunCamera(view)]) as handle:
         handle.set_model(model, data=data)
         handle.sync()  # the model is with the viewer before the address is given
         print(f"serving at http://localhost:{config.http_port}/ (Ctrl-C stops)", flush=True)
