@@ -37,6 +37,8 @@ _EXPORTS = {
     "load_model": ".model",
     "load_run": ".runs",
     "load_scenario": ".scenario",
+    "report_html": ".viewer.report",
+    "run_figures": ".viewer.plots",
     "save_run": ".runs",
     "solve": ".nlp.solve",
     "unpowered_reference": ".validation",
@@ -55,6 +57,8 @@ if TYPE_CHECKING:
     from .testing import assert_paths_close, assert_realisable
     from .thesis.examples import example_problem, examples, get_example
     from .validation import Reference, Thresholds, Validation, unpowered_reference, validate
+    from .viewer.plots import run_figures
+    from .viewer.report import report_html
 
 
 def __getattr__(name: str) -> Any:
@@ -103,6 +107,8 @@ __all__ = [
     "load_model",
     "load_run",
     "load_scenario",
+    "report_html",
+    "run_figures",
     "save_run",
     "solve",
     "unpowered_reference",

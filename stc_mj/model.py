@@ -151,6 +151,11 @@ class Model:
         return controls_are_stiffness(self.written)
 
     @cached_property
+    def ctrl_units(self) -> tuple[str, ...]:
+        """What one unit of each control is (see `ctrl_unit`), in ctrl order."""
+        return tuple(ctrl_unit(self.written, j) for j in range(self.written.nu))
+
+    @cached_property
     def contact_pairs(self) -> tuple[tuple[str, str], ...]:
         """Geom pairs that could touch in the model as written (see `contact_pairs`)."""
         return tuple(contact_pairs(self.written))
@@ -309,6 +314,25 @@ def stiffness_per_ctrl(m: mujoco.MjModel) -> np.ndarray:
     affine = m.actuator_gaintype == int(mujoco.mjtGain.mjGAIN_AFFINE)
     k = -(m.actuator_gear[:, 0] ** 2) * m.actuator_gainprm[:, 1]
     return np.where(joint & affine & (k > 0), k, 0.0)
+
+
+def ctrl_unit(model: mujoco.MjModel, j: int) -> str:
+    """What one unit of actuator j's ctrl is at its joint: 'N.m' for a motor of gear 1 on a
+    hinge, '1 = 200 N.m' for gear 200, 'N' on a slide; 'N.m/rad' for a spring's stiffness;
+    'actuator input' for any other actuator (a position servo, a muscle, activation dynamics)."""
+    if stiffness_per_ctrl(model)[j] > 0:
+        return "N.m/rad"
+    affine = (
+        model.actuator_dyntype[j] == mujoco.mjtDyn.mjDYN_NONE
+        and model.actuator_gaintype[j] == mujoco.mjtGain.mjGAIN_FIXED
+        and model.actuator_biastype[j] == mujoco.mjtBias.mjBIAS_NONE
+    )
+    if not affine or model.actuator_trntype[j] != mujoco.mjtTrn.mjTRN_JOINT:
+        return "actuator input"
+    joint = model.actuator_trnid[j, 0]
+    unit = "N" if model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_SLIDE else "N.m"
+    scale = float(model.actuator_gainprm[j, 0] * model.actuator_gear[j, 0])
+    return unit if scale == 1.0 else f"1 = {scale:.4g} {unit}"
 
 
 def controls_are_stiffness(m: mujoco.MjModel) -> bool:

@@ -121,14 +121,17 @@ def test_view_web_serves_the_run_to_a_headless_browser(report, tmp_path):
                 assert time.monotonic() < end, "the web viewer did not answer within 60 s"
                 time.sleep(0.2)
         # Headless Chromium takes its screenshot when the page has loaded, which can be
-        # before Studio's client has drawn its first frame (a blank page, seen 1 time in 3):
-        # up to three screenshots, each a fresh page; the rest pose never passes (above).
-        for attempt in range(3):
+        # before Studio's client has drawn its first frame: with --timeout a blank page (0
+        # pixels, seen 1 time in 3, every time under load here); with a virtual-time budget the
+        # lamp (1816 pixels), but under two busy cores 1 time in 4 the rest pose before the
+        # first streamed pose (59). Up to five screenshots, each a fresh page with a longer
+        # budget; the rest pose never passes (above).
+        for attempt in range(5):
             shot = tmp_path / f"web{attempt}.png"
             done = _browser(
                 "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                "--window-size=800,600", "--timeout=8000", f"--screenshot={shot}",
-                url=f"http://127.0.0.1:{port}/",
+                "--window-size=800,600", f"--virtual-time-budget={5000 + 3000 * attempt}",
+                f"--screenshot={shot}", url=f"http://127.0.0.1:{port}/",
             )  # fmt: skip
             assert done.returncode == 0 and shot.is_file(), done.stderr
             red, rows = _red(shot)

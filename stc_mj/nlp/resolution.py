@@ -92,45 +92,70 @@ def resolved_ctrl_upper(problem, partitions: int) -> np.ndarray:
 ON_BOUND_SHARE = 1e-2
 
 
-def controls_on_bounds(sol) -> dict[str, dict[str, float]]:
-    """Per actuator whose schedule touches a bound: the share of points at the lower and at the
-    upper bound, the upper bound's value and whether it is the resolution bound (which the mesh
-    step sets) or the problem's own. Actuators never on a bound are left out."""
+# A schedule on a bound at more points than this is flagged in the verdict's reasons and the
+# trajectory plot; one or two points (a take-off, a single spike) are a touch, not a limit.
+FEW_POINTS = 2
+
+
+def controls_on_bounds(sol) -> dict[str, dict]:
+    """Per actuator whose schedule touches a bound: the share and the count of points at the
+    lower and at the upper bound, the bounds' values, whether the upper bound is the resolution
+    bound (which the mesh step sets) or the problem's own, and whether the control is a spring's
+    stiffness (whose lower bound 0 is a spring switched off, no limit). Actuators never on a
+    bound are left out."""
     p = sol.problem
     upper = resolved_ctrl_upper(p, sol.options.partitions)
     lower = np.asarray(p.ctrl_lower, float)
     u = np.asarray(sol.trajectory.ctrl, float)
+    spring = np.asarray(p.model.stiffness_per_ctrl) > 0
     out = {}
     for j, name in enumerate(p.model.actuator_names):
         lo, hi = lower[j], float(upper[j])
         span = hi - lo if np.isfinite(hi - lo) else max(float(np.ptp(u[:, j])), 1.0)
         tol = ON_BOUND_SHARE * span
-        at_lo = float(np.mean(u[:, j] <= lo + tol)) if np.isfinite(lo) else 0.0
-        at_hi = float(np.mean(u[:, j] >= hi - tol)) if np.isfinite(hi) else 0.0
-        if at_lo or at_hi:
+        n_lo = int(np.sum(u[:, j] <= lo + tol)) if np.isfinite(lo) else 0
+        n_hi = int(np.sum(u[:, j] >= hi - tol)) if np.isfinite(hi) else 0
+        if n_lo or n_hi:
             out[name] = {
-                "lower_share": at_lo,
-                "upper_share": at_hi,
+                "lower_share": n_lo / len(u),
+                "upper_share": n_hi / len(u),
+                "lower_points": n_lo,
+                "upper_points": n_hi,
+                "points": len(u),
+                "lower": float(lo),
                 "upper": hi if np.isfinite(hi) else None,
                 "upper_is_resolution": bool(hi < float(p.ctrl_upper[j])),
+                "spring": bool(spring[j]),
             }
     return out
 
 
-def describe_bounds(on: dict[str, dict[str, float]]) -> list[str]:
-    """One line per actuator on its upper bound (the lower bound 0 of an idle spring is no
-    news): 'spring2 on its resolution bound 0.0173 at 8% of the points'."""
+def describe_bounds(on: dict[str, dict], min_points: int = 1) -> list[str]:
+    """One line per actuator on a bound at min_points points or more: 'spring2 on its
+    resolution bound 0.0173 at 8% of the points (12 of 145)'. A spring's lower bound 0 (the
+    spring switched off) is no news and is left out."""
     lines = []
     for name, d in on.items():
-        if d["upper_share"] > 0 and d["upper"] is not None:
+        n_hi = d.get("upper_points", 1 if d["upper_share"] > 0 else 0)
+        if n_hi >= min_points and d["upper_share"] > 0 and d["upper"] is not None:
             kind = "resolution bound" if d["upper_is_resolution"] else "upper bound"
             lines.append(
-                f"{name} on its {kind} {d['upper']:.4g} at {100 * d['upper_share']:.2g}% of "
-                "the points"
+                f"{name} on its {kind} {d['upper']:.4g} at {_share(n_hi, d)}"
                 + (
                     " (a stiffer spring needs a smaller [resolution] step)"
                     if d["upper_is_resolution"]
                     else ""
                 )
             )
+        n_lo = d.get("lower_points", 0)
+        if not d.get("spring", True) and n_lo >= min_points and d["lower_share"] > 0:
+            lines.append(f"{name} on its lower bound {d['lower']:.4g} at {_share(n_lo, d)}")
     return lines
+
+
+def _share(points: int, d: dict) -> str:
+    total = d.get("points")  # absent in run folders written before it was stored
+    if not total:
+        share = d["upper_share"] if points == d.get("upper_points") else d["lower_share"]
+        return f"{100 * share:.2g}% of the points"
+    return f"{100 * points / total:.2g}% of the points ({points} of {total})"

@@ -19,9 +19,17 @@ def _png(fig) -> bytes:
 
 
 def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
-    """replay.png, stiffness.png and deviation.png of a validation, as PNG bytes by name."""
+    """replay.png, stiffness.png and deviation.png (contact_force.png for contact phases) of
+    a validation, as PNG bytes by file name."""
+    return {name: _png(fig) for name, fig in validation_figures(v).items()}
+
+
+def validation_figures(v: Validation | StoredValidation) -> dict:
+    """The validation's figures (matplotlib `Figure`s, not drawn on any pyplot backend) by the
+    file name `plot_validation` gives them."""
     from matplotlib.figure import Figure  # not pyplot: the caller's backend and figures stay
 
+    from ..viewer import colours
     from .replay import divergence_time
 
     r = v.replay
@@ -41,7 +49,7 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
 
     def mark(ax) -> None:
         if t_div is not None:
-            ax.axvline(t_div, color="r", lw=1, ls="--")
+            ax.axvline(t_div, color=colours.DIVERGED, lw=1, ls="--")
             ax.annotate(
                 f"replay diverged at {t_div:.4g} s",
                 (t_div, 0.95),
@@ -49,15 +57,16 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
                 ha="right",
                 va="top",
                 fontsize=7,
-                color="r",
+                color=colours.DIVERGED,
             )
 
     fig = Figure(figsize=(8, 1.8 * max(n, 2)))
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     axes = axes[:, 0]  # one coordinate (a single pendulum) gives one Axes, not an array
     for k, ax in enumerate(axes):
-        ax.plot(r.t, r.planned[:, k], label="optimised", lw=2)
-        ax.plot(r.t[shown], r.simulated[shown, k], "--", label="MuJoCo replay", lw=1.5)
+        ax.plot(r.t, r.planned[:, k], label="optimised", lw=2, color=colours.PLAN)
+        ax.plot(r.t[shown], r.simulated[shown, k], "--", label="MuJoCo replay", lw=1.5,
+                color=colours.REPLAY)  # fmt: skip
         ax.set_ylabel(f"{names[k]} ({'deg' if is_angle[k] else 'm'})")
         ax.grid(alpha=0.3)
         mark(ax)
@@ -65,16 +74,22 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
     axes[0].set_title(f"optimised vs simulated - verdict: {v.verdict}")
     axes[-1].set_xlabel("t (s)")
     fig.tight_layout()
-    out["replay.png"] = _png(fig)
+    out["replay.png"] = fig
 
     fig = Figure(figsize=(8, 3))
     ax = fig.subplots()
     tm = r.t[:-1] + np.diff(r.t) / 2
-    for j, name in enumerate(v.resolution.actuator_names):
-        ax.plot(tm, r.ctrl[:, j], label=name)
-    ax.set_xlabel("t (s)")
     lamp = v.stiffness_controls
-    ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
+    units = tuple(v.ctrl_units) or ("actuator input",) * r.ctrl.shape[1]
+    one_unit = len(set(units)) == 1
+    for j, name in enumerate(v.resolution.actuator_names):
+        label = name if lamp or one_unit else f"{name} ({units[j]})"
+        ax.plot(tm, r.ctrl[:, j], label=label, color=colours.control_colour(j))
+    ax.set_xlabel("t (s)")
+    if lamp:
+        ax.set_ylabel("stiffness (N.m/rad)")
+    else:
+        ax.set_ylabel(ctrl_axis_label(units))
     ax.set_title(
         ("stiffness" if lamp else "control") + f" schedule as replayed - verdict: {v.verdict}"
     )
@@ -82,7 +97,7 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
         ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    out["stiffness.png"] = _png(fig)
+    out["stiffness.png"] = fig
 
     fig = Figure(figsize=(8, 4.5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
@@ -91,12 +106,13 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
     base = np.linalg.norm(dev[:, position], axis=1) if position else np.zeros(len(t))
     # Norms are >= 0: a log axis, with exact zeros (the start) drawn at the axis' floor.
     th_m, th_deg = v.thresholds.max_base_deviation_m, v.thresholds.max_angle_deviation_deg
-    a1.plot(t, np.maximum(base, th_m * 1e-9), label=where)
-    a1.axhline(th_m, color="k", ls=":", label=f"threshold {th_m:g} m")
+    a1.plot(t, np.maximum(base, th_m * 1e-9), label=where, color=colours.coordinate_colour(0))
+    a1.axhline(th_m, color=colours.THRESHOLD, ls=":", label=f"threshold {th_m:g} m")
     a1.set_ylabel(f"{where.split()[0]} deviation (m)")
     for k in np.flatnonzero(is_angle):
-        a2.plot(t, np.maximum(np.abs(dev[:, k]), th_deg * 1e-9), label=names[k])
-    a2.axhline(th_deg, color="k", ls=":", label=f"threshold {th_deg:g} deg")
+        a2.plot(t, np.maximum(np.abs(dev[:, k]), th_deg * 1e-9), label=names[k],
+                color=colours.coordinate_colour(int(k)))  # fmt: skip
+    a2.axhline(th_deg, color=colours.THRESHOLD, ls=":", label=f"threshold {th_deg:g} deg")
     a2.set_ylabel("|angle deviation| (deg)")
     a2.set_xlabel("t (s)")
     a1.set_title(f"deviation from the plan - verdict: {v.verdict}")
@@ -107,17 +123,26 @@ def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
         a.grid(alpha=0.3)
         mark(a)
     fig.tight_layout()
-    out["deviation.png"] = _png(fig)
+    out["deviation.png"] = fig
     contact = getattr(v, "contact", None)
     if contact is not None:
-        out["contact_force.png"] = _png(contact_force_figure(contact, str(v.verdict)))
+        out["contact_force.png"] = contact_force_figure(contact, str(v.verdict))
     return out
+
+
+def ctrl_axis_label(units: tuple[str, ...]) -> str:
+    """The control axis' label: its unit when all controls share one."""
+    if not units:
+        return "ctrl (the model has no actuators)"
+    return f"ctrl ({units[0]})" if len(set(units)) == 1 else "ctrl (see legend)"
 
 
 def contact_force_figure(j, verdict: str):
     """Per contact site, the floor's force on it (N, world x and z) as planned and as MuJoCo's
     contact gave it in the stabilised replay; the plan's stances shaded."""
     from matplotlib.figure import Figure
+
+    from ..viewer import colours
 
     ref, st = j.reference, j.stabilised
     sites = ref.sites
@@ -128,10 +153,12 @@ def contact_force_figure(j, verdict: str):
         ax.fill_between(
             ref.t, 0, 1, where=planned_on, color="0.9", transform=ax.get_xaxis_transform()
         )
-        ax.plot(ref.t, ref.contact_force[:, i, 2], lw=2, label="planned f_z")
-        ax.plot(st.t, st.site_force[:, i, 2], lw=0.8, label="MuJoCo f_z")
-        ax.plot(ref.t, ref.contact_force[:, i, 0], lw=1.5, label="planned f_x")
-        ax.plot(st.t, st.site_force[:, i, 0], lw=0.8, label="MuJoCo f_x")
+        ax.plot(ref.t, ref.contact_force[:, i, 2], lw=2, color=colours.PLAN, label="planned f_z")
+        ax.plot(st.t, st.site_force[:, i, 2], lw=0.8, color=colours.REPLAY, label="MuJoCo f_z")
+        ax.plot(ref.t, ref.contact_force[:, i, 0], "--", lw=1.5, color=colours.PLAN,
+                label="planned f_x")  # fmt: skip
+        ax.plot(st.t, st.site_force[:, i, 0], "--", lw=0.8, color=colours.REPLAY,
+                label="MuJoCo f_x")  # fmt: skip
         ax.set_ylabel(f"{site} (N)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=4, loc="upper right")

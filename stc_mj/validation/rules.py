@@ -47,6 +47,7 @@ class Evidence:
     judge_angle_deg: float = 0.0  # and deg
     judge_estimated: bool = True  # False: not estimated (a replay far off the plan, diverged)
     limits: tuple[LimitMet, ...] = ()  # the joint limits the replay meets (limits.py)
+    on_bounds: tuple[str, ...] = ()  # the plan's controls on a bound at more than a few points
 
 
 @dataclass(frozen=True)
@@ -155,6 +156,10 @@ def _limits(e: Evidence, t: Limits) -> list[str]:
     return [hit.text() for hit in e.limits]
 
 
+def _on_bounds(e: Evidence, t: Limits) -> list[str]:
+    return list(e.on_bounds)
+
+
 @dataclass(frozen=True)
 class Rule:
     """When `applies`, the rule implies `verdict` (None: it only explains) and says `reasons`."""
@@ -190,6 +195,7 @@ RULES: tuple[Rule, ...] = (
     Rule("infeasible plan", infeasible_plan, Verdict.NOT_REALISABLE, lambda e, t: []),
     Rule("unresolved springs", lambda e, t: True, None, _unresolved),
     Rule("controls below their bounds", lambda e, t: True, None, _below_bound),
+    Rule("controls on their bounds", lambda e, t: bool(e.on_bounds), None, _on_bounds),
 )
 
 

@@ -149,6 +149,7 @@ class Validation:
     amplification: float
     coordinates: Coordinates  # of the deviations (the model's: thesis coordinates for the lamp)
     stiffness_controls: bool = True  # Model.controls_are_stiffness: labels the figures
+    ctrl_units: tuple[str, ...] = ()  # Model.ctrl_units: what one unit of each control is
     feedback: Tracking | None = None  # the replay with LQR feedback (when not realisable)
     judge_error: JudgeError | None = None  # the replay's own integration error (judge.py)
     contact: ContactJudgement | None = None  # motions with contact phases: replay is the
@@ -309,7 +310,17 @@ def _evidence(c: _Context, measured: dict[str, Any]) -> Evidence:
         judge_angle_deg=judge_err[1],
         judge_estimated=math.isfinite(err.base_m) and math.isfinite(err.angle_deg),
         limits=_limits_met(sol, rep),
+        on_bounds=on_bounds(sol),
     )
+
+
+def on_bounds(sol: Solution) -> tuple[str, ...]:
+    """The plan's controls on a bound at more than a few points, one line each (the verdict's
+    reasons say them: a schedule on its bound is the bound's answer, not the problem's)."""
+    from ..nlp.resolution import FEW_POINTS, controls_on_bounds, describe_bounds
+
+    lines = describe_bounds(controls_on_bounds(sol), min_points=FEW_POINTS + 1)
+    return tuple(f"the plan's {line}" for line in lines)
 
 
 def _limits_met(sol: Solution, rep: Replay) -> tuple[LimitMet, ...]:
@@ -380,6 +391,7 @@ def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Valid
         th.max_contact_force_error,
     )
     verdict, reasons = contact_verdict(sol, j, limits)
+    reasons = [*reasons, *on_bounds(sol)]
     rep = as_replay(sol, j, j.stabilised)
     loc = interval_errors(sol, j)
     steps = int(j.settings["steps_per_interval"])
@@ -412,6 +424,7 @@ def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Valid
         judge_angle_deg=0.0,
         judge_estimated=False,
         limits=_limits_met(sol, rep),
+        on_bounds=on_bounds(sol),
     )
     out = _validation(c, measured, evidence, verdict, reasons, None)
     floor = "contact phases: the floor's impulses change the momentum"
@@ -461,6 +474,7 @@ def _validation(
         amplification=float(e.amplification),
         coordinates=cs,
         stiffness_controls=sol.model.controls_are_stiffness,
+        ctrl_units=sol.model.ctrl_units,
         feedback=tracking,
         judge_error=measured["judge"].error if "judge" in measured else None,
         invariants_why=invariants_apply(sol.model.mj),

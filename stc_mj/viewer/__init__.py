@@ -2,6 +2,7 @@
 
 - playback: trajectory time -> pose (the transcription's interpolant; the MuJoCo replay) and
   the pure playback-state model with its keymap.
+- colours: one colour per meaning (plan green, replay magenta) in every picture.
 - scene: ghost lamp, base-point traces and the side camera, for any mjvScene.
 - render: offscreen OpenGL (MUJOCO_GL, default egl without a display), MP4 and strip PNG.
 - viewer: `view(run_dir)` in mujoco.viewer (needs a display).

@@ -23,8 +23,9 @@ import mujoco
 import numpy as np
 
 from ..validation.contact_sites import site_ids
+from .colours import PLAN_RGBA, REPLAY_RGBA
 from .playback import Run
-from .scene import PLAN_RGBA, REPLAY_RGBA, Style, add_connector
+from .scene import Style, add_connector
 
 ARROW_PER_WEIGHT = 0.15  # arrow length of a force m g, share of the model's extent
 ARROW_RADIUS = 0.006  # shaft radius, share of the model's extent

@@ -5,11 +5,17 @@
                   q1..q3 in deg) and its stiffness k1, k2 (N.m/rad) over time: the
                   transcription's interpolant (`playback.planned_pose`) with the stored mesh
                   points marked (filled: nodes; open: collocation midpoints), and, when the
-                  folder has replay.npz, the MuJoCo replay dashed and the stiffness as replayed.
+                  folder has replay.npz, the MuJoCo replay dashed and the stiffness as replayed
+                  (a diverged replay up to its divergence, marked there); the keyframes'
+                  instants; the controls' bounds near the data, and the points where a control
+                  sits on a bound ringed red with the verdict's line for it.
+  path.png        only for a path objective: the target curve and the point following it,
+                  planned and replayed, in the x-z plane.
   replay.png, stiffness.png, deviation.png
                   only with replay.npz: the validation's own figures
                   (`stc_mj.validation.plots.plot_validation`), redrawn from replay.npz and
                   validation.json rather than duplicated here.
+Colours mean one thing in every figure (`colours`): the plan green, the replay magenta.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import numpy as np
 from ..model import actuator_names, controls_are_stiffness
 from ..runs import atomic_write
 from ..validation.verdict import Thresholds
+from . import colours
 from .playback import Run, load_run, planned_pose, simulated_pose
 
 if TYPE_CHECKING:
@@ -69,6 +76,7 @@ class StoredValidation:
     resolution: StoredResolution
     coordinates: Coordinates | None = None  # of replay.npz's columns
     stiffness_controls: bool = True  # model.controls_are_stiffness
+    ctrl_units: tuple[str, ...] = ()  # Model.ctrl_units
 
 
 def stored_validation(run: Run) -> StoredValidation | None:
@@ -96,6 +104,7 @@ def stored_validation(run: Run) -> StoredValidation | None:
         StoredResolution(names),
         run.solution.model.coordinates,
         controls_are_stiffness(model),
+        run.solution.model.ctrl_units,
     )
 
 
@@ -107,8 +116,8 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes:
-    """trajectory.png (see module docstring) as PNG bytes; stored: its replayed stiffness."""
+def trajectory_figure(run: Run, stored: StoredValidation | None = None):
+    """trajectory.png (see module docstring) as a matplotlib `Figure`; stored: the replay."""
     from matplotlib.figure import Figure  # not pyplot: the caller's backend and figures stay
 
     sol, traj = run.solution, run.solution.trajectory
@@ -119,38 +128,54 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
     plan, mesh = coords.from_qpos(q), coords.from_qpos(traj.qpos)
     nq, nu = plan.shape[1], ctrl.shape[1]
     sim = None if run.replay is None else coords.from_qpos(simulated_pose(run.replay, t))
+    t_div = None if stored is None or not stored.replay.diverged else _divergence_time(stored)
+    shown = np.ones(len(t), bool) if t_div is None else t <= t_div + 1e-12
     nodes = traj.is_node
     names = coords.names
     fig = Figure(figsize=(8, 1.7 * (nq + 1)))
     axes = fig.subplots(nq + 1, 1, sharex=True, squeeze=False)[:, 0]
     for k, ax in enumerate(axes[:nq]):
-        ax.plot(t, plan[:, k], lw=2, label="optimised (interpolant)")
-        ax.plot(traj.t[nodes], mesh[nodes, k], "o", ms=3.5, color="C0", label="nodes")
+        ax.plot(t, plan[:, k], lw=2, color=colours.PLAN, label="optimised (interpolant)")
+        ax.plot(traj.t[nodes], mesh[nodes, k], "o", ms=3.5, color=colours.PLAN, label="nodes")
         if not nodes.all():
-            ax.plot(traj.t[~nodes], mesh[~nodes, k], "o", ms=3.5, mfc="none", color="C0",
+            ax.plot(traj.t[~nodes], mesh[~nodes, k], "o", ms=3.5, mfc="none", color=colours.PLAN,
                     label="midpoints")  # fmt: skip
         if sim is not None:
-            ax.plot(t, sim[:, k], "--", lw=1.5, color="C1", label="MuJoCo replay")
+            ax.plot(t[shown], sim[shown, k], "--", lw=1.5, color=colours.REPLAY,
+                    label="MuJoCo replay")  # fmt: skip
+            _keep_plan_readable(ax, plan[:, k], sim[shown, k])
         unit = "deg" if coords.is_angle[k] else "m"
         ax.set_ylabel(f"{names[k]} ({unit})")
         ax.grid(alpha=0.3)
     ax = axes[-1]
     lamp = controls_are_stiffness(model)
     labels = [f"k{j + 1}" for j in range(nu)] if lamp else list(actuator_names(model))
+    units = [""] * nu if lamp else list(sol.model.ctrl_units)
     for j in range(nu):
-        (line,) = ax.plot(t, ctrl[:, j], lw=2, label=f"{labels[j]} optimised")
-        ax.plot(traj.t[nodes], traj.ctrl[nodes, j], "o", ms=3.5, color=line.get_color())
+        colour = colours.control_colour(j)
+        label = labels[j] + (f" ({units[j]})" if len(set(units)) > 1 else "")
+        ax.plot(t, ctrl[:, j], lw=2, color=colour, label=f"{label} optimised")
+        ax.plot(traj.t[nodes], traj.ctrl[nodes, j], "o", ms=3.5, color=colour)
         if not nodes.all():
-            ax.plot(traj.t[~nodes], traj.ctrl[~nodes, j], "o", ms=3.5, mfc="none",
-                    color=line.get_color())  # fmt: skip
+            ax.plot(traj.t[~nodes], traj.ctrl[~nodes, j], "o", ms=3.5, mfc="none", color=colour)
         if stored is not None:
             r = stored.replay
-            ax.step(r.t[:-1], r.ctrl[:, j], where="post", lw=1, ls="--", color=line.get_color(),
-                    label=f"{labels[j]} as replayed")  # fmt: skip
+            ax.step(r.t[:-1], r.ctrl[:, j], where="post", lw=1, ls="--", color=colour,
+                    label=f"{label} as replayed")  # fmt: skip
     _draw_ctrl_bounds(ax, sol, ctrl)
-    ax.set_ylabel("stiffness (N.m/rad)" if lamp else "ctrl")
+    _flag_on_bounds(ax, sol, labels)
+    if lamp:
+        ax.set_ylabel("stiffness (N.m/rad)")
+    else:
+        from ..validation.plots import ctrl_axis_label
+
+        ax.set_ylabel(ctrl_axis_label(tuple(units)))
     ax.set_xlabel("t (s)")
     ax.grid(alpha=0.3)
+    for a in axes:
+        _mark_keyframes(a, sol.problem, label=a is axes[0])
+        if t_div is not None:
+            _mark_divergence(a, t_div, label=a is axes[0])
     if ax.get_legend_handles_labels()[0]:  # a model without actuators has no control lines
         ax.legend(fontsize=7, loc="best")
     axes[0].legend(fontsize=7, loc="best")
@@ -161,8 +186,151 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None) -> bytes
         f"{o.backend}"
     )
     fig.tight_layout()
-    png = _png(fig)
-    return png
+    return fig
+
+
+def _divergence_time(stored: StoredValidation) -> float | None:
+    from ..validation.replay import divergence_time
+
+    return divergence_time(stored.replay.divergence)
+
+
+def _keep_plan_readable(ax, plan: np.ndarray, sim: np.ndarray) -> None:
+    """A replay far off the plan (a tumbling or diverging one) would squash the plan to a flat
+    line: the axes then span the plan and one span beyond it each way, and say the replay
+    leaves them."""
+    lo, hi = float(np.min(plan)), float(np.max(plan))
+    span = max(hi - lo, 1e-3 * max(abs(lo), abs(hi), 1.0))
+    finite = sim[np.isfinite(sim)]
+    if finite.size and (finite.min() < lo - 2 * span or finite.max() > hi + 2 * span):
+        ax.set_ylim(lo - span, hi + span)
+        ax.annotate("replay leaves the axes", (0.01, 0.04), xycoords="axes fraction",
+                    fontsize=7, color=colours.REPLAY)  # fmt: skip
+
+
+def _mark_divergence(ax, t_div: float, *, label: bool) -> None:
+    ax.axvline(t_div, color=colours.DIVERGED, lw=1, ls="--")
+    if not label:
+        return
+    ax.annotate(f"replay diverged at {t_div:.4g} s", (t_div, 0.95),
+                xycoords=("data", "axes fraction"), ha="right", va="top", fontsize=7,
+                color=colours.DIVERGED)  # fmt: skip
+
+
+def _mark_keyframes(ax, problem, *, label: bool) -> None:
+    """The keyframes' instants, dash-dotted (pose keyframes) or dotted (velocity keyframes);
+    on the top axes with their labels. The start and end poses are the plot's own ends."""
+    for k in problem.keyframes:
+        ax.axvline(k.t, color=colours.KEYFRAME, lw=1, ls="-." if k.order == 0 else ":")
+        if label:
+            what = k.label or ("pose" if k.order == 0 else "velocity")
+            ax.annotate(f" keyframe {what}", (k.t, 0.03), xycoords=("data", "axes fraction"),
+                        ha="left", va="bottom", fontsize=6.5, color=colours.KEYFRAME)  # fmt: skip
+
+
+def _flag_on_bounds(ax, sol, labels: list[str]) -> None:
+    """The points where a control sits on a bound, ringed red, and a line per control on a bound
+    at more than a few points (the same lines as the verdict's reasons)."""
+    from ..nlp.resolution import (
+        FEW_POINTS,
+        ON_BOUND_SHARE,
+        controls_on_bounds,
+        describe_bounds,
+        resolved_ctrl_upper,
+    )
+
+    on = controls_on_bounds(sol)
+    lines = describe_bounds(on, min_points=FEW_POINTS + 1)
+    if not lines:
+        return
+    tr = sol.trajectory
+    hi = np.asarray(resolved_ctrl_upper(sol.problem, sol.options.partitions), float)
+    lo = np.asarray(sol.problem.ctrl_lower, float)
+    names = sol.model.actuator_names
+    for j, name in enumerate(names):
+        d = on.get(name)
+        if d is None:
+            continue
+        span = hi[j] - lo[j] if np.isfinite(hi[j] - lo[j]) else max(float(np.ptp(tr.ctrl[:, j])), 1)
+        tol = ON_BOUND_SHARE * span
+        at = np.zeros(len(tr.t), bool)
+        if d["upper_points"] > FEW_POINTS and np.isfinite(hi[j]):
+            at |= tr.ctrl[:, j] >= hi[j] - tol
+        if not d["spring"] and d["lower_points"] > FEW_POINTS and np.isfinite(lo[j]):
+            at |= tr.ctrl[:, j] <= lo[j] + tol
+        ax.plot(tr.t[at], tr.ctrl[at, j], "o", ms=7, mfc="none", mec=colours.DIVERGED, mew=1)
+    text = "\n".join(
+        line.replace(name, label, 1)
+        for line in lines
+        for name, label in zip(names, labels, strict=True)
+        if line.startswith(name + " ")
+    )
+    ax.set_title(text, fontsize=7, color=colours.DIVERGED, loc="left")
+
+
+PATH_OBJECTIVES = ("base_path", "com_path", "site_path")
+
+
+def path_figure(run: Run):
+    """path.png: a path objective's target curve (dashed; its Bezier control points as squares)
+    and the point that follows it, as planned and as MuJoCo replayed it, in the world x-z plane
+    (m), as a matplotlib `Figure`; None when the objective has no path term."""
+    from matplotlib.figure import Figure
+
+    from ..objectives import objective_terms, path_targets, site_path_targets
+
+    sol, p = run.solution, run.solution.problem
+    terms = [name for _, name in objective_terms(p.objective) if name in PATH_OBJECTIVES]
+    if not terms:
+        return None
+    name = terms[0]
+    kin = sol.model.kinematics
+    t = np.linspace(0.0, run.duration, 401)
+    if name == "site_path":
+        target = site_path_targets(p, kin, t)[:, [0, 2]]
+        what = f"{p.path_point}"
+    else:
+        target = path_targets(p, t)
+        what = "base point" if name == "base_path" else "centre of mass"
+
+    def tracked(qpos: np.ndarray) -> np.ndarray:
+        if name == "base_path":
+            return np.asarray(qpos[:, :2], float)
+        f = kin.centre_of_mass if name == "com_path" else kin.point(str(p.path_point))[0]
+        pts = np.array([np.asarray(f(q)).ravel() for q in qpos])
+        return pts[:, [0, 2]]
+
+    fig = Figure(figsize=(6.5, 4.5))
+    ax = fig.subplots()
+    ax.plot(
+        target[:, 0], target[:, 1], "--", lw=1.5, color=colours.TARGET, label=f"target ({name})"
+    )
+    if name != "site_path" or not p.path_samples:
+        c = np.array([target[0], *((b[0], b[-1]) for b in p.bezier), target[-1]])
+        ax.plot(
+            c[:, 0],
+            c[:, 1],
+            "s:",
+            ms=4,
+            lw=0.8,
+            color=colours.TARGET,
+            label="Bezier control points",
+        )
+    ax.plot(
+        *tracked(planned_pose(sol, t)[0]).T, lw=2, color=colours.PLAN, label=f"{what}, optimised"
+    )
+    if run.replay is not None:
+        ax.plot(*tracked(simulated_pose(run.replay, t)).T, "--", lw=1.5, color=colours.REPLAY,
+                label=f"{what}, MuJoCo replay")  # fmt: skip
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    verdict = f"verdict {run.verdict}" if run.verdict else "not validated"
+    ax.set_title(f"{p.name}: the {what} and its target path; {verdict}", fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 def _draw_ctrl_bounds(ax, sol, ctrl: np.ndarray) -> None:
@@ -179,11 +347,28 @@ def _draw_ctrl_bounds(ax, sol, ctrl: np.ndarray) -> None:
     near_lo, near_hi = float(ctrl.min()) - span, float(ctrl.max()) + span
     labelled = False
     for j in range(ctrl.shape[1]):
-        colour = f"C{j}"
+        colour = colours.control_colour(j)
         for b in (lo[j], hi[j]):
             if np.isfinite(b) and near_lo <= b <= near_hi:
                 ax.axhline(b, ls=":", lw=1, color=colour, label=None if labelled else "bounds")
                 labelled = True
+
+
+def run_figures(run: Run | str | Path, stored: StoredValidation | None = None) -> dict:
+    """Every figure of a run folder (see module docstring) as matplotlib `Figure`s by file
+    name: trajectory.png, path.png for a path objective, the validation's with a replay.
+    run: a run folder's path (its stored validation is read) or a loaded `Run`."""
+    if not isinstance(run, Run):
+        run = load_run(run)
+        stored = stored_validation(run)
+    figures = {"trajectory.png": trajectory_figure(run, stored)}
+    if (path := path_figure(run)) is not None:
+        figures["path.png"] = path
+    if stored is not None:
+        from ..validation.plots import validation_figures
+
+        figures |= validation_figures(stored)
+    return figures
 
 
 def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:
@@ -192,13 +377,9 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Pat
     out = Path(out_dir) if out_dir is not None else run.run_dir
     out.mkdir(parents=True, exist_ok=True)
     stored = stored_validation(run)
-    figures = {"trajectory.png": trajectory_figure(run, stored)}
-    if stored is not None:
-        from ..validation.plots import plot_validation
-
-        figures |= plot_validation(stored)
+    figures = run_figures(run, stored)
     written = []
-    for name, png in figures.items():
-        atomic_write(out / name, png)
+    for name, fig in figures.items():
+        atomic_write(out / name, _png(fig))
         written.append(out / name)
     return written

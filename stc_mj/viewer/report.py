@@ -2,7 +2,8 @@
 
 What it holds, top to bottom: the verdict and its reasons; the summary numbers (solver outcome,
 iterations, objective, largest constraint violation with its unit, deviations, judge's error);
-an animation of the plan (the model's colours) and MuJoCo's replay (grey), drawn on a canvas
+an animation of the plan (the model's colours) and MuJoCo's replay (translucent magenta, as in
+the viewer), drawn on a canvas
 from the figure's geoms projected on the x-z plane (a camera that follows the plan's centre,
 the floor at z = 0; play/pause and a time slider); IPOPT's convergence (objective, primal and dual
 infeasibility per iteration, from ipopt_history.csv); every plot of `stc-mj plot` and the strip
@@ -23,6 +24,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from . import colours
 from .playback import Run, load_run, poses_at, run_in
 
 ANIMATION_FPS = 30.0  # frames per second of the embedded animation
@@ -71,6 +73,9 @@ def animation_frames(run: Run) -> dict:
         "colours": ["#" + "".join(f"{int(v):02x}" for v in c) for c in rgb],
         "plan": plan,
         "replay": replay,
+        "replay_colour": "rgba({}, {}, {}, 0.55)".format(
+            *(round(255 * c) for c in colours.REPLAY_RGBA[:3])
+        ),
         "floor": bool(run.solution.problem.floor),
     }
 
@@ -106,13 +111,15 @@ def convergence_figure(history: Path) -> bytes | None:
 def _figures(run: Run, strip: bool) -> tuple[dict[str, bytes], str]:
     """Every plot as PNG bytes by title, and a note on what could not be drawn. The folder's own
     PNGs are embedded as they are (solve has drawn the validation's); what is missing is drawn."""
-    from .plots import stored_validation, trajectory_figure
+    from .plots import _png, path_figure, stored_validation, trajectory_figure
 
     folder = run.run_dir
     figures: dict[str, bytes] = {}
     stored = stored_validation(run)
     if not (folder / "trajectory.png").is_file():
-        figures["trajectory.png"] = trajectory_figure(run, stored)
+        figures["trajectory.png"] = _png(trajectory_figure(run, stored))
+    if not (folder / "path.png").is_file() and (path := path_figure(run)) is not None:
+        figures["path.png"] = _png(path)
     if stored is not None and not any(folder.glob("replay*.png")):
         from ..validation.plots import plot_validation
 
@@ -135,7 +142,7 @@ def _figures(run: Run, strip: bool) -> tuple[dict[str, bytes], str]:
             figures["poses"] = buf.getvalue()
         except Exception as exc:  # no OpenGL context here: the page says so
             note = f"the strip of poses is missing: {str(exc).splitlines()[0]}"
-    order = ["trajectory.png", "replay.png", "deviation.png", "stiffness.png"]
+    order = ["trajectory.png", "path.png", "replay.png", "deviation.png", "stiffness.png"]
     ranked = sorted(figures, key=lambda k: order.index(k) if k in order else len(order))
     return {k.removesuffix(".png").replace("_", " "): figures[k] for k in ranked}, note
 
@@ -252,7 +259,8 @@ canvas {{ border: 1px solid #ccc; background: #fafafa; }}
 <h2>Numbers</h2>
 <table>{rows}</table>
 <h2>Motion</h2>
-<p>Plan in the model's colours, MuJoCo's replay grey; the view follows the plan; floor z = 0.</p>
+<p>Plan in the model's colours, MuJoCo's replay translucent magenta; the view follows the plan;
+floor z = 0.</p>
 <canvas id="motion" width="720" height="405"></canvas><br>
 <button id="play">pause</button>
 <input id="time" type="range" min="0" value="0" style="width: 560px">
@@ -308,20 +316,20 @@ canvas {{ border: 1px solid #ccc; background: #fafafa; }}
         ctx.beginPath(); ctx.moveTo(X(x), Z(0)); ctx.lineTo(X(x), Z(0) + 6); ctx.stroke();
       }}
     }}
-    function shapes(frame, grey) {{
+    function shapes(frame, tint) {{
       ctx.lineCap = "round";
       for (const s of frame[0]) {{
-        ctx.strokeStyle = grey || data.colours[s[5]];
+        ctx.strokeStyle = tint || data.colours[s[5]];
         ctx.lineWidth = Math.max(3, 2 * s[4] * scale);
         ctx.beginPath(); ctx.moveTo(X(s[0]), Z(s[1])); ctx.lineTo(X(s[2]), Z(s[3])); ctx.stroke();
       }}
       for (const s of frame[1]) {{
-        ctx.fillStyle = grey || data.colours[s[3]];
+        ctx.fillStyle = tint || data.colours[s[3]];
         ctx.beginPath(); ctx.arc(X(s[0]), Z(s[1]), Math.max(2, s[2] * scale), 0, 2 * Math.PI);
         ctx.fill();
       }}
     }}
-    if (data.replay) shapes(data.replay[k], "rgba(120, 120, 120, 0.6)");
+    if (data.replay) shapes(data.replay[k], data.replay_colour);
     shapes(data.plan[k], null);
     clock.textContent = "t = " + data.t[k].toFixed(3) + " s";
     slider.value = String(k);

@@ -27,11 +27,10 @@ import numpy as np
 
 from ..dynamics.kinematics import moving_bodies
 from ..model import actuator_names, controls_are_stiffness
+from .colours import PLAN_RGBA, REPLAY_RGBA
 from .playback import Run, planned_pose, simulated_pose
 
 SITES = ("base", "tip1", "tip2", "tip3")  # the lamp's chain, base point first
-PLAN_RGBA = (0.1, 0.75, 0.25, 1.0)
-REPLAY_RGBA = (0.9, 0.15, 0.85, 1.0)
 LINE_GAIN = 0.5  # line geoms take the lights' full diffuse colour: ~2x with the lamp's lights
 
 
