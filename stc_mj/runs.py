@@ -9,10 +9,13 @@ A run folder holds:
   model.mjb     the model exactly as solved (MuJoCo's binary: meshes and assets inside).
   model.xml     the same model as MJCF text (MuJoCo's writer: readable, portable, not bit-exact).
   table.csv     the thesis's table format at the nodes: t, coordinates (m, deg), controls.
-  ipopt_history.csv  IPOPT's record per iteration: objective, primal / dual infeasibility, mu,
-                step size and lengths, line-search trials (when CasADi collected it).
-summary.json also records where the run came from (`provenance`: stc_mj, MuJoCo, CasADi, NumPy
-and Python versions, the platform, the UTC time of writing, and the command line).
+  iterations.csv  IPOPT's record per iteration: objective, primal / dual infeasibility, mu,
+                step size and lengths, line-search trials (when CasADi collected it; older
+                run folders call it ipopt_history.csv).
+  meta.json     where the run came from: stc_mj, MuJoCo, CasADi, NumPy and Python versions,
+                the platform, the host's CPU count, the command line, when the solve started
+                and when the folder was written (UTC), and the SHA-256 of model.mjb and
+                solution.npz. summary.json keeps the same record as `provenance`.
 Everything that reads a run (validate, plot, render, view) uses the folder's own model, so a run
 folder moved, copied or sent to another machine still works; model.xml is the fallback when
 model.mjb cannot be read (another MuJoCo version).
@@ -194,15 +197,33 @@ def _write_files(sol: Solution, tmp: Path, summary_extra: dict | None) -> None:
         | (summary_extra or {})
         | {"solution_sha256": digest, "model_sha256": sol.model.digest}
     )
-    summary["provenance"] = provenance()
+    summary["provenance"] = meta = provenance()
     (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    meta = meta | {
+        "started_utc": sol.started_utc or None,
+        "model_sha256": sol.model.digest,
+        "solution_sha256": digest,
+    }
+    (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
     (tmp / "table.csv").write_text(table_csv(sol))
     if sol.ipopt_history:
-        (tmp / "ipopt_history.csv").write_text(history_csv(sol.ipopt_history))
+        (tmp / ITERATIONS).write_text(history_csv(sol.ipopt_history))
+
+
+META = "meta.json"
+ITERATIONS = "iterations.csv"  # IPOPT's history; ipopt_history.csv in older run folders
+
+
+def iterations_csv(run_dir: Path) -> Path | None:
+    """The run folder's IPOPT history file (either name), None if it has none."""
+    for name in (ITERATIONS, "ipopt_history.csv"):
+        if (Path(run_dir) / name).is_file():
+            return Path(run_dir) / name
+    return None
 
 
 def provenance() -> dict[str, Any]:
-    """Where a run came from: package versions, platform, UTC time, the command line."""
+    """Where a run came from: package versions, platform, CPU count, UTC time, command line."""
     import datetime
     import platform
     import sys
@@ -219,13 +240,14 @@ def provenance() -> dict[str, Any]:
         "numpy": np.__version__,
         "python": platform.python_version(),
         "platform": platform.platform(),
+        "host_cpu_count": os.cpu_count(),
         "written_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "command_line": list(sys.argv),
     }
 
 
 def history_csv(history: dict[str, np.ndarray]) -> str:
-    """ipopt_history.csv: a row per IPOPT iteration (0 = the starting point)."""
+    """iterations.csv: a row per IPOPT iteration (0 = the starting point)."""
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     names = list(history)
@@ -319,6 +341,7 @@ def load_run(run_dir: str | Path) -> Solution:
         objective_node_sum=float(summary.get("objective_node_sum", float("nan"))),
         nlp=nlp,
         worst_constraint_unit=str(summary.get("worst_constraint_unit", "")),
+        started_utc=str(summary.get("started_utc", "")),
     )
 
 

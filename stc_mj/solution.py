@@ -90,6 +90,7 @@ class Solution:
     # IPOPT's own record per iteration (0 = the start): HISTORY_COLUMNS -> (iterations + 1,)
     ipopt_history: dict[str, np.ndarray] | None = None
     worst_constraint_unit: str = ""  # the worst constraint's unit ('' where it has none)
+    started_utc: str = ""  # when the solve began, ISO 8601 UTC ('' for a table's solution)
 
     @property
     def violation_text(self) -> str:
@@ -178,6 +179,7 @@ class Solution:
             "worst_constraint_unit": self.worst_constraint_unit,
             "max_dynamics_residual": self.max_dynamics_residual,
             "solve_seconds": self.solve_seconds,
+            "started_utc": self.started_utc,
             "points": int(tr.t.size),
             "dynamics_points": _describe_points(tr),
             "contact_sites": [] if p.contact is None else list(p.contact.sites),

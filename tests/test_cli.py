@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import datetime
 import json
+import os
 import subprocess
 import sys
 
@@ -17,8 +19,9 @@ def test_solve_writes_a_run_folder(tmp_path, capsys):
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == [
         "deviation.png",
-        "ipopt_history.csv",
+        "iterations.csv",
         "manifest.json",
+        "meta.json",
         "model.mjb",
         "model.xml",
         "replay.npz",
@@ -94,10 +97,11 @@ def test_examples_lists_all_27(capsys):
 
 
 def test_a_run_folder_says_how_it_came_about(tmp_path):
-    """ipopt_history.csv: one row per IPOPT iteration plus the start, the last row's primal
+    """iterations.csv: one row per IPOPT iteration plus the start, the last row's primal
     infeasibility within IPOPT's tolerance (1e-6 here, scaled rows; the unscaled worst row is
-    the Solution's max violation); summary.json's provenance: the versions imported here and
-    the command line."""
+    the Solution's max violation); meta.json (and summary.json's provenance): the versions
+    imported here, the command line, the host's CPU count, the solve's start no later than the
+    folder's writing, and the checksums the manifest also holds."""
     import csv
     import json
 
@@ -110,7 +114,7 @@ def test_a_run_folder_says_how_it_came_about(tmp_path):
     argv = ["solve", "--example", "MTB1a", "--out", str(out), "--no-validate"]
     assert main(argv) == 0
     summary = json.loads((out / "summary.json").read_text())
-    rows = list(csv.DictReader((out / "ipopt_history.csv").open()))
+    rows = list(csv.DictReader((out / "iterations.csv").open()))
     assert len(rows) == summary["iterations"] + 1
     assert [int(r["iteration"]) for r in rows] == list(range(len(rows)))
     assert float(rows[-1]["inf_pr"]) <= 1e-6 and float(rows[0]["inf_pr"]) > 1.0
@@ -119,7 +123,17 @@ def test_a_run_folder_says_how_it_came_about(tmp_path):
     assert prov["stc_mj"] == stc_mj.__version__ and prov["mujoco"] == mujoco.__version__
     assert prov["casadi"] == casadi.CasadiMeta.version()
     assert prov["written_utc"].endswith("+00:00")
-    stc_mj.load_run(out)  # the manifest covers the new file
+    meta = json.loads((out / "meta.json").read_text())
+    assert {k: meta[k] for k in prov} == prov
+    assert meta["host_cpu_count"] == os.cpu_count() and meta["command_line"] == prov["command_line"]
+    started = datetime.datetime.fromisoformat(meta["started_utc"])
+    written = datetime.datetime.fromisoformat(meta["written_utc"])
+    assert started <= written and (written - started).total_seconds() < 600
+    assert meta["model_sha256"] == summary["model_sha256"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert meta["solution_sha256"] == manifest["files"]["solution.npz"]
+    assert stc_mj.load_run(out).started_utc == meta["started_utc"]  # kept by the folder
+    stc_mj.load_run(out)  # the manifest covers the new files
 
 
 @pytest.mark.slow

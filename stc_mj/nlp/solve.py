@@ -10,6 +10,7 @@ mesh-resolution bounds. The optimisation is contact-free (`Model.mj` has contact
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import math
 import threading
 from collections.abc import Callable
@@ -135,6 +136,7 @@ def solve(
         KeyboardInterrupt: interrupted (SIGINT or `cancel`), so that no partial result is
             mistaken for an answer.
     """
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     if isinstance(problem, Scenario):
         options = options if options is not None else problem.options
         problem = problem.problem
@@ -153,7 +155,7 @@ def solve(
             if fixed is not None and lower_bound.plausible(fixed):
                 at_zero = _at_lower_bound(fixed, verbose)
                 if at_zero.status is Status.CONVERGED:
-                    return at_zero
+                    return dataclasses.replace(at_zero, started_utc=started)
                 spent, tried = at_zero.solve_seconds, at_zero.iterations
             x0, duals = warm_duals(nlp, warm)
             opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
@@ -167,7 +169,7 @@ def solve(
                 )
         finally:
             nlp.release()  # memory stays flat over many solves in one process (tested)
-    return solution
+    return dataclasses.replace(solution, started_utc=started)
 
 
 def _at_lower_bound(fixed: Nlp, verbose: bool) -> Solution:

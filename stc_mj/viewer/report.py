@@ -6,7 +6,7 @@ an animation of the plan (the model's colours) and MuJoCo's replay (translucent 
 the viewer), drawn on a canvas
 from the figure's geoms projected on the x-z plane (a camera that follows the plan's centre,
 the floor at z = 0; play/pause and a time slider); IPOPT's convergence (objective, primal and dual
-infeasibility per iteration, from ipopt_history.csv); every plot of `stc-mj plot` and the strip
+infeasibility per iteration, from iterations.csv); every plot of `stc-mj plot` and the strip
 of poses (when an OpenGL context can be made); the run's provenance (package versions, command
 line, time, model SHA-256). Images are embedded as PNG data URIs and the animation's frames as
 JSON in the page; its script draws when the page loads and marks `<body data-ready="1">`.
@@ -24,6 +24,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..runs import META, iterations_csv
 from . import colours
 from .playback import Run, load_run, poses_at, run_in
 
@@ -82,7 +83,7 @@ def animation_frames(run: Run) -> dict:
 
 def convergence_figure(history: Path) -> bytes | None:
     """IPOPT's objective, primal and dual infeasibility per iteration (log axes), as PNG; None
-    without ipopt_history.csv."""
+    without iterations.csv."""
     if not history.is_file():
         return None
     with history.open() as f:
@@ -125,7 +126,8 @@ def _figures(run: Run, strip: bool) -> tuple[dict[str, bytes], str]:
 
         figures |= plot_validation(stored)
     figures |= {p.name: p.read_bytes() for p in sorted(folder.glob("*.png"))}
-    conv = convergence_figure(folder / "ipopt_history.csv")
+    history = iterations_csv(folder)
+    conv = None if history is None else convergence_figure(history)
     if conv is not None:
         figures["IPOPT convergence"] = conv
     note = ""
@@ -200,9 +202,11 @@ def page(run: Run, *, strip: bool = True) -> str:
         ),
         _row("replay", validation.get("replay_kind", "n/a")),
     ]
-    meta = summary.get("provenance") or {}
+    mpath = folder / META
+    meta = json.loads(mpath.read_text()) if mpath.is_file() else summary.get("provenance") or {}
     meta_rows = [_row(k, " ".join(v) if isinstance(v, list) else v) for k, v in meta.items()]
-    meta_rows.append(_row("model SHA-256", summary.get("model_sha256", "n/a")))
+    if "model_sha256" not in meta:
+        meta_rows.append(_row("model_sha256", summary.get("model_sha256", "n/a")))
     images = "\n".join(
         f"<figure><img alt='{html.escape(title)}' src='data:image/png;base64,"
         f"{base64.b64encode(png).decode()}'><figcaption>{html.escape(title)}</figcaption>"
