@@ -127,7 +127,10 @@ def test_failing_example_does_not_stop_the_sweep(tmp_path):
 def test_dask_gives_the_same_results_as_the_local_pool(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     names = ["MPA1a", "MTB3a"]
-    local = run_sweep(tasks_for(names, "default", tmp_path / "local"), workers=2)
+    begun: dict[str, list[int]] = {"local": [], "dask": []}
+    local = run_sweep(
+        tasks_for(names, "default", tmp_path / "local"), workers=2, started=begun["local"].append
+    )
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
@@ -135,7 +138,10 @@ def test_dask_gives_the_same_results_as_the_local_pool(tmp_path):
             tasks_for(names, "default", tmp_path / "dask"),
             workers=1,
             dask_scheduler=cluster.scheduler_address,
+            started=begun["dask"].append,
         )
+    # every task is said to start once, before its row (on Dask, seen by polling the scheduler)
+    assert sorted(begun["local"]) == sorted(begun["dask"]) == [0, 1]
     for a, b in zip(local, remote, strict=True):
         for key in ("status", "iterations", "objective_value", "verdict", "max_base_dev_m"):
             assert a[key] == b[key], key  # deterministic solves: bit-identical numbers
@@ -155,11 +161,39 @@ def test_sweep_cli_writes_report(tmp_path, capsys):
     assert all(r["verdict"] == "realisable" for r in rows)
     report = (out / "report.md").read_text()
     assert "## Where we differ from the thesis, and why" in report
-    assert "| MTC3a | 8 | converged |" in report
+    assert "| [MTC3a](MTC3a) | 8 | converged |" in report
     assert (out / "figures" / "MPA1_meshes.png").exists()
     assert "[2/2]" in capsys.readouterr().err  # progress
     assert main(["sweep", "--examples", "MPA1a", "--out", str(out)]) == 5  # refuses to overwrite
     assert main(["sweep", "--examples", "MPA9z", "--out", str(tmp_path / "x")]) == 2
+
+
+@pytest.mark.slow
+def test_a_sweep_with_reports_links_every_runs_page_and_shows_what_is_running(tmp_path, capsys):
+    """--reports: each run folder gets report.html (with its verdict, covered by the folder's
+    manifest) and the validation's figures, and report.md links each example to its page;
+    stderr says which runs start and which are still running (two pool workers)."""
+    import stc_mj
+    from stc_mj.folders import read_manifest
+
+    out = tmp_path / "sweep"
+    args = ["sweep", "--examples", "MPA1a,MTB1a,MTC1a", "--out", str(out), "--reports"]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    report = (out / "report.md").read_text()
+    for name in ("MPA1a", "MTB1a", "MTC1a"):
+        page = (out / name / "report.html").read_text()
+        assert 'id="verdict">realisable<' in page
+        assert (out / name / "deviation.png").is_file()
+        assert "report.html" in (read_manifest(out / name) or {})["files"]
+        stc_mj.load_run(out / name)  # the manifest verifies with the page in it
+        assert f"| [{name}]({name}/report.html) |" in report
+        assert f"[start] {name}" in err
+    assert "; running: MPA1a, MTB1a" in err  # two workers: the second starts beside the first
+    # without --reports the folders keep only the data (the speed of a plain sweep)
+    assert main(["sweep", "--examples", "MPA1a", "--out", str(tmp_path / "plain")]) == 0
+    assert not (tmp_path / "plain" / "MPA1a" / "report.html").exists()
+    assert "| [MPA1a](MPA1a) |" in (tmp_path / "plain" / "report.md").read_text()
 
 
 def test_report_says_when_the_power_optima_are_exact():

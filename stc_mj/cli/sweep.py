@@ -33,6 +33,12 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
         "--dask-scheduler", metavar="ADDRESS", help="run on this Dask cluster (tcp://HOST:PORT)"
     )
     w.add_argument("--no-scaling", action="store_true", help="skip the MPA1 N=64,128 runs")
+    w.add_argument(
+        "--reports",
+        action="store_true",
+        help="every run folder gets its figures and report.html, linked from report.md "
+        "(about 2 s per run)",
+    )
     again = w.add_mutually_exclusive_group()
     again.add_argument(
         "--overwrite",
@@ -46,13 +52,30 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     )
 
 
-def _progress(done, total, row) -> None:
-    print(
-        f"[{done}/{total}] {row['name']}: {row.get('status')} "
-        f"{row.get('verdict') or row.get('error', '')} ({row['wall_s']:.1f} s)",
-        file=sys.stderr,
-        flush=True,
-    )
+class _Progress:
+    """The sweep's lines on stderr: each run as it starts and as it ends, with the runs still
+    going ("running: MTC3c, MTB1c")."""
+
+    def __init__(self, labels: list[str]) -> None:
+        self.labels = labels
+        self.running: list[str] = []
+
+    def _now(self) -> str:
+        return f"; running: {', '.join(self.running)}" if self.running else ""
+
+    def started(self, i: int) -> None:
+        self.running.append(self.labels[i])
+        print(f"[start] {self.labels[i]}{self._now()}", file=sys.stderr, flush=True)
+
+    def done(self, done: int, total: int, row: dict) -> None:
+        if row["name"] in self.running:
+            self.running.remove(row["name"])
+        print(
+            f"[{done}/{total}] {row['name']}: {row.get('status')} "
+            f"{row.get('verdict') or row.get('error', '')} ({row['wall_s']:.1f} s)" + self._now(),
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def _write_report(rows, out: Path, args, wall: float) -> None:
@@ -144,6 +167,7 @@ def _sweep(args, out: Path) -> int:
         scaling=args.all and not args.no_scaling,
         transcription=args.transcription,
         backend=args.backend,
+        reports=args.reports,
     )
     info = dict(settings=settings, tasks=[t.label for t in tasks])
     with output_lock(out):
@@ -185,12 +209,14 @@ def _run_rows(args, tasks: list) -> tuple[list[dict], dict[int, dict], float]:
             flush=True,
         )
     todo = [i for i in range(len(tasks)) if i not in kept]
+    shown = _Progress([tasks[i].label for i in todo])
     ran = (
         run_sweep(
             [tasks[i] for i in todo],
             workers=args.workers,
             dask_scheduler=args.dask_scheduler,
-            progress=_progress,
+            progress=shown.done,
+            started=shown.started,
         )
         if todo
         else []

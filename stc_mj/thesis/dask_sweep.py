@@ -77,8 +77,11 @@ def _check_scheduler(address: str, timeout: float) -> None:
         raise ConnectionError(f"{address} answered but is not a Dask scheduler")
 
 
-def _run_dask(tasks, address, done, connect_timeout: float, no_workers_timeout: float) -> None:
-    """Run tasks on the Dask scheduler at address, polling for results and for live workers."""
+def _run_dask(
+    tasks, address, done, connect_timeout: float, no_workers_timeout: float, started=None
+) -> None:
+    """Run tasks on the Dask scheduler at address, polling for results and for live workers
+    (and, once a second, for the tasks the scheduler has given to workers: started(i))."""
     from dask.distributed import Client
 
     if not address.startswith("inproc://"):
@@ -88,11 +91,16 @@ def _run_dask(tasks, address, done, connect_timeout: float, no_workers_timeout: 
     with Client(address, timeout=connect_timeout, set_as_default=False) as client:
         futures = {client.submit(_run_task, t, pure=False): i for i, t in enumerate(tasks)}
         pending = set(futures)
+        index = {f.key: i for f, i in futures.items()}
+        begun: set[int] = set()
         seen = next_check = time.monotonic()
         try:
             while pending:
                 for f in [f for f in pending if f.done()]:
                     pending.discard(f)
+                    if started is not None and futures[f] not in begun:  # ran between polls
+                        begun.add(futures[f])
+                        started(futures[f])
                     done(futures[f], _dask_row(f, tasks[futures[f]]))
                 now = time.monotonic()
                 if pending and now >= next_check:
@@ -103,6 +111,10 @@ def _run_dask(tasks, address, done, connect_timeout: float, no_workers_timeout: 
                         raise _NoWorkers(
                             f"no Dask workers at {address} for {no_workers_timeout:g} s"
                         )
+                    if started is not None:
+                        for i in sorted(_processing(client, index) - begun):
+                            begun.add(i)
+                            started(i)
                 time.sleep(0.1)
         except BaseException:
             _cancel(client, list(pending))
@@ -132,6 +144,16 @@ def _n_workers(client) -> int:
         return len(client.nthreads(callback_timeout=5))
     except Exception:  # noqa: BLE001 - a scheduler that does not answer has no workers for us
         return 0
+
+
+def _processing(client, index: dict) -> set[int]:
+    """Indices of the tasks the scheduler has handed to workers (an empty set if it does not
+    answer: the progress display is not worth failing the sweep for)."""
+    try:  # with a timeout, as _n_workers: Client.processing() itself has none
+        processing = client.sync(client.scheduler.processing, workers=None, callback_timeout=5)
+    except Exception:  # noqa: BLE001
+        return set()
+    return {index[k] for keys in processing.values() for k in keys if k in index}
 
 
 def _dask_row(future, task: SweepTask) -> dict:

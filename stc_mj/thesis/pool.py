@@ -141,8 +141,14 @@ def _remove_incomplete(task: SweepTask) -> None:
         pass
 
 
-def _run_local(tasks: Sequence[SweepTask], workers: int, done: Callable[[int, dict], None]) -> None:
-    """Run tasks on `workers` spawned processes; a dead worker's task becomes an error row."""
+def _run_local(
+    tasks: Sequence[SweepTask],
+    workers: int,
+    done: Callable[[int, dict], None],
+    started: Callable[[int], None] = lambda i: None,
+) -> None:
+    """Run tasks on `workers` spawned processes; a dead worker's task becomes an error row.
+    started(i) is called as a worker takes task i."""
     ctx = multiprocessing.get_context("spawn")
     queue = deque(range(len(tasks)))
     pool: list[_Worker] = []
@@ -156,6 +162,7 @@ def _run_local(tasks: Sequence[SweepTask], workers: int, done: Callable[[int, di
                 if w.index is None and queue:
                     i = queue.popleft()
                     w.assign(i, tasks[i])
+                    started(i)
             busy = [w for w in pool if w.index is not None]
             wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=1.0)
             for w in busy:

@@ -174,8 +174,23 @@ def _results_table(rows: list[dict]) -> list[str]:
         "|" + "---|" * 15,
     ]
     for r in rows:
-        lines.append("| " + " | ".join(_fmt(r.get(k, "")) for k in RESULT_COLUMNS) + " |")
+        cells = [_fmt(r.get(k, "")) for k in RESULT_COLUMNS]
+        cells[0] = _run_link(r)
+        lines.append("| " + " | ".join(cells) + " |")
+    if any("report.html" in _run_link(r) for r in rows):
+        lines += ["", "Each example links to its run's report.html (verdict, figures, animation)."]
     return lines
+
+
+def _run_link(row: dict) -> str:
+    """The row's name linking to its run's report.html (relative to the sweep folder), or to
+    its run folder when it has no page; the bare name for a run without a folder."""
+    name = _fmt(row.get("name", ""))
+    if not row.get("run_dir"):
+        return name
+    folder = Path(row["run_dir"])
+    target = f"{folder.name}/report.html" if (folder / "report.html").is_file() else folder.name
+    return f"[{name}]({target})"
 
 
 def _growth(rows: list[dict]) -> list[str]:

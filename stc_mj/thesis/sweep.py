@@ -63,6 +63,7 @@ class Task:
     transcription: str = "hermite_simpson"
     backend: str = "mujoco"
     partitions: int | None = None
+    reports: bool = False  # the run folder gets its figures and report.html (about 2 s more)
 
     @property
     def label(self) -> str:
@@ -98,19 +99,21 @@ def tasks_for(
     scaling: bool = False,
     transcription: str = "hermite_simpson",
     backend: str = "mujoco",
+    reports: bool = False,
 ) -> list[Task]:
     """One task per example name (unknown or repeated names raise at once); scaling adds MPA1c
-    meshes.
+    meshes; reports: every run folder gets its figures and report.html.
     """
     names = list(names)
     for k, n in enumerate(names):
         thesis_example(n)  # unknown names fail here, before anything runs
         if n in names[:k]:
             raise ValueError(f"example {n} is listed twice (each has one run folder)")
-    out = [Task(n, mode, str(out_dir), transcription, backend) for n in names]
+    out = [Task(n, mode, str(out_dir), transcription, backend, None, reports) for n in names]
     if scaling:
         out += [
-            Task("MPA1c", mode, str(out_dir), transcription, backend, n) for n in SCALING_PARTITIONS
+            Task("MPA1c", mode, str(out_dir), transcription, backend, n, reports)
+            for n in SCALING_PARTITIONS
         ]
     return out
 
@@ -177,13 +180,15 @@ def _solve_and_write(task: Task, row: dict) -> dict:
     v = validate(sol)
     ref = unpowered_reference(sol) if task.partitions is None else None
     folder = Path(task.out_dir) / task.label
-    save_run(
-        sol,
-        folder,
-        overwrite=True,
-        extra=lambda d: write_validation(v, d, plots=False, reference=ref),
-        summary_extra={"verdict": v.verdict.value},
-    )
+
+    def extra(d: Path) -> None:
+        write_validation(v, d, plots=task.reports, reference=ref)
+        if task.reports:  # the page reads the files just written; no strip (no GL needed)
+            from ..viewer.report import write_report_into
+
+            write_report_into(d, sol, strip=False)
+
+    save_run(sol, folder, overwrite=True, extra=extra, summary_extra={"verdict": v.verdict.value})
     return solution_fields(sol) | dict(
         verdict=v.verdict.value,
         max_base_dev_m=v.max_base_deviation_m,
@@ -284,8 +289,13 @@ def run_sweep(
     progress: Callable[[int, int, dict], None] | None = None,
     connect_timeout: float | None = None,
     no_workers_timeout: float | None = None,
+    started: Callable[[int], None] | None = None,
 ) -> list[dict]:
     """Run tasks in parallel; rows come back in the order of tasks.
+
+    progress(done, total, row) is called as each task finishes, started(index) as one starts
+    (locally when a worker takes it; on Dask when the scheduler has given it to a worker, seen
+    within about a second).
 
     Locally, a worker process that dies (e.g. killed by the OOM killer) makes its task an error
     row and is replaced; workers stop when this process dies. On Dask, the scheduler must answer
@@ -311,6 +321,10 @@ def run_sweep(
         if progress:
             progress(len(rows), len(tasks), row)
 
+    def begin(i: int) -> None:
+        if started:
+            started(i)
+
     note = ""
     try:
         if dask_scheduler is not None:
@@ -321,12 +335,14 @@ def run_sweep(
                 done,
                 CONNECT_TIMEOUT_S if connect_timeout is None else connect_timeout,
                 NO_WORKERS_TIMEOUT_S if no_workers_timeout is None else no_workers_timeout,
+                begin,
             )
         elif workers <= 1:
             for i, t in enumerate(tasks):
+                begin(i)
                 done(i, t.run())
         else:
-            _run_local(tasks, workers, done)
+            _run_local(tasks, workers, done, begin)
     except SweepInterrupted:
         raise
     except KeyboardInterrupt:
