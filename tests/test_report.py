@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -109,8 +110,11 @@ def test_view_web_serves_the_run_to_a_headless_browser(report, tmp_path):
     )  # fmt: skip  (Studio's log to a file: an unread pipe once held the server up)
     try:
         assert server.stdout is not None
+        said = []
         while "serving" not in (line := server.stdout.readline()):  # the model is loaded
             assert line, server.communicate()
+            said.append(line)
+        assert "the plan, with MuJoCo's replay as a magenta ghost" in said[0], said
         end = time.monotonic() + 60  # Studio's HTTP server comes up on its own thread
         while True:
             try:
@@ -157,3 +161,40 @@ def _red(shot) -> tuple[int, int]:
     red = (r > 150) & (r - g > 60) & (r - b > 60)
     rows = np.flatnonzero(red.any(axis=1))
     return int(red.sum()), int(rows.max() - rows.min()) if rows.size else 0
+
+
+@pytest.mark.parametrize("source", [None, "examples/models/hopper.xml"])
+def test_the_web_viewers_ghost_is_a_second_copy_that_follows_its_own_qpos(source):
+    """ghost_model attaches a copy of the moving bodies: qpos is the model's then the ghost's,
+    the ghost's geoms sit where the model's own would at the ghost's qpos (MuJoCo's kinematics
+    on the original model, to 1e-12 m), are translucent in the given colour and collide with
+    nothing; the world's geoms (the floor) are not copied."""
+    import mujoco
+
+    import stc_mj
+    from stc_mj.viewer.colours import REPLAY_RGBA
+    from stc_mj.viewer.web import GHOST_PREFIX, ghost_model
+
+    model = stc_mj.load_model(None if source is None else Path(__file__).parents[1] / source)
+    m = model.written
+    g = ghost_model(model.xml, REPLAY_RGBA)
+    assert g is not None and g.nq == 2 * m.nq and g.nv == 2 * m.nv
+    world = [i for i in range(m.ngeom) if m.geom_bodyid[i] == 0]
+    moving = [i for i in range(m.ngeom) if m.geom_bodyid[i] != 0]
+    assert g.ngeom == m.ngeom + len(moving)
+    rng = np.random.default_rng(3)
+    q_main = m.qpos0 + 0.3 * rng.standard_normal(m.nq)
+    q_ghost = m.qpos0 + 0.3 * rng.standard_normal(m.nq)
+    d, ref = mujoco.MjData(g), mujoco.MjData(m)
+    d.qpos[:] = np.concatenate([q_main, q_ghost])
+    ref.qpos[:] = q_ghost
+    mujoco.mj_kinematics(g, d)
+    mujoco.mj_kinematics(m, ref)
+    for k, i in enumerate(moving):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i)
+        j = m.ngeom + k if not name else g.geom(GHOST_PREFIX + name).id
+        np.testing.assert_allclose(d.geom_xpos[j], ref.geom_xpos[i], atol=1e-12)
+        assert g.geom_contype[j] == 0 and g.geom_conaffinity[j] == 0
+        np.testing.assert_allclose(g.geom_rgba[j], [*REPLAY_RGBA[:3], 0.35], atol=1e-6)
+    assert len(world) == sum(g.geom_bodyid[i] == 0 for i in range(g.ngeom))
+    assert ghost_model("", REPLAY_RGBA) is None  # a model MuJoCo could not write as MJCF

@@ -4,8 +4,11 @@ Studio's web viewer serves the model over HTTP and renders it in the browser; it
 side is driven here: instead of stepping physics, every sync sets the pose the run has at the
 wall-clock time (looping over the motion, 60 poses a second), the plan by default, MuJoCo's
 replay with `simulated`. Poses come from `playback.poses_at`, the function the desktop viewer
-and the renders use, so the browser shows the motion that was validated. The viewer accepts
-connections from this machine only unless `public`.
+and the renders use, so the browser shows the motion that was validated. As in the desktop
+viewer, the other motion (the replay beside the plan, or the plan beside the replay) is a ghost:
+a second copy of the model attached to the first (`ghost_model`), translucent, in the replay's
+magenta or the plan's green, colliding with nothing; its joints follow the first copy's in
+qpos. The viewer accepts connections from this machine only unless `public`.
 """
 
 from __future__ import annotations
@@ -19,8 +22,9 @@ import mujoco
 import numpy as np
 from mujoco.studio import launch_web, messages, plugin, viewer_protocol
 
+from .colours import PLAN_RGBA, REPLAY_RGBA
 from .playback import load_run, poses_at
-from .scene import CameraView, run_camera, tracking_camera
+from .scene import CameraView, Style, run_camera, tracking_camera
 
 POSE_RATE = 60.0  # poses per second of wall time
 
@@ -36,6 +40,29 @@ class RunCamera(plugin.ViewerPlugin):
     def on_model(self, event: messages.PostModelEvent) -> None:
         """Set the camera (after the viewer has loaded the model)."""
         self.view.apply(self.viewer.camera)
+
+
+GHOST_PREFIX = "ghost/"
+
+
+def ghost_model(xml: str, rgba: tuple[float, ...]) -> mujoco.MjModel | None:
+    """The model of xml with a second copy of its moving bodies attached (names prefixed
+    GHOST_PREFIX; geoms coloured rgba at the ghost's translucency, colliding with nothing; the
+    world's own geoms, lights and keyframes not copied). qpos of the result is the model's qpos
+    followed by the ghost's. None when the model has no MJCF text or MuJoCo cannot attach it."""
+    if not xml:
+        return None
+    try:
+        parent, child = mujoco.MjSpec.from_string(xml), mujoco.MjSpec.from_string(xml)
+        for item in [*child.worldbody.geoms, *child.worldbody.lights, *child.keys]:
+            child.delete(item)
+        for g in child.geoms:
+            g.rgba = [*rgba[:3], Style().ghost_alpha]
+            g.contype, g.conaffinity = 0, 0
+        parent.attach(child, prefix=GHOST_PREFIX, frame=parent.worldbody.add_frame())
+        return parent.compile()
+    except Exception:  # noqa: BLE001 - no ghost is better than no viewer
+        return None
 
 
 def free_port() -> int:
@@ -65,9 +92,16 @@ def serve(
     run = load_run(run_dir)
     n = max(2, int(np.ceil(run.duration * POSE_RATE)) + 1)
     times = np.linspace(0.0, run.duration, n)
-    qpos = poses_at(run, times, simulated=simulated).main
+    poses = poses_at(run, times, simulated=simulated)
+    qpos = poses.main
     model = copy.copy(run.solution.model.written)
-    data = mujoco.MjData(model)
+    shown = model
+    if poses.ghost is not None:
+        rgba = PLAN_RGBA if simulated else REPLAY_RGBA
+        combined = ghost_model(run.solution.model.xml, rgba)
+        if combined is not None and combined.nq == 2 * model.nq:
+            shown, qpos = combined, np.hstack([qpos, held_finite(poses.ghost, qpos[0])])
+    data = mujoco.MjData(shown)
     aspect = 4.0 / 3.0  # the browser's window is not known here
     if fixed_camera:
         view = run_camera(run, model, aspect, simulated=simulated)
@@ -81,11 +115,27 @@ def serve(
         private=not public,
     )
     what = "MuJoCo's replay" if simulated else "the plan"
+    if shown is not model:
+        what += ", with " + ("the plan as a green" if simulated else "MuJoCo's replay as a magenta")
+        what += " ghost"
     print(f"{run.run_dir}: {what}, in MuJoCo Studio's web viewer", flush=True)
     try:
-        _play(config, view, model, data, qpos, times, max_seconds)
+        _play(config, view, shown, data, qpos, times, max_seconds)
     except KeyboardInterrupt:  # Ctrl-C is how a server is stopped: not an error
         print("stopped", flush=True)
+
+
+def held_finite(rows: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """rows (k, nq) with every non-finite row replaced by the last finite one before it (start
+    where there is none): a diverged replay's ghost stays where it last was."""
+    out = np.array(rows, float)
+    last = np.asarray(start, float)
+    for k, row in enumerate(out):
+        if np.all(np.isfinite(row)):
+            last = row
+        else:
+            out[k] = last
+    return out
 
 
 def _play(config, view, model, data, qpos, times, max_seconds) -> None:
