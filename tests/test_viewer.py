@@ -421,6 +421,39 @@ def test_the_camera_keeps_the_figure_a_quarter_of_the_frame_high(gl, duration, t
     assert fixed.min() < 0.25, fixed  # what the tracking camera fixes
 
 
+def test_thin_links_are_drawn_at_a_visible_width(gl, tmp_path):
+    """Issue 18: with the fixed camera that frames a whole 4 m jump in 1280x720, link 2 (radius
+    5 mm) is about 1 px across (measured 1.0 px projected); Offscreen.thicken draws it at least
+    MIN_LINK_PX = 3 px. Measured from MuJoCo's segmentation pixels: link 2's pixels over its
+    projected length (a capsule's width in px) before and after, at the motion's middle."""
+    p = example_problem("MPA1a", backend="symbolic")
+    d = tmp_path / "run"
+    save_run(solve(p), d)
+    run = playback.load_run(d)
+    model = run.solution.model.mj
+    link2 = model.geom("link2").id
+    data = mujoco.MjData(model)
+    poses = playback.poses_at(run, [run.duration / 2])
+    widths = []
+    with render.Offscreen(model, (1280, 720)) as off:
+        view = scene.run_camera(run, model, off.aspect)
+        for thicken in (False, True):
+            render._set_pose(model, data, poses.main[0], poses.ctrl[0], run.duration / 2)
+            off.update(data, view)
+            if thicken:
+                assert off.thicken(render.MIN_LINK_PX) >= 1
+            i = next(k for k in range(off.scene.ngeom) if off.scene.geoms[k].objid == link2
+                     and off.scene.geoms[k].objtype == int(mujoco.mjtObj.mjOBJ_GEOM))  # fmt: skip
+            axis = data.geom_xmat[link2].reshape(3, 3)[:, 2] * model.geom_size[link2, 1]
+            ends = off.project(np.array([data.geom_xpos[link2] - axis,
+                                         data.geom_xpos[link2] + axis]))  # fmt: skip
+            length = float(np.linalg.norm(ends[1] - ends[0]))
+            widths.append(float((off.segments() == i).sum()) / length)
+    # before: about 1 px (rasterisation of a sub-pixel-wide capsule, 0.5-1.5); after >= 2.5 px
+    # (3 px drawn, antialiasing off in segmentation: the count rounds at the edges)
+    assert widths[0] < 1.6 and widths[1] >= 2.5, widths
+
+
 def test_the_verdict_is_in_the_overlay_and_the_trajectory_title(run_dir, plan_only_dir):
     """Issue 18: the viewer's and renderer's legend ends with MuJoCo's verdict when the run was
     validated (validation.json), and says nothing of one otherwise."""

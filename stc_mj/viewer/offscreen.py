@@ -167,6 +167,33 @@ class Offscreen:
             self.scene,
         )
 
+    def thicken(self, min_px: float) -> int:
+        """Draw every capsule, cylinder and sphere of the scene at least min_px pixels across
+        (its radius raised where the camera sees it thinner; a lamp's 1 cm link 2 is 0.5-1 px
+        in a 1280x720 frame that holds a whole 4 m jump). The geoms' positions and lengths are
+        kept. Call after the scene is filled, before render; returns how many were raised."""
+        cam = mujoco.mjv_averageCamera(self.scene.camera[0], self.scene.camera[1])
+        fwd, pos = np.array(cam.forward, float), np.array(cam.pos, float)
+        # pixels per metre at unit depth: the frustum spans (top - bottom) at depth `near`
+        per_m = self.height * cam.frustum_near / (cam.frustum_top - cam.frustum_bottom)
+        round_types = {int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)}
+        sphere = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+        raised = 0
+        for i in range(self.scene.ngeom):
+            g = self.scene.geoms[i]
+            if g.type not in round_types and g.type != sphere:
+                continue
+            depth = float((np.array(g.pos, float) - pos) @ fwd)
+            if depth <= 0:
+                continue
+            r = 0.5 * min_px * depth / per_m  # the radius that shows min_px across
+            if g.size[0] < r:
+                g.size[0] = g.size[1] = r
+                if g.type == sphere:
+                    g.size[2] = r
+                raised += 1
+        return raised
+
     def add_pose(self, data: mujoco.MjData, alpha: float = 1.0) -> None:
         """Append the moving geoms at data (another pose) to the scene, with opacity alpha."""
         first = self.scene.ngeom

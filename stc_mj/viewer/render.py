@@ -49,6 +49,8 @@ from .scene import (
     tracking_camera,
 )
 
+MIN_LINK_PX = 3.0  # every capsule, cylinder and sphere is drawn at least this many pixels wide
+
 __all__ = [  # with offscreen.py's names, re-exported: render.Offscreen etc. as before the split
     "BACKENDS",
     "DEFAULT_SIZE",
@@ -148,6 +150,7 @@ def _frames(
                 texts = _texts(
                     run, model, t, poses.ctrl[k], simulated=simulated, held=poses.held[k]
                 )
+            off.thicken(MIN_LINK_PX)
             yield off.render(texts)
 
 
@@ -259,6 +262,7 @@ def strip_image(
         if keys.size:
             label += " + keyframes at t = " + ", ".join(f"{t:g}" for t in keys) + " s"
         grid = int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT)
+        off.thicken(MIN_LINK_PX)
         return off.render([(grid, f"{label}\n{legend}", "")])
 
 
