@@ -421,6 +421,27 @@ def test_the_camera_keeps_the_figure_a_quarter_of_the_frame_high(gl, duration, t
     assert fixed.min() < 0.25, fixed  # what the tracking camera fixes
 
 
+def test_the_tracking_camera_frames_the_replay_ghost_too(gl, tmp_path):
+    """Issue 18: the thesis's published MPA1a answer tumbles away from its plan (1.4 m, 189 deg):
+    the tracking camera now also frames the replay's ghost about the figure, at most
+    GHOST_FRAME (1.6) times the figure's own box (measured distance 1.93 -> 3.05 m), so a ghost
+    that leaves stays partly in view while the figure keeps at least a quarter of the frame
+    height in every frame (measured 27-37%; with 2 it fell to 22%)."""
+    import dataclasses
+
+    from stc_mj.cli import main
+
+    out = tmp_path / "thesis"
+    assert main(["validate", "--thesis-table", "MPA1a", "--out", str(out)]) == 6
+    run = playback.load_run(out)
+    model = run.solution.model.mj
+    framed = scene.tracking_camera(run, model, 16 / 9)
+    bare = scene.tracking_camera(dataclasses.replace(run, replay=None), model, 16 / 9)
+    assert bare.distance * 1.4 < framed.distance <= scene.GHOST_FRAME * bare.distance * 1.001
+    shares = _figure_height_shares(run, model, scene.tracking_camera)
+    assert shares.min() >= 0.25, shares
+
+
 def test_thin_links_are_drawn_at_a_visible_width(gl, tmp_path):
     """Issue 18: with the fixed camera that frames a whole 4 m jump in 1280x720, link 2 (radius
     5 mm) is about 1 px across (measured 1.0 px projected); Offscreen.thicken draws it at least

@@ -404,23 +404,57 @@ def tracking_camera(
     if body < 0:
         return run_camera(run, model, aspect, simulated=simulated)
     rows = main_poses(run, simulated)
-    rows = rows[np.all(np.isfinite(rows), axis=1)]
+    other = other_poses(run, simulated, len(rows))
+    keep = np.all(np.isfinite(rows), axis=1)
+    rows = rows[keep]
     extents = frame_points(model, rows).reshape(len(rows), -1, 3)  # the same count per pose
     data = mujoco.MjData(model)
     moving = list(moving_bodies(model))
-    about = []
+    about, centres = [], []
     for q, pts in zip(rows, extents, strict=True):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         # the geoms' extents, and every moving body's centre of mass (a body may have no geom)
         about.append(np.vstack([pts, data.xipos[moving]]) - data.subtree_com[body])
+        centres.append(data.subtree_com[body].copy())
     rel = np.concatenate(about) if about else np.zeros((1, 3))
     half = np.abs(rel).max(axis=0)  # the box about the centre of mass every pose fits in
+    if other is not None and centres:
+        # The ghost (the other motion) is framed too, about the main figure's centre of mass,
+        # up to GHOST_FRAME times the figure's own box: a replay that tumbles away leaves the
+        # frame rather than shrink the figure below a quarter of it.
+        ghost = _ghost_offsets(model, other[keep], np.array(centres))
+        if ghost.size:
+            half = np.minimum(np.maximum(half, np.abs(ghost).max(axis=0)), GHOST_FRAME * half)
     box = np.array([-half, half])
     fovy = float(model.vis.global_.fovy)
     view = fit_camera(box, aspect, fovy, min_half_extent=0.05)
     return dataclasses.replace(view, track_body=body)
+
+
+GHOST_FRAME = 1.6  # the tracking camera frames the ghost up to this times the figure's box
+
+
+def other_poses(run: Run, simulated: bool, n: int = 101) -> np.ndarray | None:
+    """(n, nq) the ghost's poses at the times of main_poses: the replay beside the plan, the
+    plan beside the replay; None without a replay."""
+    if run.replay is None:
+        return None
+    times = np.linspace(0.0, run.duration, n)
+    if simulated:
+        return planned_pose(run.solution, times)[0]
+    return simulated_pose(run.replay, times)
+
+
+def _ghost_offsets(model: mujoco.MjModel, rows: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """The ghost's frame points at each pose (k, nq) relative to the main figure's centre of
+    mass at the same time (k, 3); poses that are not finite (a diverged replay) are left out."""
+    ok = np.all(np.isfinite(rows), axis=1)
+    if not ok.any():
+        return np.zeros((0, 3))
+    pts = frame_points(model, rows[ok]).reshape(int(ok.sum()), -1, 3)
+    return (pts - centres[ok][:, None, :]).reshape(-1, 3)
 
 
 def run_camera(
