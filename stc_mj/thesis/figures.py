@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 
 COORDS = ("x0 (m)", "y0 (m)", "q1 (deg)", "q2 (deg)", "q3 (deg)")
-MESH_COLORS = {"a": "tab:blue", "b": "tab:orange", "c": "tab:green"}
-OBJECTIVE_COLORS = ("tab:blue", "tab:red", "tab:purple")
+# Neither the plan's green nor the replay's magenta (viewer/colours.py), nor the red that marks
+# a divergence: these lines are meshes and objectives.
+MESH_COLORS = {"a": "#1f77b4", "b": "#ff7f0e", "c": "#8c564b"}
+OBJECTIVE_COLORS = ("#1f77b4", "#8c564b", "#17becf")
 DPI = 90
 
 

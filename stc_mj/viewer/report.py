@@ -95,10 +95,15 @@ def convergence_figure(history: Path) -> bytes | None:
     it = [int(r["iteration"]) for r in rows]
     fig = Figure(figsize=(7.0, 3.2), layout="constrained")
     ax = fig.add_subplot()
-    for key, label in (("obj", "objective"), ("inf_pr", "primal infeasibility"),
-                       ("inf_du", "dual infeasibility")):  # fmt: skip
+    # neither the plan's green nor the replay's magenta: these lines are the solver's
+    lines = (
+        ("obj", "objective", colours.THRESHOLD),
+        ("inf_pr", "primal infeasibility", colours.coordinate_colour(1)),
+        ("inf_du", "dual infeasibility", colours.coordinate_colour(0)),
+    )
+    for key, label, colour in lines:
         y = np.abs([float(r[key]) for r in rows])
-        ax.semilogy(it, np.where(y > 0, y, np.nan), marker=".", label=label)
+        ax.semilogy(it, np.where(y > 0, y, np.nan), marker=".", label=label, color=colour)
     ax.set_xlabel("IPOPT iteration")
     ax.set_ylabel("value (objective's units; constraints' scaled)")
     ax.set_title("IPOPT convergence")
