@@ -159,6 +159,10 @@ def test_sweep_cli_writes_report(tmp_path, capsys):
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert [r["name"] for r in rows] == ["MPA1a", "MTC3a"]
     assert all(r["verdict"] == "realisable" for r in rows)
+    # the unpowered flight solved for the same objective: never better than power's optimum 0
+    # for MPA1a (power), a few 1e-4 worse than ours for MTC3a (the springs' small gain)
+    gain = float(rows[1]["unpowered_objective"]) / float(rows[1]["objective_value"]) - 1
+    assert float(rows[0]["unpowered_objective"]) >= 0.0 and -1e-5 < gain < 1e-2, rows
     report = (out / "report.md").read_text()
     assert "## Where we differ from the thesis, and why" in report
     assert "| [MTC3a](MTC3a) | 8 | converged |" in report
@@ -194,6 +198,23 @@ def test_a_sweep_with_reports_links_every_runs_page_and_shows_what_is_running(tm
     assert main(["sweep", "--examples", "MPA1a", "--out", str(tmp_path / "plain")]) == 0
     assert not (tmp_path / "plain" / "MPA1a" / "report.html").exists()
     assert "| [MPA1a](MPA1a) |" in (tmp_path / "plain" / "report.md").read_text()
+
+
+def test_report_measures_how_little_the_springs_change_a_path():
+    """The sweep report's answer to the thesis's unexplained observation: per path example, the
+    springs' gain over the unpowered flight (relative), median and largest, and the examples
+    where the unpowered flight is as good (their springs are solver noise)."""
+    from stc_mj.thesis.report import _path_springs
+
+    def row(name, ours, unpowered):
+        return dict(name=name, example=name, objective="base_path", status="converged",
+                    objective_value=ours, unpowered_objective=unpowered)  # fmt: skip
+
+    rows = [row("MTB1a", 16.8360, 16.8359), row("MTB2a", 16.0, 16.0016), row("MTB3a", 10.0, 10.03)]
+    text = _path_springs(rows)
+    assert "a median 0.01% and at most 0.3% (MTB3a)" in text, text
+    assert "in MTB1a the unpowered flight is as good or better" in text
+    assert _path_springs([dict(rows[0], unpowered_objective="")]) == ""  # no reference: silent
 
 
 def test_report_says_when_the_power_optima_are_exact():

@@ -35,6 +35,7 @@ FIELDS = [
     "feedback",
     "max_stiffness",
     "unpowered_exists",
+    "unpowered_objective",
     "thesis_status",
     "thesis_objective",
     "thesis_cpu_s",
@@ -229,6 +230,7 @@ def _differences(rows: list[dict], mode: str) -> list[str]:
         for text in (
             _power_difference(rows, mode),
             _path_difference(rows),
+            _path_springs(rows),
             _thesis_table_difference(rows),
             _not_realisable(rows),
         )
@@ -271,6 +273,44 @@ def _power_difference(rows: list[dict], mode: str) -> str:
             else f"In thesis mode the optimiser locks joints with springs up to "
             f"{max(r['max_stiffness'] for r in power):.3g} N.m/rad, as the thesis's tables do."
         )
+    )
+
+
+def _path_springs(rows: list[dict]) -> str:
+    """Paths: how much the springs improve the objective over the unpowered flight (springs at
+    0), measured per example: why schedules differ between meshes (the thesis's observation)."""
+    gains = [
+        (r["name"], (r["unpowered_objective"] - r["objective_value"]) / r["objective_value"])
+        for r in rows
+        if r["objective"] != "power"
+        and r["name"] == r["example"]
+        and r.get("status") == "converged"
+        and isinstance(r.get("unpowered_objective"), float)
+        and isinstance(r.get("objective_value"), float)
+        and r["objective_value"] > 0
+    ]
+    if not gains:
+        return ""
+    values = np.array([g for _, g in gains])
+    best = max(gains, key=lambda g: g[1])
+    worse = [n for n, g in gains if g <= 0]
+    return (
+        f"- **Why the path examples' schedules depend on the mesh** (the thesis saw its "
+        "schedules differ widely between discretisations of one example and could not say "
+        "why): the springs barely change a path objective. Against the unpowered flight "
+        "between the same poses (every spring 0, solved for the same objective), our springs "
+        f"improve it by a median {100 * float(np.median(values)):.2g}% and at most "
+        f"{100 * best[1]:.2g}% ({best[0]})"
+        + (
+            f"; in {', '.join(worse)} the unpowered flight is as good or better (the springs "
+            "are solver noise there)"
+            if worse
+            else ""
+        )
+        + ". An objective that changes this little along the schedule does not decide it: "
+        "meshes of one example reach the same objective with different schedules "
+        "(`stc-mj solve --refine-check` measures how different for any run; the README's "
+        '"A schedule the problem decides" gives MTB1c and MTC1c at 64 and 128 partitions).'
     )
 
 

@@ -187,6 +187,9 @@ def _kept_row_values(task: Task, folder: Path, sol: Solution, v: dict) -> dict:
         unpowered_exists=""
         if task.partitions is not None or ref is None
         else ref["status"] == "converged",
+        unpowered_objective=""
+        if task.partitions is not None or ref is None or ref["status"] != "converged"
+        else _number(ref["objective"]),
         run_dir=str(folder),
         error="",
     )

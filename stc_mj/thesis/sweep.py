@@ -199,6 +199,7 @@ def _solve_and_write(task: Task, row: dict) -> dict:
         feedback="" if v.feedback is None else ("tracked" if v.feedback.tracked else "lost"),
         max_stiffness=float(sol.trajectory.ctrl.max()),
         unpowered_exists=ref.exists if ref is not None else "",
+        unpowered_objective=ref.objective if ref is not None and ref.exists else "",
         run_dir=str(folder),
         error="",
     )
