@@ -200,6 +200,37 @@ def test_a_sweep_with_reports_links_every_runs_page_and_shows_what_is_running(tm
     assert "| [MPA1a](MPA1a) |" in (tmp_path / "plain" / "report.md").read_text()
 
 
+@pytest.mark.slow
+def test_a_sweep_with_the_refine_check_reports_mesh_convergence(tmp_path, capsys):
+    """sweep --refine-check: every example's row and report.md say how much the schedule and the
+    motion move at twice the partitions, the same numbers as refine_check on the same solve
+    (deterministic solves: to 1e-12), in validation.json too; --resume keeps them."""
+    from stc_mj.validation.refine import refine_check
+
+    out = tmp_path / "sweep"
+    args = ["sweep", "--examples", "MPA1a,MTB1a", "--out", str(out), "--refine-check"]
+    assert main([*args, "--workers", "1"]) == 0
+    rows = {r["name"]: r for r in csv.DictReader((out / "results.csv").open())}
+    for name in ("MPA1a", "MTB1a"):
+        direct = refine_check(solve(example_problem(name)))
+        r = rows[name]
+        assert int(r["refine_partitions"]) == direct.partitions[1] == 16
+        # results.csv keeps 4 significant digits
+        assert float(r["refine_schedule_rms"]) == pytest.approx(direct.schedule_rms, rel=1e-3)
+        assert float(r["refine_schedule_max"]) == pytest.approx(direct.schedule_max, rel=1e-3)
+        assert (r["mesh_converged"] == "True") == direct.converged
+    assert rows["MPA1a"]["mesh_converged"] == "True"  # the exact unpowered flight: 0 and 0
+    report = (out / "report.md").read_text()
+    assert "## Mesh convergence (`--refine-check`)" in report
+    assert "| MPA1a | 8 -> 16 | 0% | 0% |" in report
+    assert main([*args, "--resume"]) == 0
+    kept = {r["name"]: r for r in csv.DictReader((out / "results.csv").open())}
+    for name in rows:
+        for key in ("refine_schedule_rms", "refine_schedule_max", "mesh_converged"):
+            assert kept[name][key] == rows[name][key], (name, key)
+    assert "[kept] MTB1a" in capsys.readouterr().err
+
+
 def test_report_measures_how_little_the_springs_change_a_path():
     """The sweep report's answer to the thesis's unexplained observation: per path example, the
     springs' gain over the unpowered flight (relative), median and largest, and the examples

@@ -34,6 +34,12 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     )
     w.add_argument("--no-scaling", action="store_true", help="skip the MPA1 N=64,128 runs")
     w.add_argument(
+        "--refine-check",
+        action="store_true",
+        help="also solve every example at twice its partitions (warm-started) and report how "
+        "much the schedule and the motion change (the mesh-convergence check)",
+    )
+    w.add_argument(
         "--reports",
         action="store_true",
         help="every run folder gets its figures and report.html, linked from report.md "
@@ -168,6 +174,7 @@ def _sweep(args, out: Path) -> int:
         transcription=args.transcription,
         backend=args.backend,
         reports=args.reports,
+        refine=args.refine_check,
     )
     info = dict(settings=settings, tasks=[t.label for t in tasks])
     with output_lock(out):

@@ -52,6 +52,12 @@ FIELDS = [
     "thesis_residual",
     "thesis_max_stiffness",
     "run_dir",
+    "refine_partitions",
+    "refine_schedule_rms",
+    "refine_schedule_max",
+    "refine_position_m",
+    "refine_angle_deg",
+    "mesh_converged",
 ]
 
 
@@ -123,6 +129,7 @@ def markdown(
     lines += ["", "## Where we differ from the thesis, and why", ""]
     lines += _differences(main, mode)
     lines += _growth(rows)
+    lines += _mesh_convergence(rows)
     lines += ["", "## Figures", ""] + [f"![{p}]({p})" for p in figure_paths]
     return "\n".join(lines) + "\n"
 
@@ -192,6 +199,40 @@ def _run_link(row: dict) -> str:
     folder = Path(row["run_dir"])
     target = f"{folder.name}/report.html" if (folder / "report.html").is_file() else folder.name
     return f"[{name}]({target})"
+
+
+def _mesh_convergence(rows: list[dict]) -> list[str]:
+    """The mesh-convergence section (sweep --refine-check): per example, how much the schedule
+    and the motion move when the mesh is doubled; none when the check was not run."""
+    checked = [r for r in rows if r.get("refine_partitions") not in (None, "")]
+    if not checked:
+        return []
+    from ..validation.refine import CONVERGED_MAX, CONVERGED_RMS
+
+    ok = sum(r.get("mesh_converged") is True for r in checked)
+    lines = [
+        "",
+        "## Mesh convergence (`--refine-check`)",
+        "",
+        f"Each example solved again at twice its partitions, warm-started; the schedule's change "
+        f"over the coarse points relative to its range (mesh-converged: RMS <= "
+        f"{100 * CONVERGED_RMS:g}% and max <= {100 * CONVERGED_MAX:g}%), and the motion's "
+        f"largest change. {ok}/{len(checked)} mesh-converged.",
+        "",
+        "| example | N -> 2N | schedule RMS | schedule max | position m | angle deg | converged |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in checked:
+        pct = [
+            "n/a" if not isinstance(r.get(k), float) else f"{100 * r[k]:.3g}%"
+            for k in ("refine_schedule_rms", "refine_schedule_max")
+        ]
+        lines.append(
+            f"| {r['name']} | {r.get('partitions')} -> {r['refine_partitions']} | {pct[0]} | "
+            f"{pct[1]} | {_fmt(r.get('refine_position_m'))} | "
+            f"{_fmt(r.get('refine_angle_deg'))} | {'yes' if r.get('mesh_converged') else 'no'} |"
+        )
+    return lines
 
 
 def _growth(rows: list[dict]) -> list[str]:

@@ -168,7 +168,7 @@ def _checked_validation(folder: Path) -> dict:
 
 def _kept_row_values(task: Task, folder: Path, sol: Solution, v: dict) -> dict:
     """The results row of task from its loaded run sol and validation record v (no wall_s)."""
-    from .sweep import _task_row, _thesis_table_row, solution_fields
+    from .sweep import _task_row, _thesis_table_row, refine_fields, solution_fields
 
     ref = v["unpowered_reference"]
     feedback = v["feedback"]
@@ -193,6 +193,7 @@ def _kept_row_values(task: Task, folder: Path, sol: Solution, v: dict) -> dict:
         run_dir=str(folder),
         error="",
     )
+    row.update(refine_fields(v.get("refine_check")))
     if task.partitions is None:
         row.update(_thesis_table_row(task.example))
     return row

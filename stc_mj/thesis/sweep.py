@@ -64,6 +64,7 @@ class Task:
     backend: str = "mujoco"
     partitions: int | None = None
     reports: bool = False  # the run folder gets its figures and report.html (about 2 s more)
+    refine: bool = False  # also solve at twice the partitions and compare (validation/refine.py)
 
     @property
     def label(self) -> str:
@@ -100,17 +101,21 @@ def tasks_for(
     transcription: str = "hermite_simpson",
     backend: str = "mujoco",
     reports: bool = False,
+    refine: bool = False,
 ) -> list[Task]:
     """One task per example name (unknown or repeated names raise at once); scaling adds MPA1c
-    meshes; reports: every run folder gets its figures and report.html.
+    meshes; reports: every run folder gets its figures and report.html; refine: every example
+    is also solved at twice its partitions (the mesh-convergence check).
     """
     names = list(names)
     for k, n in enumerate(names):
         thesis_example(n)  # unknown names fail here, before anything runs
         if n in names[:k]:
             raise ValueError(f"example {n} is listed twice (each has one run folder)")
-    out = [Task(n, mode, str(out_dir), transcription, backend, None, reports) for n in names]
-    if scaling:
+    out = [
+        Task(n, mode, str(out_dir), transcription, backend, None, reports, refine) for n in names
+    ]
+    if scaling:  # the scaling meshes are there for time against partitions: not refined
         out += [
             Task("MPA1c", mode, str(out_dir), transcription, backend, n, reports)
             for n in SCALING_PARTITIONS
@@ -179,29 +184,53 @@ def _solve_and_write(task: Task, row: dict) -> dict:
     sol = solve(scenario)
     v = validate(sol)
     ref = unpowered_reference(sol) if task.partitions is None else None
+    refine = None
+    if task.refine and sol.success:
+        from ..validation.refine import refine_check
+
+        refine = refine_check(sol)
     folder = Path(task.out_dir) / task.label
 
     def extra(d: Path) -> None:
-        write_validation(v, d, plots=task.reports, reference=ref)
+        write_validation(v, d, plots=task.reports, reference=ref, refine=refine)
         if task.reports:  # the page reads the files just written; no strip (no GL needed)
             from ..viewer.report import write_report_into
 
             write_report_into(d, sol, strip=False)
 
     save_run(sol, folder, overwrite=True, extra=extra, summary_extra={"verdict": v.verdict.value})
-    return solution_fields(sol) | dict(
-        verdict=v.verdict.value,
-        max_base_dev_m=v.max_base_deviation_m,
-        max_angle_dev_deg=v.max_angle_deviation_deg,
-        interval_base_m=v.max_interval_error["base_m"],
-        interval_angle_deg=v.max_interval_error["angle_deg"],
-        amplification=v.amplification,
-        feedback="" if v.feedback is None else ("tracked" if v.feedback.tracked else "lost"),
-        max_stiffness=float(sol.trajectory.ctrl.max()),
-        unpowered_exists=ref.exists if ref is not None else "",
-        unpowered_objective=ref.objective if ref is not None and ref.exists else "",
-        run_dir=str(folder),
-        error="",
+    return (
+        solution_fields(sol)
+        | dict(
+            verdict=v.verdict.value,
+            max_base_dev_m=v.max_base_deviation_m,
+            max_angle_dev_deg=v.max_angle_deviation_deg,
+            interval_base_m=v.max_interval_error["base_m"],
+            interval_angle_deg=v.max_interval_error["angle_deg"],
+            amplification=v.amplification,
+            feedback="" if v.feedback is None else ("tracked" if v.feedback.tracked else "lost"),
+            max_stiffness=float(sol.trajectory.ctrl.max()),
+            unpowered_exists=ref.exists if ref is not None else "",
+            unpowered_objective=ref.objective if ref is not None and ref.exists else "",
+            run_dir=str(folder),
+            error="",
+        )
+        | refine_fields(None if refine is None else refine.to_dict())
+    )
+
+
+def refine_fields(refine: dict | None) -> dict:
+    """The results row's mesh-convergence fields from validation.json's refine_check record
+    (blank when the check was not run)."""
+    if not refine:
+        return {}
+    return dict(
+        refine_partitions=refine["partitions"][1],
+        refine_schedule_rms=refine["schedule_rms"],
+        refine_schedule_max=refine["schedule_max"],
+        refine_position_m=refine["max_position_m"],
+        refine_angle_deg=refine["max_angle_deg"],
+        mesh_converged=bool(refine["converged"]),
     )
 
 
