@@ -429,3 +429,20 @@ def test_reference_says_what_is_wrong():
     )  # fmt: skip
     with pytest.raises(ValueError, match="not the contact model's timestep"):
         track_contact(m, half)
+
+
+def test_a_diverged_stretch_of_the_replay_is_neither_a_flight_nor_chatter():
+    """Contact phases read from a replay whose states turned NaN (MuJoCo diverged): the NaN
+    stretch is not counted as a take-off, a landing or a chatter break, and no numpy warning
+    leaks (an all-NaN nanmax warned on stderr of `solve` before)."""
+    import warnings
+
+    from stc_mj.validation.contact_sites import _phases
+
+    t = np.arange(8) * 0.01
+    on = np.array([1, 1, 0, 0, 1, 0, 0, 0], bool)
+    height = np.array([0, 0, np.nan, np.nan, 0, 0.02, 0.03, 0.02])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ph = _phases(t, on, height, clearance=0.005)
+    assert ph.chatter == 0 and ph.takeoff == (0.05,) and ph.landing == ()

@@ -183,7 +183,10 @@ def _phases(t: np.ndarray, on: np.ndarray, height: np.ndarray, clearance: float)
     takeoff, landing, chatter, steps = [], [], 0, 0
     stance = on.copy()
     for a, b in _runs(~on):
-        if np.nanmax(height[a:b]) >= clearance:
+        seen = height[a:b][np.isfinite(height[a:b])]
+        if not seen.size:  # a diverged replay's NaN states: neither a flight nor chatter
+            continue
+        if seen.max() >= clearance:
             if a > 0:
                 takeoff.append(float(t[a]))
             if b < len(on):
