@@ -376,6 +376,29 @@ def test_plot_run_writes_trajectory_and_the_validation_figures(run_dir, plan_onl
     assert [p.name for p in bare] == ["trajectory.png"]
 
 
+def test_plot_into_the_run_folder_keeps_it_verifiable(tmp_path):
+    """`stc-mj plot RUN` adds its figures as one set with the folder's manifest: the folder
+    still verifies and its manifest lists trajectory.png (before, the PNGs were written beside
+    the manifest and replay.png's checksum could go stale). Another writer holding the folder's
+    lock makes plot refuse (exit 5), the folder unchanged."""
+    import json
+
+    from stc_mj.cli import main
+    from stc_mj.folders import output_lock, verify_manifest
+
+    d = tmp_path / "run"
+    sol = solve(example_problem("MPA1a", backend="symbolic"))
+    save_run(sol, d, extra=lambda f: write_validation(validate(sol), f, plots=False))
+    assert main(["plot", str(d)]) == 0
+    verify_manifest(d)
+    files = json.loads((d / "manifest.json").read_text())["files"]
+    assert {"trajectory.png", "replay.png", "stiffness.png", "deviation.png"} <= set(files)
+    before = (d / "manifest.json").read_bytes()
+    with output_lock(d):
+        assert main(["plot", str(d)]) == 5
+    assert (d / "manifest.json").read_bytes() == before
+
+
 def _figure_height_shares(run, model, camera, fps=8.0):
     """The share of the frame height the main figure's own geoms cover in every frame, from
     MuJoCo's segmentation rendering (the lamp's geoms, not the ghost, traces or floor)."""

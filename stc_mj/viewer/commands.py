@@ -131,10 +131,28 @@ def render_command(args: argparse.Namespace) -> int:
 
 
 def plot_command(args: argparse.Namespace) -> int:
-    """`stc-mj plot`: write the run folder's figures (into --out if given); returns 0."""
+    """`stc-mj plot`: write the run folder's figures (into --out if given); returns 0. Into the
+    run folder they are added as one set with its manifest, under the folder's lock (as
+    `report` and `validate` do), so the folder stays verifiable and a concurrent writer is
+    refused rather than mixed with."""
+    from ..folders import output_lock
+    from ..runs import load_run, update_run
     from .plots import plot_run
 
-    for path in plot_run(args.run_dir, Path(args.out) if args.out else None):
+    if args.out:
+        written = plot_run(args.run_dir, Path(args.out))
+    else:
+        run_dir = Path(args.run_dir)
+        load_run(run_dir)  # a damaged or changed folder is refused before the lock
+        names: list[str] = []
+        with output_lock(run_dir):
+            update_run(
+                run_dir,
+                lambda tmp: names.extend(p.name for p in plot_run(run_dir, tmp)),
+                lock=False,
+            )
+        written = [run_dir / n for n in names]
+    for path in written:
         print(f"wrote {path}")
     return 0
 
