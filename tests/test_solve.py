@@ -212,6 +212,20 @@ def test_results_get_the_umasks_permissions(tmp_path):
         assert (run / name).stat().st_mode & 0o777 == 0o644, name
 
 
+def test_the_exact_lower_bound_holds_with_linear_midpoint_controls():
+    """With midpoint_ctrl "linear" the search for the unpowered flight fixes every control at 0;
+    the rows tying midpoints to their ends then hold at once and are left out of the equality
+    count. Kept in, they outnumbered the free variables: the look was skipped or IPOPT relaxed
+    the fixed controls' bounds (measured: 12 iterations, controls of +-2e-9, objective 4e-19).
+    Now as with free midpoints: the same 4 iterations, every control exactly 0, objective 0."""
+    from stc_mj import get_example, solve
+
+    sol = solve(get_example("MPA1c").replace(midpoint_ctrl="linear"))
+    assert sol.status == "converged" and "lower bound 0 is reached" in sol.message
+    assert sol.objective == 0.0 and not np.any(sol.trajectory.ctrl)
+    assert sol.iterations <= 4
+
+
 def test_linear_midpoint_controls_and_the_rate_cost_are_what_they_say(tmp_path):
     """midpoint_ctrl = "linear" makes every Hermite-Simpson midpoint control the mean of its
     interval's ends (an equality IPOPT meets to its tolerance); ctrl_rate_weight adds
@@ -224,7 +238,11 @@ def test_linear_midpoint_controls_and_the_rate_cost_are_what_they_say(tmp_path):
     from stc_mj.nlp.resolution import resolution_ctrl_bounds
 
     sc = get_example("MPA1a")
-    linear = dataclasses.replace(sc.options, midpoint_ctrl="linear", ctrl_rate_weight=1e-4)
+    # lower_bound off: a powered plan (with "try" MPA1a is the exact unpowered flight, every
+    # control 0, and the rate cost 0)
+    linear = dataclasses.replace(
+        sc.options, midpoint_ctrl="linear", ctrl_rate_weight=1e-4, lower_bound="off"
+    )
     sol = solve(sc.problem, linear)
     assert sol.status == "converged", sol.message
     u = sol.trajectory.ctrl  # (npts, nu): nodes at even rows

@@ -306,6 +306,9 @@ def control_hull(c: Context) -> list[Block]:
     ]
 
 
+CTRL_MIDPOINT = "ctrl midpoint"  # the rows that tie a midpoint control to its interval's ends
+
+
 def control_midpoints(c: Context) -> list[Block]:
     """With midpoint_ctrl "linear": each interval's midpoint control is the mean of its end
     controls (Hermite-Simpson; nothing for the other schemes)."""
@@ -313,7 +316,7 @@ def control_midpoints(c: Context) -> list[Block]:
         return []
     names = list(c.model.actuator_names)
     return [
-        Block("ctrl midpoint", e, 0.0, 0.0, names, c.interval_labels, unit=c.ctrl_units)
+        Block(CTRL_MIDPOINT, e, 0.0, 0.0, names, c.interval_labels, unit=c.ctrl_units)
         for e in c.transcription.ctrl_midpoint_ties(c.layout, c.points)
     ]
 

@@ -67,11 +67,19 @@ def ctrl_index(nlp: Nlp) -> np.ndarray:
 
 
 def fixed_at_zero(nlp: Nlp) -> Nlp:
-    """The same NLP with every control fixed at 0 (lbx = ubx = x0 = 0 there)."""
+    """The same NLP with every control fixed at 0 (lbx = ubx = x0 = 0 there). Rows that only tie
+    controls to each other (midpoint_ctrl "linear") hold at once then and are left unbounded:
+    kept as equalities they would outnumber the free variables, and IPOPT would relax the fixed
+    controls' bounds (it did: controls of +-1e-9 in 12 iterations instead of 0 in 4)."""
+    from .constraints import CTRL_MIDPOINT
+
     i = ctrl_index(nlp)
     lbx, ubx, x0 = nlp.lbx.copy(), nlp.ubx.copy(), nlp.x0.copy()
     lbx[i] = ubx[i] = x0[i] = 0.0
-    return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0)
+    ties = np.array([label.startswith(CTRL_MIDPOINT + "[") for label in nlp.labels], bool)
+    lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
+    lbg[ties], ubg[ties] = -np.inf, np.inf
+    return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0, lbg=lbg, ubg=ubg)
 
 
 def plausible(fixed: Nlp) -> bool:
