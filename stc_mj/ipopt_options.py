@@ -64,6 +64,9 @@ ALLOWED: dict[str, tuple[str, tuple[Any, ...]]] = {
     "linear_solver": ("choice", ("mumps",)),
     "mumps_mem_percent": ("int", (0, 10**4)),
     "mumps_pivtol": ("float", (0.0, 1.0, True)),
+    "mumps_permuting_scaling": ("int", (0, 7)),  # MUMPS ICNTL(6); 0 skips the matching
+    "mumps_scaling": ("int", (-2, 77)),  # MUMPS ICNTL(8)
+    "mumps_pivot_order": ("int", (0, 7)),  # MUMPS ICNTL(7)
     "max_soc": ("int", (0, 1000)),
     "accept_every_trial_step": ("choice", ("yes", "no")),
     "alpha_for_y": ("choice", ("primal", "bound-mult", "min", "max", "full", "min-dual-infeas",
