@@ -40,15 +40,18 @@ def solved(
     mode: str = "default",
     partitions=None,
     lower_bound: str | None = None,
+    midpoint_ctrl: str | None = None,
 ):
     """One solve per configuration per test session (solves are deterministic). lower_bound
     "off" keeps an MPA example's powered local optimum (with "try" it is the unpowered flight,
-    whose replay has no controls to sample)."""
+    whose replay has no controls to sample); midpoint_ctrl overrides the default's "auto"."""
     scenario = example_problem(
         name, transcription=transcription, backend=backend, mode=mode, partitions=partitions
     )
     if lower_bound is not None:
         scenario = scenario.replace(lower_bound=lower_bound)
+    if midpoint_ctrl is not None:
+        scenario = scenario.replace(midpoint_ctrl=midpoint_ctrl)
     return solve(scenario)
 
 

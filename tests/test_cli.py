@@ -158,13 +158,15 @@ def test_a_long_solve_prints_a_heartbeat_at_most_once_a_second(tmp_path):
     """Issue 18: `solve --progress` (a real process) prints a progress line on stderr once the
     solve has run 2 s, then at most once a second, with increasing iteration counts; stdout
     keeps only the result; --quiet silences it (and without a terminal it is off unless asked:
-    the other CLI tests see no such line). MTC1c at 64 partitions takes about 90 iterations
-    and 5-8 s here."""
+    the other CLI tests see no such line). MTC1c at 64 partitions with free midpoint controls
+    takes about 90 iterations and 5-8 s here (with the default's linear ones about 1.7 s, too
+    short for a heartbeat)."""
     import re
 
     def run(*extra):
         out = tmp_path / f"run{len(list(tmp_path.iterdir()))}"
-        args = ["solve", "--example", "MTC1c", "--partitions", "64", "--no-validate"]
+        args = ["solve", "--example", "MTC1c", "--partitions", "64", "--no-validate",
+                "--midpoint-ctrl", "free"]  # fmt: skip
         return subprocess.run(
             [sys.executable, "-m", "stc_mj.cli", *args, "--out", str(out), *extra],
             capture_output=True,

@@ -85,7 +85,10 @@ def test_a_coarse_given_step_is_flagged_not_hidden():
     0.17 deg) is as large as the deviation it reports; the error bar and the reason say so.
     (MPA1c's optimum, the unpowered flight, has no controls to sample: its judge error is
     1e-9 deg at that step.)"""
-    sol = stc_mj.solve(stc_mj.get_example("MPA1c").replace(lower_bound="off"))
+    # free midpoint controls: the node/midpoint saw-tooth whose sampling the coarse step
+    # misses (with the default's linear midpoints the schedule is smooth: 0.002 deg at 2^-6 s)
+    example = stc_mj.get_example("MPA1c")
+    sol = stc_mj.solve(example.replace(lower_bound="off", midpoint_ctrl="free"))
     fine = stc_mj.validate(sol)
     assert fine.judge_error is not None and fine.judge_error.share <= JUDGE_SHARE
     coarse = stc_mj.validate(sol, timestep=2.0**-6)

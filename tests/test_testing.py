@@ -27,7 +27,10 @@ README = (REPO / "README.md").read_text()
 
 
 def _hs():  # MPA1a, 8 partitions, its powered local optimum: a plan with controls to compare
-    return solved("MPA1a", "hermite_simpson", "mujoco", lower_bound="off")
+    # (free midpoint controls, the formulation these comparisons were measured on: with the
+    # default's linear ones the powered local optimum is another, 2.18 deg from the
+    # trapezoidal one at t = 0.875 s)
+    return solved("MPA1a", "hermite_simpson", "mujoco", lower_bound="off", midpoint_ctrl="free")
 
 
 def _trap():

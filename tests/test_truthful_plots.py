@@ -1,8 +1,9 @@
 """The figures say what the run holds: controls on a bound flagged (and in the verdict), the
 target path and the point that follows it, keyframes, units, one colour per meaning.
 
-Drawn on real solves (MTC1a: a com_path jump whose spring1 sits on its resolution bound at 4
-of its 17 points, measured) and read back from the matplotlib Figures the library returns.
+Drawn on real solves (MTC1a with free midpoint controls: a com_path jump whose spring1 sits on
+its resolution bound at 4 of its 17 points, measured) and read back from the matplotlib Figures
+the library returns.
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ def mtc1a(tmp_path_factory):
     """MTC1a solved and validated, in a run folder; (solution, validation, Run)."""
     from stc_mj.validation import write_validation
 
-    sol = stc_mj.solve(stc_mj.get_example("MTC1a"))
+    # free midpoint controls: spring1 on its bound at 4 points (with the default's linear
+    # midpoints at 2, which is not more than a few)
+    sol = stc_mj.solve(stc_mj.get_example("MTC1a").replace(midpoint_ctrl="free"))
     v = stc_mj.validate(sol)
     folder = tmp_path_factory.mktemp("mtc1a") / "run"
     stc_mj.save_run(sol, folder, extra=lambda d: write_validation(v, d, plots=False))

@@ -52,7 +52,8 @@ def add_solve_parser(sub: argparse._SubParsersAction) -> None:
     s.add_argument(
         "--midpoint-ctrl",
         choices=list(MIDPOINT_CTRLS),
-        help="Hermite-Simpson's midpoint controls: free (default) or linear (the mean of the ends)",
+        help="Hermite-Simpson's midpoint controls: auto (default: linear without contact "
+        "phases in the default mode, else free), free, or linear (the mean of the ends)",
     )
     s.add_argument(
         "--ctrl-rate-weight",

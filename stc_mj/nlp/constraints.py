@@ -312,7 +312,7 @@ CTRL_MIDPOINT = "ctrl midpoint"  # the rows that tie a midpoint control to its i
 def control_midpoints(c: Context) -> list[Block]:
     """With midpoint_ctrl "linear": each interval's midpoint control is the mean of its end
     controls (Hermite-Simpson; nothing for the other schemes)."""
-    if c.options.midpoint_ctrl != "linear":
+    if c.options.midpoint_ctrl_for(c.problem) != "linear":
         return []
     names = list(c.model.actuator_names)
     return [

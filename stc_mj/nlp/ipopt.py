@@ -88,6 +88,11 @@ def ipopt_options(nlp: Nlp, *, verbose: bool, warm_started: bool) -> dict[str, A
                 "ipopt.warm_start_slack_bound_push": 1e-9,
             }
         )
+    if o.midpoint_ctrl_for(nlp.problem) == "linear":
+        # MUMPS's permuting scaling (a maximum-weight matching) is what the midpoint tie rows
+        # make slow: MPA1c at 1024 partitions, 3 iterations, 13.3 s with it, 3.9 s without
+        # (free midpoints 3.0 s); at 4096 18.9 s against 19.1 s free
+        opts["ipopt.mumps_permuting_scaling"] = 0
     opts.update({f"ipopt.{k}": v for k, v in o.ipopt})
     return opts
 
