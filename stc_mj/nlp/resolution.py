@@ -97,6 +97,23 @@ ON_BOUND_SHARE = 1e-2
 FEW_POINTS = 2
 
 
+def on_bound_points(sol) -> tuple[np.ndarray, np.ndarray]:
+    """(at_lower, at_upper), each (points, nu) bool: where each control lies within
+    ON_BOUND_SHARE of its span of its lower / upper bound (the upper one the resolution bound
+    where that is lower; an infinite bound is never met)."""
+    p = sol.problem
+    upper = np.asarray(resolved_ctrl_upper(p, sol.options.partitions), float)
+    lower = np.asarray(p.ctrl_lower, float)
+    u = np.asarray(sol.trajectory.ctrl, float)
+    spread = np.maximum(np.ptp(u, axis=0), 1.0) if u.size else np.ones(len(lower))
+    span = np.where(np.isfinite(upper - lower), upper - lower, spread)
+    tol = ON_BOUND_SHARE * span
+    with np.errstate(invalid="ignore"):  # inf - inf where a bound is infinite: never met
+        at_lo = np.isfinite(lower) & (u <= lower + tol)
+        at_hi = np.isfinite(upper) & (u >= upper - tol)
+    return at_lo, at_hi
+
+
 def controls_on_bounds(sol) -> dict[str, dict]:
     """Per actuator whose schedule touches a bound: the share and the count of points at the
     lower and at the upper bound, the bounds' values, whether the upper bound is the resolution
@@ -108,13 +125,11 @@ def controls_on_bounds(sol) -> dict[str, dict]:
     lower = np.asarray(p.ctrl_lower, float)
     u = np.asarray(sol.trajectory.ctrl, float)
     spring = np.asarray(p.model.stiffness_per_ctrl) > 0
+    at_lo, at_hi = on_bound_points(sol)
     out = {}
     for j, name in enumerate(p.model.actuator_names):
         lo, hi = lower[j], float(upper[j])
-        span = hi - lo if np.isfinite(hi - lo) else max(float(np.ptp(u[:, j])), 1.0)
-        tol = ON_BOUND_SHARE * span
-        n_lo = int(np.sum(u[:, j] <= lo + tol)) if np.isfinite(lo) else 0
-        n_hi = int(np.sum(u[:, j] >= hi - tol)) if np.isfinite(hi) else 0
+        n_lo, n_hi = int(at_lo[:, j].sum()), int(at_hi[:, j].sum())
         if n_lo or n_hi:
             out[name] = {
                 "lower_share": n_lo / len(u),
@@ -136,8 +151,8 @@ def describe_bounds(on: dict[str, dict], min_points: int = 1) -> list[str]:
     spring switched off) is no news and is left out."""
     lines = []
     for name, d in on.items():
-        n_hi = d.get("upper_points", 1 if d["upper_share"] > 0 else 0)
-        if n_hi >= min_points and d["upper_share"] > 0 and d["upper"] is not None:
+        n_hi = d["upper_points"]
+        if n_hi >= min_points and n_hi > 0 and d["upper"] is not None:
             kind = "resolution bound" if d["upper_is_resolution"] else "upper bound"
             lines.append(
                 f"{name} on its {kind} {d['upper']:.4g} at {_share(n_hi, d)}"
@@ -147,15 +162,11 @@ def describe_bounds(on: dict[str, dict], min_points: int = 1) -> list[str]:
                     else ""
                 )
             )
-        n_lo = d.get("lower_points", 0)
-        if not d.get("spring", True) and n_lo >= min_points and d["lower_share"] > 0:
+        n_lo = d["lower_points"]
+        if not d["spring"] and n_lo >= min_points and n_lo > 0:
             lines.append(f"{name} on its lower bound {d['lower']:.4g} at {_share(n_lo, d)}")
     return lines
 
 
 def _share(points: int, d: dict) -> str:
-    total = d.get("points")  # absent in run folders written before it was stored
-    if not total:
-        share = d["upper_share"] if points == d.get("upper_points") else d["lower_share"]
-        return f"{100 * share:.2g}% of the points"
-    return f"{100 * points / total:.2g}% of the points ({points} of {total})"
+    return f"{100 * points / d['points']:.2g}% of the points ({points} of {d['points']})"

@@ -230,42 +230,30 @@ def _mark_keyframes(ax, problem, *, label: bool) -> None:
 
 def _flag_on_bounds(ax, sol, labels: list[str]) -> None:
     """The points where a control sits on a bound, ringed red, and a line per control on a bound
-    at more than a few points (the same lines as the verdict's reasons)."""
-    from ..nlp.resolution import (
-        FEW_POINTS,
-        ON_BOUND_SHARE,
-        controls_on_bounds,
-        describe_bounds,
-        resolved_ctrl_upper,
-    )
+    at more than a few points (the verdict's lines, with the plot's labels k1, k2, ...)."""
+    from ..nlp.resolution import FEW_POINTS, controls_on_bounds, describe_bounds, on_bound_points
 
+    names = sol.model.actuator_names
     on = controls_on_bounds(sol)
-    lines = describe_bounds(on, min_points=FEW_POINTS + 1)
+    lines = describe_bounds(
+        {label: on[name] for name, label in zip(names, labels, strict=True) if name in on},
+        min_points=FEW_POINTS + 1,
+    )
     if not lines:
         return
     tr = sol.trajectory
-    hi = np.asarray(resolved_ctrl_upper(sol.problem, sol.options.partitions), float)
-    lo = np.asarray(sol.problem.ctrl_lower, float)
-    names = sol.model.actuator_names
+    at_lo, at_hi = on_bound_points(sol)
     for j, name in enumerate(names):
         d = on.get(name)
         if d is None:
             continue
-        span = hi[j] - lo[j] if np.isfinite(hi[j] - lo[j]) else max(float(np.ptp(tr.ctrl[:, j])), 1)
-        tol = ON_BOUND_SHARE * span
         at = np.zeros(len(tr.t), bool)
-        if d["upper_points"] > FEW_POINTS and np.isfinite(hi[j]):
-            at |= tr.ctrl[:, j] >= hi[j] - tol
-        if not d["spring"] and d["lower_points"] > FEW_POINTS and np.isfinite(lo[j]):
-            at |= tr.ctrl[:, j] <= lo[j] + tol
+        if d["upper_points"] > FEW_POINTS:
+            at |= at_hi[:, j]
+        if not d["spring"] and d["lower_points"] > FEW_POINTS:
+            at |= at_lo[:, j]
         ax.plot(tr.t[at], tr.ctrl[at, j], "o", ms=7, mfc="none", mec=colours.DIVERGED, mew=1)
-    text = "\n".join(
-        line.replace(name, label, 1)
-        for line in lines
-        for name, label in zip(names, labels, strict=True)
-        if line.startswith(name + " ")
-    )
-    ax.set_title(text, fontsize=7, color=colours.DIVERGED, loc="left")
+    ax.set_title("\n".join(lines), fontsize=7, color=colours.DIVERGED, loc="left")
 
 
 PATH_OBJECTIVES = ("base_path", "com_path", "site_path")
