@@ -205,12 +205,20 @@ def poses_at(run: Run, t: float | np.ndarray, *, simulated: bool = False) -> Pos
     sim = simulated_pose(run.replay, times)
     if not simulated:
         return Poses(times, plan, sim, ctrl, none)
-    held = ~np.all(np.isfinite(sim), axis=1)
-    if held.any():
-        last = np.maximum.accumulate(np.where(held, -1, np.arange(times.size)))
-        sim = np.where(held[:, None], sim[np.maximum(last, 0)], sim)
-        sim[last < 0] = run.replay.qpos[0]  # no finite time before: the replay's start
+    sim, held = held_finite(sim, run.replay.qpos[0])
     return Poses(times, sim, plan, ctrl, held)
+
+
+def held_finite(rows: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows with every non-finite row replaced by the last finite one before it, or by start
+    where there is none; which rows were replaced): a diverged replay held where it last was."""
+    held = ~np.all(np.isfinite(rows), axis=1)
+    if not held.any():
+        return rows, held
+    last = np.maximum.accumulate(np.where(held, -1, np.arange(len(rows))))
+    out = np.where(held[:, None], rows[np.maximum(last, 0)], rows)
+    out[last < 0] = start
+    return out, held
 
 
 def frame_times(duration: float, fps: float) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 from ..dynamics.kinematics import moving_bodies
 from ..model import actuator_names, controls_are_stiffness
 from .colours import PLAN_RGBA, REPLAY_RGBA
-from .playback import Run, planned_pose, simulated_pose
+from .playback import Run, planned_pose, poses_at, simulated_pose
 
 SITES = ("base", "tip1", "tip2", "tip3")  # the lamp's chain, base point first
 LINE_GAIN = 0.5  # line geoms take the lights' full diffuse colour: ~2x with the lamp's lights
@@ -441,10 +441,7 @@ def other_poses(run: Run, simulated: bool, n: int = 101) -> np.ndarray | None:
     plan beside the replay; None without a replay."""
     if run.replay is None:
         return None
-    times = np.linspace(0.0, run.duration, n)
-    if simulated:
-        return planned_pose(run.solution, times)[0]
-    return simulated_pose(run.replay, times)
+    return poses_at(run, np.linspace(0.0, run.duration, n), simulated=simulated).ghost
 
 
 def _ghost_offsets(model: mujoco.MjModel, rows: np.ndarray, centres: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 from mujoco.studio import launch_web, messages, plugin, viewer_protocol
 
 from .colours import PLAN_RGBA, REPLAY_RGBA
-from .playback import load_run, poses_at
+from .playback import held_finite, load_run, poses_at
 from .scene import CameraView, Style, run_camera, tracking_camera
 
 POSE_RATE = 60.0  # poses per second of wall time
@@ -100,7 +100,7 @@ def serve(
         rgba = PLAN_RGBA if simulated else REPLAY_RGBA
         combined = ghost_model(run.solution.model.xml, rgba)
         if combined is not None and combined.nq == 2 * model.nq:
-            shown, qpos = combined, np.hstack([qpos, held_finite(poses.ghost, qpos[0])])
+            shown, qpos = combined, np.hstack([qpos, held_finite(poses.ghost, qpos[0])[0]])
     data = mujoco.MjData(shown)
     aspect = 4.0 / 3.0  # the browser's window is not known here
     if fixed_camera:
@@ -123,19 +123,6 @@ def serve(
         _play(config, view, shown, data, qpos, times, max_seconds)
     except KeyboardInterrupt:  # Ctrl-C is how a server is stopped: not an error
         print("stopped", flush=True)
-
-
-def held_finite(rows: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """rows (k, nq) with every non-finite row replaced by the last finite one before it (start
-    where there is none): a diverged replay's ghost stays where it last was."""
-    out = np.array(rows, float)
-    last = np.asarray(start, float)
-    for k, row in enumerate(out):
-        if np.all(np.isfinite(row)):
-            last = row
-        else:
-            out[k] = last
-    return out
 
 
 def _play(config, view, model, data, qpos, times, max_seconds) -> None:
