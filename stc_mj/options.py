@@ -24,11 +24,7 @@ MAX_PARTITIONS = 4096
 BACKENDS = ("mujoco", "symbolic")  # dynamics/: MuJoCo's inverse dynamics, or the Lagrangian
 HESSIANS = ("auto", "exact", "limited-memory")
 LOWER_BOUNDS = ("try", "off")  # nlp/lower_bound.py
-MIDPOINT_CTRLS = (
-    "auto",
-    "free",
-    "linear",
-)  # Hermite-Simpson's midpoint controls: own variables or means
+MIDPOINT_CTRLS = ("auto", "free", "linear")  # Hermite-Simpson's midpoint controls
 GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")  # guesses.py
 TRANSCRIPTIONS = tuple(_TRANSCRIPTIONS)  # the registry in transcription/
 

@@ -93,14 +93,18 @@ def _run_dask(
         pending = set(futures)
         index = {f.key: i for f, i in futures.items()}
         begun: set[int] = set()
+
+        def announce(i: int) -> None:
+            if started is not None and i not in begun:
+                begun.add(i)
+                started(i)
+
         seen = next_check = time.monotonic()
         try:
             while pending:
                 for f in [f for f in pending if f.done()]:
                     pending.discard(f)
-                    if started is not None and futures[f] not in begun:  # ran between polls
-                        begun.add(futures[f])
-                        started(futures[f])
+                    announce(futures[f])  # a run that ended between two polls
                     done(futures[f], _dask_row(f, tasks[futures[f]]))
                 now = time.monotonic()
                 if pending and now >= next_check:
@@ -113,8 +117,7 @@ def _run_dask(
                         )
                     if started is not None:
                         for i in sorted(_processing(client, index) - begun):
-                            begun.add(i)
-                            started(i)
+                            announce(i)
                 time.sleep(0.1)
         except BaseException:
             _cancel(client, list(pending))

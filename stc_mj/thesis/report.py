@@ -181,11 +181,11 @@ def _results_table(rows: list[dict]) -> list[str]:
         "thesis CPU s | thesis iter | thesis table verdict |",
         "|" + "---|" * 15,
     ]
-    for r in rows:
-        cells = [_fmt(r.get(k, "")) for k in RESULT_COLUMNS]
-        cells[0] = _run_link(r)
+    links = [_run_link(r) for r in rows]
+    for r, link in zip(rows, links, strict=True):
+        cells = [link] + [_fmt(r.get(k, "")) for k in RESULT_COLUMNS[1:]]
         lines.append("| " + " | ".join(cells) + " |")
-    if any("report.html" in _run_link(r) for r in rows):
+    if any("report.html" in link for link in links):
         lines += ["", "Each example links to its run's report.html (verdict, figures, animation)."]
     return lines
 

@@ -135,22 +135,15 @@ def plot_command(args: argparse.Namespace) -> int:
     run folder they are added as one set with its manifest, under the folder's lock (as
     `report` and `validate` do), so the folder stays verifiable and a concurrent writer is
     refused rather than mixed with."""
-    from ..folders import output_lock
-    from ..runs import load_run, update_run
+    from ..runs import update_run
     from .plots import plot_run
 
     if args.out:
         written = plot_run(args.run_dir, Path(args.out))
     else:
         run_dir = Path(args.run_dir)
-        load_run(run_dir)  # a damaged or changed folder is refused before the lock
-        names: list[str] = []
-        with output_lock(run_dir):
-            update_run(
-                run_dir,
-                lambda tmp: names.extend(p.name for p in plot_run(run_dir, tmp)),
-                lock=False,
-            )
+        names: list[str] = []  # update_run takes the lock and refuses a damaged folder first
+        update_run(run_dir, lambda tmp: names.extend(p.name for p in plot_run(run_dir, tmp)))
         written = [run_dir / n for n in names]
     for path in written:
         print(f"wrote {path}")
