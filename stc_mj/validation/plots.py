@@ -12,7 +12,8 @@ if TYPE_CHECKING:
     from .verdict import Validation
 
 
-def _png(fig) -> bytes:
+def png_bytes(fig) -> bytes:
+    """A matplotlib Figure as PNG bytes at the figures' one resolution (110 dpi)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     return buf.getvalue()
@@ -21,7 +22,7 @@ def _png(fig) -> bytes:
 def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
     """replay.png, stiffness.png and deviation.png (contact_force.png for contact phases) of
     a validation, as PNG bytes by file name."""
-    return {name: _png(fig) for name, fig in validation_figures(v).items()}
+    return {name: png_bytes(fig) for name, fig in validation_figures(v).items()}
 
 
 def validation_figures(v: Validation | StoredValidation) -> dict:

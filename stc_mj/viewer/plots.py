@@ -30,6 +30,7 @@ import numpy as np
 
 from ..model import actuator_names, controls_are_stiffness
 from ..runs import atomic_write
+from ..validation.plots import png_bytes
 from ..validation.verdict import Thresholds
 from . import colours
 from .playback import Run, load_run, planned_pose, simulated_pose
@@ -106,14 +107,6 @@ def stored_validation(run: Run) -> StoredValidation | None:
         controls_are_stiffness(model),
         run.solution.model.ctrl_units,
     )
-
-
-def _png(fig) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    return buf.getvalue()
 
 
 def trajectory_figure(run: Run, stored: StoredValidation | None = None):
@@ -368,6 +361,6 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Pat
     figures = run_figures(run, stored)
     written = []
     for name, fig in figures.items():
-        atomic_write(out / name, _png(fig))
+        atomic_write(out / name, png_bytes(fig))
         written.append(out / name)
     return written

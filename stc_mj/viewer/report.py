@@ -109,23 +109,24 @@ def convergence_figure(history: Path) -> bytes | None:
     ax.set_title("IPOPT convergence")
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    from .plots import _png
+    from ..validation.plots import png_bytes
 
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def _figures(run: Run, strip: bool) -> tuple[dict[str, bytes], str]:
     """Every plot as PNG bytes by title, and a note on what could not be drawn. The folder's own
     PNGs are embedded as they are (solve has drawn the validation's); what is missing is drawn."""
-    from .plots import _png, path_figure, stored_validation, trajectory_figure
+    from ..validation.plots import png_bytes
+    from .plots import path_figure, stored_validation, trajectory_figure
 
     folder = run.run_dir
     figures: dict[str, bytes] = {}
     stored = stored_validation(run)
     if not (folder / "trajectory.png").is_file():
-        figures["trajectory.png"] = _png(trajectory_figure(run, stored))
+        figures["trajectory.png"] = png_bytes(trajectory_figure(run, stored))
     if not (folder / "path.png").is_file() and (path := path_figure(run)) is not None:
-        figures["path.png"] = _png(path)
+        figures["path.png"] = png_bytes(path)
     if stored is not None and not any(folder.glob("replay*.png")):
         from ..validation.plots import plot_validation
 
