@@ -18,12 +18,16 @@ from stc_mj.units import thesis_to_qpos
 from stc_mj.validation import Thresholds, unpowered_problem, validate
 from stc_mj.validation.replay import (
     initial_state,
+    interval_replay,
     physics_timestep,
+    position_angle,
     replay_model,
     schedule,
     simulate,
     simulate_naive,
+    simulate_schedule,
     spring_omega,
+    worst_pose_omega,
 )
 
 POWER_EXAMPLES = [f"MPA{p}{c}" for p in (1, 2, 3) for c in "abc"]
@@ -122,6 +126,61 @@ def test_fast_replay_equals_naive_loop_bit_for_bit():
     s0 = initial_state(m, sol.trajectory.qpos[0], sol.trajectory.qvel[0])
     fast = simulate(m, s0[None], sch.ctrl[None])[0]
     assert np.array_equal(fast, simulate_naive(m, s0, sch.ctrl))
+
+
+def test_each_interval_takes_its_own_physics_step():
+    """The thesis's MTC2c table has springs of 10^2 to 10^4 N.m/rad from interval to interval:
+    each interval's step is set by its own stiffest spring (at the pose of the smallest
+    effective inertia), and the chained rollouts equal a plain mj_step loop that sets the
+    timestep at every step, bit for bit."""
+    sol = table_solution("MTC2c")
+    m0 = load_model().mj
+    sch = schedule(sol, m0)
+    ring = np.fmax(spring_omega(m0, sol.trajectory.qpos, sol.trajectory.ctrl),
+                   worst_pose_omega(sol, m0))  # fmt: skip
+    nodes = np.flatnonzero(sol.trajectory.is_node)
+    for k, (a, b) in enumerate(zip(nodes[:-1], nodes[1:], strict=True)):
+        expect = physics_timestep(sol.h, m0.opt.timestep, None, float(ring[a : b + 1].max()))
+        assert sch.steps[k] == expect, k
+    assert sch.steps.min() >= round(sol.h / 2**-10)  # never above the lamp's own step
+    assert sch.steps.max() > 20 * sch.steps.min()  # measured 9026 vs 239 steps per interval
+    # One step for the whole motion (the stiffest interval's) would take 4x the steps.
+    assert len(sch.steps) * sch.steps.max() > 3 * sch.steps.sum()
+    assert np.allclose(np.diff(sch.t), sch.dt, rtol=1e-9, atol=0)
+    m = replay_model(sol, sch)
+    s0 = initial_state(m, sol.trajectory.qpos[0], sol.trajectory.qvel[0])
+    fast = simulate_schedule(m, s0, sch)
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, s0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    naive = [s0.copy()]
+    for u, dt in zip(sch.ctrl, sch.dt, strict=True):
+        m.opt.timestep = dt
+        d.ctrl[:] = u
+        mujoco.mj_step(m, d)
+        buf = np.empty_like(s0)
+        mujoco.mj_getState(m, d, buf, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        naive.append(buf)
+    assert np.array_equal(fast, np.array(naive))
+
+
+def test_per_interval_steps_leave_the_interval_errors_as_they_were():
+    """The verdict's local errors (one interval simulated from the plan's node) do not depend
+    on which step the interval takes: MPA2c's thesis table, springs up to omega h = 883,
+    replayed per interval at each interval's own step and at the stiffest interval's step
+    throughout. They agree to 1e-3 of the largest local error (measured 7e-5: 3e-3 deg of 44
+    deg); the whole-motion replays of these tables are chaotic (thousands of degrees off) and
+    not compared."""
+    sol = table_solution("MPA2c")
+    m0 = load_model().mj
+    sch, even = schedule(sol, m0), schedule(sol, m0, uniform=True)
+    assert len(np.unique(sch.steps)) > 1 and len(np.unique(even.steps)) == 1
+    assert sch.steps.sum() < 0.8 * even.steps.sum()
+    a, b = interval_replay(sol, sch=sch), interval_replay(sol, sch=even)
+    largest = max(float(np.nanmax(b.base_m)), float(np.nanmax(b.angle_deg)))
+    coords = sol.model.coordinates
+    base, angle = position_angle(coords, a.error - b.error)
+    assert np.nanmax(base) < 1e-3 * np.nanmax(b.base_m), np.nanmax(base)
+    assert np.nanmax(angle) < 1e-3 * np.nanmax(b.angle_deg), (np.nanmax(angle), largest)
 
 
 @pytest.mark.parametrize("bad", [np.nan, -1e7])

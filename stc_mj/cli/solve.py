@@ -135,8 +135,10 @@ def _validate_into(sol, args, *, reference: bool, refine=None):
 
 
 def _print_validation(v, ref=None) -> None:
+    from ..validation.replay import replay_steps
+
     print(
-        f"  verdict: {v.verdict} (replay {v.replay.integrator}, dt {v.replay.timestep:.4g} s; "
+        f"  verdict: {v.verdict} (replay {v.replay.integrator}, dt {replay_steps(v.replay)} s; "
         f"max {'base' if 'x0' in v.max_abs_deviation else 'position'} "
         f"{v.max_base_deviation_m:.3g} m, max angle {v.max_angle_deviation_deg:.3g} "
         f"deg, amplification {v.amplification:.3g}x)".replace("nanx", "n/a")

@@ -109,8 +109,10 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
 
     a_mats = np.zeros((nstep, 2 * nv, 2 * nv))
     b_mats = np.zeros((nstep, 2 * nv, nu))
+    dt = sch.dt  # each mesh interval's own physics step (replay.schedule)
     with collected_warnings():  # MuJoCo's warnings must not go to MUJOCO_LOG.TXT
         for k in range(nstep):
+            lin.opt.timestep = dt[k]
             d_lin.qpos[:], d_lin.qvel[:], d_lin.ctrl[:] = q_plan[k], v_plan[k], u_plan[k]
             mujoco.mjd_transitionFD(lin, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
 
@@ -143,6 +145,7 @@ def track(sol: Solution, sch: Schedule, thresholds) -> Tracking:
             saturated += bool(np.any(np.abs(clipped - u) > 1e-12))
             d.ctrl[:] = clipped
             applied[k] = clipped
+            m.opt.timestep = dt[k]
             mujoco.mj_step(m, d)
             qpos[k + 1] = d.qpos
     dev = coords.from_qpos(qpos) - coords.from_qpos(q_plan)

@@ -35,7 +35,7 @@ class JudgeError:
 
     base_m: float
     angle_deg: float
-    timestep: float  # s, of the replay used
+    timestep: float  # s, the smallest physics step of the replay used
     refinements: int  # halvings of the default step made to meet JUDGE_SHARE
     share: float  # the error as a share of the thresholds (the larger of the two)
     note: str = ""  # why the error could not be brought within JUDGE_SHARE, if so
@@ -131,15 +131,26 @@ def judged_replay(
     most JUDGE_SHARE of the thresholds (max_base_m, max_angle_deg)."""
     sch = schedule(sol, model, timestep, omega, integrator)
     rep = replay(sol, sch=sch)
+    if rep.diverged and len(np.unique(sch.steps)) > 1:
+        # Each interval's step resolves its own springs where the plan goes; a replay that
+        # left the plan far enough to blow up is tried again at the stiffest interval's step
+        # throughout, so that "diverged" describes the motion, not a coarse interval.
+        even = schedule(sol, model, timestep, omega, integrator, uniform=True)
+        rep_even = replay(sol, sch=even)
+        if not rep_even.diverged:
+            sch, rep = even, rep_even
     far = _far_off(sol, rep, (max_base_m, max_angle_deg))
     if far:  # the verdict cannot hang on the judge: say so, spend no finer replay on it
         return JudgedReplay(
             sch, rep, JudgeError(math.nan, math.nan, sch.timestep, 0, math.nan, far)
         )
+    even_steps = len(np.unique(sch.steps)) == 1
     previous: tuple[float, float] | None = None
     for k in range(MAX_REFINEMENTS + 1):
-        try:
-            half = schedule(sol, model, sch.timestep / 2, omega, integrator)
+        try:  # every interval's physics step halved
+            half = schedule(
+                sol, model, timestep, omega, integrator, refine=2 ** (k + 1), uniform=even_steps
+            )
         except ValueError as exc:  # too many physics steps for a finer replay
             err = JudgeError(math.nan, math.nan, sch.timestep, k, math.nan, str(exc))
             return JudgedReplay(sch, rep, err)

@@ -6,13 +6,16 @@ of every physics step (held over the step, as MuJoCo does), and integrates with 
 (integrator "rk4", the default, whatever the model's own: the replay judges the continuous
 dynamics the plan was solved for, and a first-order Euler step of 1 ms has errors of its own,
 0.1 deg per interval measured on a two-link arm, that a 4th-order step does not; "model" keeps
-the model's integrator) at a timestep that divides the mesh step h
-exactly: by default the largest h/n that is at most the model's timestep, at most
+the model's integrator) at timesteps that divide the mesh step h exactly: by default each mesh
+interval takes the largest h/n that is at most the model's timestep, at most
 MAX_REPLAY_TIMESTEP (2^-10 s: third-party models often use 0.01 s, whose own integration and
 control-hold errors an unstable motion amplifies beyond the verdict's limits) and at most
-0.2 / omega_max, so that the stiffest spring of the schedule is itself resolved by the simulation
-(otherwise "diverged" would describe the simulator, not the plan). A step given explicitly that
-does not divide h is refused. Contacts are disabled as in the optimisation (`Model.mj`);
+0.2 / omega_max over the interval's own points, so that the stiffest spring of the interval is
+itself resolved by the simulation (otherwise "diverged" would describe the simulator, not the
+plan) and a soft interval does not pay for a stiff one elsewhere (the thesis's published MTC2c
+schedule reaches 1000 N.m/rad in a few intervals: one step for the whole motion took 290,000
+RK4 steps of 7 us). A step given explicitly is used in every interval; one that does not divide
+h is refused. Contacts are disabled as in the optimisation (`Model.mj`);
 joint limits and control clamping stay as the model has them.
 MuJoCo's warnings are collected into the report instead of being printed or logged to a file.
 """
@@ -56,14 +59,48 @@ _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 
 @dataclass(frozen=True, eq=False)
 class Schedule:
-    """Controls per physics step for one replay; times in seconds."""
+    """Controls per physics step for one replay; times in seconds. Mesh interval k (of step
+    h) is steps[k] equal physics steps of h / steps[k]."""
 
-    timestep: float
-    steps_per_interval: int
+    timestep: float  # s, the smallest physics step (the stiffest interval's)
+    steps: np.ndarray  # (partitions,) int, physics steps per mesh interval
     t: np.ndarray  # (nstep + 1,) physics-step boundaries, 0 .. duration
     ctrl: np.ndarray  # (nstep, nu) control held over step j
     planned_qpos: np.ndarray  # (nstep + 1, nq) the optimised path at the step boundaries
     integrator: str = "rk4"  # one of REPLAY_INTEGRATORS
+
+    @property
+    def h(self) -> float:
+        """The mesh step, s."""
+        return float(self.t[-1] / len(self.steps))
+
+    @property
+    def max_timestep(self) -> float:
+        """The largest physics step, s (the softest interval's)."""
+        return self.h / int(self.steps.min())
+
+    @property
+    def dt(self) -> np.ndarray:
+        """(nstep,) the physics step of every step, s."""
+        return np.repeat(self.h / self.steps, self.steps)
+
+    @property
+    def first_step(self) -> np.ndarray:
+        """(partitions + 1,) index of each mesh interval's first physics step (and nstep)."""
+        return np.concatenate([[0], np.cumsum(self.steps)])
+
+    def runs(self) -> list[tuple[int, int, float]]:
+        """(first step, end step, physics step in s) of each run of consecutive mesh intervals
+        that share one physics step."""
+        first, out = self.first_step, []
+        k = 0
+        while k < len(self.steps):
+            e = k
+            while e + 1 < len(self.steps) and self.steps[e + 1] == self.steps[k]:
+                e += 1
+            out.append((int(first[k]), int(first[e + 1]), self.h / int(self.steps[k])))
+            k = e + 1
+        return out
 
 
 @contextlib.contextmanager
@@ -104,9 +141,13 @@ def schedule(
     timestep: float | None = None,
     omega: np.ndarray | None = None,
     integrator: str = "rk4",
+    refine: int = 1,
+    uniform: bool = False,
 ) -> Schedule:
     """Controls per physics step; omega: spring_omega at the solution's points, if known;
-    integrator: "rk4" (default) or "model" (the model's own)."""
+    integrator: "rk4" (default) or "model" (the model's own); refine: every interval's
+    physics steps multiplied by this (the judge's finer replays); uniform: every interval at
+    the stiffest interval's step."""
     if integrator not in REPLAY_INTEGRATORS:
         raise ValueError(
             f"replay integrator must be one of {', '.join(REPLAY_INTEGRATORS)} (got {integrator!r})"
@@ -117,15 +158,48 @@ def schedule(
     lay = tr.layout(p.duration, o.partitions)
     if omega is None:
         omega = spring_omega(model, sol.trajectory.qpos, sol.trajectory.ctrl)
-    n = physics_timestep(lay.h, model.opt.timestep, timestep, float(np.nanmax(omega, initial=0)))
-    dt = lay.h / n
-    nstep = n * o.partitions
-    check_replay_size(p.duration, dt)
-    t = np.arange(nstep + 1) * dt
+    if timestep is not None:
+        steps = np.full(o.partitions, physics_timestep(lay.h, model.opt.timestep, timestep))
+    else:
+        nodes = np.flatnonzero(lay.is_node)
+        ring = np.fmax(omega, worst_pose_omega(sol, model))
+        steps = np.array([
+            physics_timestep(lay.h, model.opt.timestep, None, _interval_omega(ring, a, b))
+            for a, b in zip(nodes[:-1], nodes[1:], strict=True)
+        ])  # fmt: skip
+    if uniform:
+        steps = np.full(o.partitions, steps.max())
+    steps = steps.astype(int) * int(refine)
+    check_replay_size(p.duration, p.duration / int(steps.sum()))
+    node_t = np.arange(o.partitions + 1) * lay.h
+    t = np.concatenate(
+        [node_t[k] + lay.h * np.arange(n) / n for k, n in enumerate(steps)] + [[p.duration]]
+    )
     pts = sol.trajectory.points()
-    ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
+    ctrl = tr.sample(lay, pts, 0.5 * (t[:-1] + t[1:]))[2]
     planned = tr.sample(lay, pts, t)[0]
-    return Schedule(dt, n, t, ctrl, planned, integrator)
+    return Schedule(lay.h / int(steps.max()), steps, t, ctrl, planned, integrator)
+
+
+def worst_pose_omega(sol: Solution, m: mujoco.MjModel) -> np.ndarray:
+    """(n, nu) every spring's frequency (rad/s) at the plan's stiffness and the pose of its
+    joint's smallest effective inertia (Model.min_effective_inertia): what a replay that
+    leaves the plan's poses may meet, so that its step stays stable wherever it goes."""
+    k_per_ctrl = stiffness_per_ctrl(m)
+    springs = np.flatnonzero(k_per_ctrl > 0)
+    ctrl = sol.trajectory.ctrl
+    out = np.zeros((ctrl.shape[0], m.nu))
+    if springs.size:
+        dofs = tuple(int(m.jnt_dofadr[m.actuator_trnid[j, 0]]) for j in springs)
+        inertia = sol.model.min_effective_inertia(dofs)
+        stiffness = np.maximum(k_per_ctrl[springs] * ctrl[:, springs], 0.0)
+        out[:, springs] = np.sqrt(stiffness / inertia)
+    return out
+
+
+def _interval_omega(omega: np.ndarray, first: int, last: int) -> float:
+    """The largest spring frequency (rad/s) at the points first..last (one mesh interval)."""
+    return float(np.nanmax(omega[first : last + 1], initial=0.0))
 
 
 def spring_omega(m: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
@@ -164,6 +238,26 @@ def initial_state(m: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray) -> np.n
     return state
 
 
+def with_timestep(m: mujoco.MjModel, dt: float) -> mujoco.MjModel:
+    """m itself if its timestep is dt, else a copy with timestep dt (s)."""
+    if m.opt.timestep == dt:
+        return m
+    mm = copy.copy(m)
+    mm.opt.timestep = dt
+    return mm
+
+
+def simulate_schedule(m: mujoco.MjModel, state: np.ndarray, sch: Schedule) -> np.ndarray:
+    """The whole schedule from state (nstate,): each run of intervals that share a physics step
+    is one mujoco.rollout, started where the previous one ended; (nstep + 1, nstate)."""
+    out, s = [state[None, :]], state
+    for a, b, dt in sch.runs():
+        seg = simulate(with_timestep(m, dt), s[None, :], sch.ctrl[None, a:b])[0]
+        out.append(seg[1:])
+        s = seg[-1]
+    return np.concatenate(out)
+
+
 def simulate(m: mujoco.MjModel, states: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
     """Fast path: mujoco.rollout from states (nbatch, nstate) with ctrl (nbatch, nstep, nu).
 
@@ -198,7 +292,7 @@ class Replay:
     the lamp's: thesis coordinates, see units.Coordinates)."""
 
     integrator: str
-    timestep: float
+    timestep: float  # s, the smallest physics step
     t: np.ndarray  # (nstep + 1,)
     planned: np.ndarray  # (nstep + 1, nq) thesis units
     simulated: np.ndarray  # (nstep + 1, nq) thesis units
@@ -209,11 +303,19 @@ class Replay:
     divergence: str
     warnings: tuple[str, ...]
     planned_qpos: np.ndarray | None = None  # (nstep + 1, nq) MuJoCo units; None: not kept
+    max_timestep: float | None = None  # s, the largest physics step; None: timestep throughout
 
     @property
     def deviation(self) -> np.ndarray:
         """simulated - planned, (nstep + 1, nq): metres for positions, degrees for angles."""
         return self.simulated - self.planned
+
+
+def replay_steps(rep: Replay, fmt: str = ".4g") -> str:
+    """The replay's physics step as people read it: "0.000977", or "7.2e-06..0.000977" when
+    the intervals' steps differ (s, the unit left to the caller)."""
+    lo, hi = rep.timestep, rep.max_timestep or rep.timestep
+    return f"{lo:{fmt}}" if hi <= lo * (1 + 1e-12) else f"{lo:{fmt}}..{hi:{fmt}}"
 
 
 def divergence_time(divergence: str) -> float | None:
@@ -225,15 +327,15 @@ def divergence_time(divergence: str) -> float | None:
     return float(found.group(1)) if found else None
 
 
-def _divergence(m, times: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, dt: float) -> str:
+def _divergence(m, times: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, t: np.ndarray) -> str:
+    """Why a replay at step boundaries t (s) diverged, or ""."""
     bad = ~(np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1))
     if bad.any():
-        return f"non-finite state at t = {np.argmax(bad) * dt:.6g} s"
-    expected = np.arange(times.shape[-1]) * dt
+        return f"non-finite state at t = {t[np.argmax(bad)]:.6g} s"
     # MuJoCo resets the simulation (time back to 0) when it meets a bad acceleration.
-    reset = np.abs(times - times[..., :1] - expected) > 1e-6
+    reset = np.abs(times - times[..., :1] - t) > 1e-6
     if reset.any():
-        return f"MuJoCo reset the simulation (instability) at t = {np.argmax(reset) * dt:.6g} s"
+        return f"MuJoCo reset the simulation (instability) at t = {t[np.argmax(reset)]:.6g} s"
     if np.abs(qvel).max() > 1e6:
         return "velocities above 1e6: the integration is unstable"
     return ""
@@ -249,9 +351,9 @@ def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None
     tr = sol.trajectory
     s0 = initial_state(m, tr.qpos[0], tr.qvel[0])
     with np.errstate(all="ignore"), collected_warnings() as messages:
-        states = simulate(m, s0[None, :], sch.ctrl[None, :, :])[0]
+        states = simulate_schedule(m, s0, sch)
     times, qpos, qvel = split_state(m, states)
-    why = _divergence(m, times, qpos, qvel, sch.timestep)
+    why = _divergence(m, times, qpos, qvel, sch.t)
     if messages and not why:
         why = f"MuJoCo warned: {messages[0]}"
     return Replay(
@@ -267,6 +369,7 @@ def replay(sol: Solution, *, timestep: float | None = None, sch: Schedule | None
         divergence=why,
         warnings=tuple(messages),
         planned_qpos=sch.planned_qpos,
+        max_timestep=sch.max_timestep,
     )
 
 
@@ -289,15 +392,18 @@ def interval_replay(
     m = replay_model(sol, sch)
     tr = sol.trajectory
     nodes = np.flatnonzero(tr.is_node)
-    n = sch.steps_per_interval
     starts = np.array([initial_state(m, tr.qpos[i], tr.qvel[i]) for i in nodes[:-1]])
-    ctrl = sch.ctrl.reshape(len(nodes) - 1, n, -1)
+    first = sch.first_step
+    ends = np.empty_like(starts)
     with np.errstate(all="ignore"), collected_warnings() as messages:
-        states = simulate(m, starts, ctrl)
-    times, qpos, qvel = split_state(m, states[:, -1, :])
+        for n in np.unique(sch.steps):  # one batched rollout per physics step
+            ks = np.flatnonzero(sch.steps == n)
+            ctrl = np.stack([sch.ctrl[first[k] : first[k] + n] for k in ks])
+            ends[ks] = simulate(with_timestep(m, sch.h / int(n)), starts[ks], ctrl)[:, -1]
+    times, qpos, qvel = split_state(m, ends)
     coords = sol.model.coordinates
     err = coords.from_qpos(qpos) - coords.from_qpos(tr.qpos[nodes[1:]])
-    reset = np.abs(times - states[:, 0, 0] - n * sch.timestep) > 1e-6
+    reset = np.abs(times - starts[:, 0] - sch.h) > 1e-6
     diverged = bool(messages) or bool(reset.any()) or not np.isfinite(err).all()
     err[reset] = np.nan
     base, angle = position_angle(coords, err)

@@ -47,6 +47,7 @@ from .replay import (
     Schedule,
     interval_replay,
     position_angle,
+    replay_steps,
     spring_omega,
 )
 from .rules import Evidence, Limits, amplification, judge, locally_ok
@@ -165,8 +166,9 @@ class Validation:
     def __repr__(self) -> str:
         return (
             f"Validation({self.verdict.value}: replay {self.replay.integrator} dt "
-            f"{self.replay.timestep:.3g} s, max position {self.max_base_deviation_m:.3g} m, max "
-            f"angle {self.max_angle_deviation_deg:.3g} deg, amplification "
+            f"{replay_steps(self.replay, '.3g')} s, max position "
+            f"{self.max_base_deviation_m:.3g} m, max angle {self.max_angle_deviation_deg:.3g} "
+            "deg, amplification "
             f"{self.amplification:.3g}x; {len(self.reasons)} reason(s))".replace("nanx", "n/a")
         )
 
@@ -178,7 +180,8 @@ class Validation:
                 "reasons": list(self.reasons),
                 "thresholds": dataclasses.asdict(self.thresholds),
                 "integrator": self.replay.integrator,
-                "timestep_s": self.replay.timestep,
+                "timestep_s": self.replay.timestep,  # the smallest physics step
+                "max_timestep_s": self.replay.max_timestep or self.replay.timestep,
                 "max_base_deviation_m": self.max_base_deviation_m,
                 "max_angle_deviation_deg": self.max_angle_deviation_deg,
                 "max_abs_deviation": self.max_abs_deviation,
@@ -394,7 +397,7 @@ def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Valid
     reasons = [*reasons, *on_bounds(sol)]
     rep = as_replay(sol, j, j.stabilised)
     loc = interval_errors(sol, j)
-    steps = int(j.settings["steps_per_interval"])
+    steps = np.full(sol.options.partitions, int(j.settings["steps_per_interval"]))
     c = _Context(sol, Schedule(rep.timestep, steps, rep.t, rep.ctrl, j.reference.qpos), th, omega)
     cs = sol.model.coordinates
     base, angle = position_angle(cs, rep.deviation)
