@@ -246,6 +246,72 @@ def test_standing_still_stabilised_with_contacts_on_within_a_centimetre(
     assert d["contact"]["resting_offset_m"] > 0
 
 
+LAMP_STAND = """
+name = "lamp_stand"
+duration = 1.2
+partitions = 48
+objective = "power"
+
+[figure]
+lengths = [0.3, 0.5, 0.5, 0.2]
+radii = [0.04, 0.02, 0.02, 0.05]
+densities = [2700.0, 2700.0, 2700.0, 1000.0]
+feet = true
+rest_angles = [0.0, 68.75, -57.3]
+
+[contact]
+sites = ["heel", "toe"]
+
+[[phases]]
+kind = "stance"
+duration = 1.2
+
+[initial]
+qpos = [0.0, 0.041, 0.0, 2.0071286, -1.0471976, 1.3962634]
+
+[initial.velocity]
+qvel = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+[final]
+qpos = [0.0, 0.041, 0.0, 2.0071286, -1.0471976, 1.3962634]
+
+[final.velocity]
+qvel = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+"""
+
+
+def test_springs_alone_move_a_builder_lamp_on_its_foot(tmp_path):
+    """A Luxo lamp from the figure builder (9 kg; foot, two arms, head) whose only actuators
+    are the thesis's variable-stiffness springs (torque = k (rest - angle), k >= 0) goes from a
+    Z crouch back to it in 1.2 s with both feet on the floor; the least-power plan swings the
+    head by 78 deg on the way (springs 0.35-2.6 N.m/rad, below the resolution bounds 2.09, 3.32,
+    0.67). Judged with contacts on: open loop the Z tips (measured 1.1 deg); the stabiliser,
+    which can only stiffen or soften the springs, follows within 0.01 mm and 0.01 deg
+    (measured 6 um, 0.002 deg) with corrections below 1% of the 0..1000 N.m/rad range."""
+    path = tmp_path / "stand.toml"
+    path.write_text(LAMP_STAND)
+    sol = stc_mj.solve(stc_mj.load_scenario(path))
+    assert sol.status == "converged", sol.message
+    q = sol.trajectory.qpos
+    assert np.degrees(np.ptp(q[:, 5])) > 45  # it moves: the head swings (measured 78 deg)
+    assert sol.trajectory.ctrl.min() > 0  # every spring carries load throughout
+    # The stance holds the feet: heel and toe stay on the floor at every node (pinned).
+    m = sol.model.mj
+    d = mujoco.MjData(m)
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("heel", "toe")]
+    for k in np.flatnonzero(sol.trajectory.is_node):
+        d.qpos[:] = q[k]
+        mujoco.mj_kinematics(m, d)
+        assert np.abs(d.site_xpos[sites, 2]).max() < 1e-8  # m: the pins hold to IPOPT's tol
+    v = stc_mj.validate(sol)
+    assert v.contact is not None
+    st, ol = v.contact.stabilised, v.contact.open_loop
+    assert ol.max_angle_deg > 0.5  # the Z tips open loop: the judge needs its stabiliser
+    assert st.max_position_m < 1e-5 and st.max_angle_deg < 0.01, v.reasons
+    assert max(st.max_correction) < 0.01
+    assert v.verdict.value == "realisable", v.reasons
+
+
 def test_run_folder_keeps_the_contact_forces_and_phases(standing, tmp_path):
     out = tmp_path / "run"
     stc_mj.save_run(standing, out)
