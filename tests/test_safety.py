@@ -603,3 +603,40 @@ def test_disk_full_and_read_only_are_output_errors(tmp_path, capsys, options, wo
         assert list(where.iterdir()) == []  # no temporary, no lock, no half-written run
     finally:
         subprocess.run(["umount", str(where)], check=False)
+
+
+def test_an_interrupt_while_a_figure_is_drawn_comes_after_the_drawing():
+    """A sweep stopped by SIGINT while drawing its report exited 2 with "Invalid affine
+    transformation matrix" (CI): matplotlib can turn an interrupt that lands inside its
+    drawing into a ValueError. Figures are drawn with SIGINT and SIGTERM held: an artist that
+    sends SIGINT to this process halfway through the drawing sees the rest of the figure
+    drawn, and then the interrupt is raised as KeyboardInterrupt."""
+    import os
+    import signal
+
+    from matplotlib.artist import Artist
+    from matplotlib.figure import Figure
+
+    from stc_mj.validation.plots import png_bytes
+
+    drawn: list[str] = []
+
+    class Mark(Artist):
+        def __init__(self, name: str, kill: bool) -> None:
+            super().__init__()
+            self.name, self.kill = name, kill
+
+        def draw(self, renderer) -> None:
+            if self.kill:
+                os.kill(os.getpid(), signal.SIGINT)
+            drawn.append(self.name)
+
+    fig = Figure()
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1])
+    fig.add_artist(Mark("first", kill=True)).set_zorder(0)
+    fig.add_artist(Mark("last", kill=False)).set_zorder(10)
+    with pytest.raises(KeyboardInterrupt):
+        png_bytes(fig)
+    assert drawn == ["first", "last"]  # the whole figure, then the interrupt
+    assert png_bytes(Figure())[:8] == b"\x89PNG\r\n\x1a\n"  # nothing held over afterwards

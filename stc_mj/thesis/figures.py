@@ -63,8 +63,7 @@ def _save_coordinates(fig, axes, title: str, legend: dict, out: Path, name: str)
     axes[0].legend(**legend)
     axes[0].set_title(title)
     axes[-1].set_xlabel("t (s)")
-    fig.tight_layout()
-    fig.savefig(out / name, dpi=DPI)
+    _save(fig, out / name)
     return name
 
 
@@ -140,9 +139,17 @@ def _scaling_figure(rows: list[dict], out: Path) -> list[str]:
     ax.set_title("MPA1: solve time against partitions")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "figures/time_vs_partitions.png", dpi=DPI)
+    _save(fig, out / "figures/time_vs_partitions.png")
     return ["figures/time_vs_partitions.png"]
+
+
+def _save(fig, path: Path) -> None:
+    """Lay the figure out and write it as PNG; an interrupt meanwhile waits for the drawing
+    (validation.plots.png_bytes)."""
+    from ..validation.plots import png_bytes, tight_layout
+
+    tight_layout(fig)
+    path.write_bytes(png_bytes(fig, DPI))
 
 
 def figures(rows: list[dict], out: Path) -> list[str]:

@@ -12,11 +12,27 @@ if TYPE_CHECKING:
     from .verdict import Validation
 
 
-def png_bytes(fig) -> bytes:
-    """A matplotlib Figure as PNG bytes at the figures' one resolution (110 dpi)."""
+def png_bytes(fig, dpi: int = 110) -> bytes:
+    """A matplotlib Figure as PNG bytes (110 dpi: the figures' one resolution), drawn with
+    SIGINT and SIGTERM held (`folders.signals_held`): an interrupt that lands inside
+    matplotlib's drawing can come out as a ValueError ("Invalid affine transformation matrix",
+    a sweep stopped by SIGINT while drawing its report, exit 2 instead of 130); held, it is
+    raised as the interrupt it is once the figure is drawn."""
+    from ..folders import signals_held
+
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    with signals_held():
+        fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
+
+
+def tight_layout(fig) -> None:
+    """fig.tight_layout() with SIGINT and SIGTERM held: it draws the text to measure it (see
+    png_bytes)."""
+    from ..folders import signals_held
+
+    with signals_held():
+        fig.tight_layout()
 
 
 def plot_validation(v: Validation | StoredValidation) -> dict[str, bytes]:
@@ -74,7 +90,7 @@ def validation_figures(v: Validation | StoredValidation) -> dict:
     axes[0].legend(loc="best", fontsize=8)
     axes[0].set_title(f"optimised vs simulated - verdict: {v.verdict}")
     axes[-1].set_xlabel("t (s)")
-    fig.tight_layout()
+    tight_layout(fig)
     out["replay.png"] = fig
 
     fig = Figure(figsize=(8, 3))
@@ -97,7 +113,7 @@ def validation_figures(v: Validation | StoredValidation) -> dict:
     if v.resolution.actuator_names:
         ax.legend()
     ax.grid(alpha=0.3)
-    fig.tight_layout()
+    tight_layout(fig)
     out["stiffness.png"] = fig
 
     fig = Figure(figsize=(8, 4.5))
@@ -123,7 +139,7 @@ def validation_figures(v: Validation | StoredValidation) -> dict:
         a.legend(fontsize=8)
         a.grid(alpha=0.3)
         mark(a)
-    fig.tight_layout()
+    tight_layout(fig)
     out["deviation.png"] = fig
     contact = getattr(v, "contact", None)
     if contact is not None:
@@ -167,5 +183,5 @@ def contact_force_figure(j, verdict: str):
         f"floor force per site, plan vs stabilised replay (contacts on) - verdict: {verdict}"
     )
     axes[-1].set_xlabel("t (s)")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig

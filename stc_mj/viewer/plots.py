@@ -30,7 +30,7 @@ import numpy as np
 
 from ..model import actuator_names, controls_are_stiffness
 from ..runs import atomic_write
-from ..validation.plots import png_bytes
+from ..validation.plots import png_bytes, tight_layout
 from ..validation.verdict import Thresholds
 from . import colours
 from .playback import Run, load_run, planned_pose, simulated_pose
@@ -178,7 +178,7 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None):
         f"{p.name}: {sol.status}, {verdict}; {o.transcription}, {o.partitions} partitions, "
         f"{o.backend}"
     )
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
@@ -310,7 +310,7 @@ def path_figure(run: Run):
     ax.legend(fontsize=7, loc="best")
     verdict = f"verdict {run.verdict}" if run.verdict else "not validated"
     ax.set_title(f"{p.name}: the {what} and its target path; {verdict}", fontsize=9)
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
