@@ -829,64 +829,76 @@ class Bench:
 
     # ------------------------------------------------------------------ 7 sweep
     def sweep(self) -> None:
-        """Time `stc-mj sweep --all --mode default --workers 2` once, as a subprocess."""
+        """Time `stc-mj sweep --examples <the 27> --mode default --workers 2` --repeats times,
+        each a subprocess: the sweep's own time ("N runs in X s", the issue's measure) and the
+        wall time with interpreter start and report writing; medians and spreads."""
         if not self.args.sweep:
             self.summary["7_sweep"] = {"status": "skipped", "reason": "--sweep not given"}
             self.say("\n== 7. sweep: skipped (pass --sweep)")
             return
-        with tempfile.TemporaryDirectory(prefix="stc_bench_sweep_") as tmp:
-            exe = Path(sys.executable).parent / "stc-mj"
-            cmd = (
-                [str(exe)]
-                if exe.exists()
-                else [
-                    sys.executable,
-                    "-c",
-                    "import sys; from stc_mj.cli import main; sys.exit(main())",
-                ]
-            )
-            cmd += [
-                "sweep",
-                "--all",
-                "--mode",
-                "default",
-                "--out",
-                str(Path(tmp) / "sweep"),
-                "--workers",
-                "2",
-            ]
-            start = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            wall = time.perf_counter() - start
-        last = (proc.stdout.strip().splitlines() or [""])[-1]
-        self.rows.append(
-            {
-                "section": "7_sweep",
-                "config": "sweep --all default",
-                "repeat": 0,
-                "wall_s": wall,
-                "status": f"exit {proc.returncode}",
-            }
+        import re
+
+        from stc_mj.thesis.examples import examples
+
+        exe = Path(sys.executable).parent / "stc-mj"
+        base = (
+            [str(exe)]
+            if exe.exists()
+            else [sys.executable, "-c", "import sys; from stc_mj.cli import main; sys.exit(main())"]
         )
+        names = ",".join(examples())  # the 27, by name
+        own, walls, lines, codes = [], [], [], []
+        for rep in range(self.repeats):
+            with tempfile.TemporaryDirectory(prefix="stc_bench_sweep_") as tmp:
+                cmd = [*base, "sweep", "--examples", names, "--mode", "default", "--out",
+                       str(Path(tmp) / "sweep"), "--workers", "2"]  # fmt: skip
+                start = time.perf_counter()
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+                walls.append(time.perf_counter() - start)
+            last = ((proc.stderr + proc.stdout).strip().splitlines() or [""])[-1]
+            said = re.search(r"(\d+) runs in ([0-9.]+) s", proc.stderr + proc.stdout)
+            own.append(float(said.group(2)) if said else math.nan)
+            lines.append(last)
+            codes.append(proc.returncode)
+            self.rows.append(
+                {
+                    "section": "7_sweep",
+                    "config": "sweep --examples <27> default",
+                    "repeat": rep,
+                    "wall_s": walls[-1],
+                    "status": f"exit {proc.returncode}; sweep {own[-1]:.1f} s",
+                }
+            )
+            self.progress(f"sweep repeat {rep + 1}/{self.repeats}: {own[-1]:.1f} s")
         self.summary["7_sweep"] = {
-            "wall_s": wall,
-            "exit": proc.returncode,
-            "line": last,
-            "command": " ".join(["stc-mj"] + cmd[-8:]),
+            "sweep_s": float(np.median(own)),
+            "sweep_s_range": [float(np.min(own)), float(np.max(own))],
+            "wall_s": float(np.median(walls)),
+            "wall_s_range": [float(np.min(walls)), float(np.max(walls))],
+            "exit": max(codes),
+            "line": lines[-1],
+            "command": "stc-mj sweep --examples <the 27> --mode default --workers 2",
         }
         self.say(
             table(
-                "7. sweep (one run, subprocess, includes interpreter start and report writing)",
-                ["command", "wall_s", "exit", "its summary line"],
+                f"7. sweep of the 27 examples ({self.repeats} runs, subprocesses; median, min-max)",
+                ["measure", "median_s", "min_s", "max_s"],
                 [
                     [
-                        "stc-mj sweep --all --mode default --workers 2",
-                        f"{wall:.1f}",
-                        proc.returncode,
-                        last,
-                    ]
-                ],
+                        "the sweep's own time",
+                        f"{np.median(own):.1f}",
+                        f"{np.min(own):.1f}",
+                        f"{np.max(own):.1f}",
+                    ],
+                    [
+                        "wall, with interpreter start and report",
+                        f"{np.median(walls):.1f}",
+                        f"{np.min(walls):.1f}",
+                        f"{np.max(walls):.1f}",
+                    ],
+                ],  # fmt: skip
             )
+            + f"\n  last summary line: {lines[-1]} (exit codes {codes})"
         )
 
     # ------------------------------------------------------------------ targets
@@ -938,16 +950,16 @@ class Bench:
                 "paired per repeat, IPOPT call",
             )
         sw = self.summary.get("7_sweep", {})
-        if "wall_s" in sw:
+        if "sweep_s" in sw:
             add(
                 "27-example sweep (s)",
-                sw["wall_s"],
-                60.0,
+                sw["sweep_s"],
+                20.0,
                 "<=",
-                "subprocess wall; --all also runs MPA1 N=64,128",
+                f"the sweep's own time, median of {self.repeats}; wall {sw['wall_s']:.1f} s",
             )
         else:
-            add("27-example sweep (s)", float("nan"), 60.0, "<=", "not run (--sweep)")
+            add("27-example sweep (s)", float("nan"), 20.0, "<=", "not run (--sweep)")
         sc = self.summary.get("3_scaling")
         if sc:
             for key, val in sc.items():
