@@ -340,6 +340,18 @@ def controls_are_stiffness(m: mujoco.MjModel) -> bool:
     return m.nu > 0 and bool(np.all(stiffness_per_ctrl(m) > 0))
 
 
+def limited_joints(m: mujoco.MjModel) -> list[int]:
+    """The joints whose range bounds one qpos entry of their own: limited hinges (rad) and
+    slides (m), in joint order (a ball joint's range is a cone about its quaternion)."""
+    kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    return [j for j in range(m.njnt) if m.jnt_limited[j] and int(m.jnt_type[j]) in kinds]
+
+
+def is_hinge(m: mujoco.MjModel, j: int) -> bool:
+    """Joint j is a hinge: its coordinate is an angle (rad; people read degrees)."""
+    return int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)
+
+
 def inverse_mass_diagonal(m: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
     """(M^-1)_jj from MuJoCo's inertia at every pose qpos (n, nq); (n, nv), 1/kg or 1/(kg.m^2)."""
     d = mujoco.MjData(m)

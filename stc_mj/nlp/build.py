@@ -48,6 +48,7 @@ class Nlp:
     regulariser: ca.MX | None = None  # the part of f that is not the user's objective
     timing: PhaseTiming | None = None  # free phase durations (None: a fixed mesh)
     units: tuple[str, ...] = ()  # every row of g's unit (constraints.Block.unit)
+    blocks: tuple[str, ...] = ()  # every row of g's block name (constraints.Block.name)
 
     @property
     def model(self) -> Model:
@@ -156,6 +157,7 @@ def build_nlp(
         regulariser,
         timing,
         cons.units,
+        cons.blocks,
     )
 
 

@@ -12,7 +12,7 @@ from ..contacts import contacts_disabled
 from ..dynamics.kinematics import Kinematics, check_joints
 from ..dynamics.planar import planar_chain
 from ..dynamics.symbolic import SymbolicModel, symbolic_model
-from ..model import Model, actuator_names, joint_names
+from ..model import Model, actuator_names, is_hinge, joint_names, limited_joints
 from ..options import SolveOptions
 from ..phases import phase_nodes
 from ..problem import Problem
@@ -215,12 +215,11 @@ def _check_partial_floor(problem, m, kin, a, x, label: str, t: float, height: fl
 
 def _check_range(problem: Problem, m: mujoco.MjModel, qpos: np.ndarray, label: str, t: float):
     """A fully fixed pose outside a limited joint's range can never be met: refuse it."""
-    for j in np.flatnonzero(m.jnt_limited):
+    for j in limited_joints(m):
         k = int(m.jnt_qposadr[j])
         lo, hi = m.jnt_range[j]
         if not lo - 1e-9 <= qpos[k] <= hi + 1e-9:
-            hinge = int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)
-            unit, f = ("deg", np.degrees) if hinge else ("m", float)
+            unit, f = ("deg", np.degrees) if is_hinge(m, j) else ("m", float)
             raise ValueError(
                 f"the {label} at t = {t:g} s puts joint '{problem.model.joint_names[j]}' at "
                 f"{f(qpos[k]):.4g} {unit}, outside its range [{f(lo):.4g}, {f(hi):.4g}] {unit}"

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 
 from ..dynamics.inverse import MujocoResidual
 from ..dynamics.symbolic import SymbolicModel
-from ..model import Model
+from ..model import Model, limited_joints
 from ..options import SolveOptions
 from ..problem import Problem
 from ..transcription import Layout, Points, Transcription
@@ -264,8 +264,7 @@ def swing_height(c: Context) -> np.ndarray:
 def joint_ranges(c: Context) -> list[Block]:
     """The model's joint ranges hold at every point (MuJoCo enforces them in the replay)."""
     m = c.model.mj
-    kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-    limited = [j for j in range(m.njnt) if m.jnt_limited[j] and int(m.jnt_type[j]) in kinds]
+    limited = limited_joints(m)
     if not limited:
         return []
     adr = [int(m.jnt_qposadr[j]) for j in limited]
@@ -458,13 +457,15 @@ class Constraints:
     dynamics: np.ndarray  # bool mask of the equation-of-motion rows
     owners: tuple[object, ...]  # callbacks g calls (they must outlive every solver of g)
     units: tuple[str, ...] = ()  # every row's unit ('' where it has none)
+    blocks: tuple[str, ...] = ()  # every row's block name (Block.name)
 
 
 def assemble(blocks: list[Block]) -> Constraints:
     """Stack the blocks column by column (CasADi's vec order) into one vector g."""
-    g, lo, hi, labels, dyn, units = [], [], [], [], [], []
+    g, lo, hi, labels, dyn, units, names = [], [], [], [], [], [], []
     for b in blocks:
         n_r, n_c = b.expr.shape
+        names.extend([b.name] * (n_r * n_c))
         row_units = [b.unit] * n_r if isinstance(b.unit, str) else list(b.unit)
         units.extend(row_units[r] for _ in range(n_c) for r in range(n_r))
         g.append(ca.vec(b.expr))
@@ -482,4 +483,5 @@ def assemble(blocks: list[Block]) -> Constraints:
         np.array(dyn, bool),
         tuple(b.owner for b in blocks if b.owner is not None),
         tuple(units),
+        tuple(names),
     )

@@ -76,7 +76,7 @@ def fixed_at_zero(nlp: Nlp) -> Nlp:
     i = ctrl_index(nlp)
     lbx, ubx, x0 = nlp.lbx.copy(), nlp.ubx.copy(), nlp.x0.copy()
     lbx[i] = ubx[i] = x0[i] = 0.0
-    ties = np.array([label.startswith(CTRL_MIDPOINT + "[") for label in nlp.labels], bool)
+    ties = np.array([block == CTRL_MIDPOINT for block in nlp.blocks], bool)
     lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
     lbg[ties], ubg[ties] = -np.inf, np.inf
     return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0, lbg=lbg, ubg=ubg)

@@ -12,10 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
-from ..model import Model
+from ..model import Model, is_hinge, limited_joints
 
 PLAN_AT_LIMIT = 1e-6  # rad or m: the plan this close to a limit is on it (IPOPT's tolerance)
 
@@ -63,16 +62,12 @@ def limits_met(
     t: (n,) s; simulated_qpos, planned_qpos: (n, nq) MuJoCo units at those times. A non-finite
     state (a diverged replay) does not count as meeting a limit."""
     m = model.mj
-    kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     out = []
-    for j in np.flatnonzero(m.jnt_limited):
-        if int(m.jnt_type[j]) not in kinds:
-            continue
+    for j in limited_joints(m):
         k = int(m.jnt_qposadr[j])
         lo, hi = (float(x) for x in m.jnt_range[j])
         margin = float(m.jnt_margin[j])
-        hinge = int(m.jnt_type[j]) == kinds[0]
-        unit, scale = ("deg", 180.0 / np.pi) if hinge else ("m", 1.0)
+        unit, scale = ("deg", 180.0 / np.pi) if is_hinge(m, j) else ("m", 1.0)
         q, p = simulated_qpos[:, k], planned_qpos[:, k]
         with np.errstate(invalid="ignore"):
             for side, dist, plan_dist, limit in (

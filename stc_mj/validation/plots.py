@@ -98,9 +98,8 @@ def validation_figures(v: Validation | StoredValidation) -> dict:
     tm = r.t[:-1] + np.diff(r.t) / 2
     lamp = v.stiffness_controls
     units = tuple(v.ctrl_units) or ("actuator input",) * r.ctrl.shape[1]
-    one_unit = len(set(units)) == 1
-    for j, name in enumerate(v.resolution.actuator_names):
-        label = name if lamp or one_unit else f"{name} ({units[j]})"
+    actuators = v.resolution.actuator_names
+    for j, label in enumerate(ctrl_legend_labels(actuators, units[: len(actuators)], lamp)):
         ax.plot(tm, r.ctrl[:, j], label=label, color=colours.control_colour(j))
     ax.set_xlabel("t (s)")
     if lamp:
@@ -152,6 +151,13 @@ def ctrl_axis_label(units: tuple[str, ...]) -> str:
     if not units:
         return "ctrl (the model has no actuators)"
     return f"ctrl ({units[0]})" if len(set(units)) == 1 else "ctrl (see legend)"
+
+
+def ctrl_legend_labels(names, units, stiffness: bool) -> list[str]:
+    """The controls' legend labels: the names, with each unit in brackets when the controls'
+    units differ (ctrl_axis_label then has none to give); stiffness schedules share N.m/rad."""
+    mixed = not stiffness and len(set(units)) > 1
+    return [f"{n} ({u})" if mixed else str(n) for n, u in zip(names, units, strict=True)]
 
 
 def contact_force_figure(j, verdict: str):

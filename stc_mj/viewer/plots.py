@@ -30,7 +30,7 @@ import numpy as np
 
 from ..model import actuator_names, controls_are_stiffness
 from ..runs import atomic_write
-from ..validation.plots import png_bytes, tight_layout
+from ..validation.plots import ctrl_legend_labels, png_bytes, tight_layout
 from ..validation.verdict import Thresholds
 from . import colours
 from .playback import Run, load_run, planned_pose, simulated_pose
@@ -144,9 +144,10 @@ def trajectory_figure(run: Run, stored: StoredValidation | None = None):
     lamp = controls_are_stiffness(model)
     labels = [f"k{j + 1}" for j in range(nu)] if lamp else list(actuator_names(model))
     units = [""] * nu if lamp else list(sol.model.ctrl_units)
+    legend = ctrl_legend_labels(labels, units, lamp)
     for j in range(nu):
         colour = colours.control_colour(j)
-        label = labels[j] + (f" ({units[j]})" if len(set(units)) > 1 else "")
+        label = legend[j]
         ax.plot(t, ctrl[:, j], lw=2, color=colour, label=f"{label} optimised")
         ax.plot(traj.t[nodes], traj.ctrl[nodes, j], "o", ms=3.5, color=colour)
         if not nodes.all():
