@@ -244,6 +244,11 @@ def test_standing_still_stabilised_with_contacts_on_within_a_centimetre(
     assert d["invariant_drift"] is None  # the floor's impulses change the momentum: not reported
     assert d["contact"]["settings"]["timeconst_s"] == pytest.approx(standing.h / 5)
     assert d["contact"]["resting_offset_m"] > 0
+    # Standing still, the stabilised replay does not depend on the judge's step: at half the
+    # physics step it agrees to 1e-3 of the limits (measured 4e-5; the verdict needs 0.1).
+    sc = d["contact"]["step_check"]
+    assert sc["share_of_limits"] < 1e-3, sc
+    assert not any("depends on its own step" in r for r in v.reasons)
 
 
 LAMP_STAND = """
@@ -438,6 +443,13 @@ def test_hopper_hop_judged_with_contacts_on(hop, hop_validation):
     assert j.stabilised.max_position_m <= 0.03
     assert v.verdict.value in ("realisable", "not_realisable")
     assert v.reasons  # each names its cause
+    # The judge's own step: the stabilised replay at half the physics step, compared with this
+    # one. For the hop they part by far more than 0.1 of the limits (measured 12.5 cm / 17 deg
+    # at 0.625 ms against 1.25 ms), and the verdict says its replay cannot decide.
+    sc = j.step_check
+    assert sc is not None and sc["timestep_s"] == pytest.approx(j.model.opt.timestep / 2)
+    flagged = any("depends on its own step" in r for r in v.reasons)
+    assert flagged == (sc["share_of_limits"] is None or sc["share_of_limits"] > 0.1), sc
 
 
 def _free_hop_text(**ranges) -> str:

@@ -16,11 +16,15 @@ motion starts on the floor), and replayed twice:
   within one mesh step; penetration, slip and the stance force's error within their limits.
 
 Also: every interval replayed alone with contacts on from the plan's (lowered) state at its
-start, open loop, the local consistency check of the contact-free judge.
+start, open loop, the local consistency check of the contact-free judge; and the stabilised
+replay again at half the physics step (`step_check`): where the two part by more than
+STEP_CHECK_SHARE of the limits, the replay is the simulator's, not the plan's, and the verdict
+says it cannot rest on it.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -61,6 +65,7 @@ class ContactJudgement:
     open_loop_report: ContactReport
     model: mujoco.MjModel  # the contact model the replays ran on
     flights: tuple[dict, ...] = ()  # the plan's momentum drift in each flight (flight_drifts)
+    step_check: dict | None = None  # the stabilised replay again at half the step (step_check)
 
     def to_dict(self) -> dict[str, Any]:
         """validation.json's "contact" block."""
@@ -68,6 +73,7 @@ class ContactJudgement:
             "settings": self.settings,
             "resting_offset_m": self.resting_offset_m,
             "flights": list(self.flights),
+            "step_check": self.step_check,
             "stabilised": self.stabilised.to_dict() | self.report.to_dict(),
             "open_loop": self.open_loop.to_dict()
             | {
@@ -155,6 +161,7 @@ def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) ->
         m, ref, feedback=True, position_tol_m=max_position_m, angle_tol_deg=max_angle_deg
     )
     events = planned_events(sol)
+    check = step_check(sol, m, stabilised, max_position_m, max_angle_deg)
     return ContactJudgement(
         settings=settings,
         resting_offset_m=offset,
@@ -165,7 +172,54 @@ def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) ->
         open_loop_report=contact_report(m, ref, open_loop, events, interval_s=sol.h),
         model=m,
         flights=flight_drifts(sol),
+        step_check=check,
     )
+
+
+# The contact replay's own step error at most this share of the limits, or the verdict cannot
+# rest on it (as JUDGE_SHARE for the contact-free judge, judge.py).
+STEP_CHECK_SHARE = 0.1
+
+
+def step_check(
+    sol: Solution,
+    m: mujoco.MjModel,
+    stabilised: ContactTracking,
+    max_position_m: float,
+    max_angle_deg: float,
+) -> dict:
+    """The stabilised replay again on the contact model at half its physics step (the same
+    solref, gains and reference resampled): the largest difference between the two replays at
+    the coarse steps, positions (m) and angles (deg), and as a share of the limits. Soft contact
+    and its tracker are stiff: the hopper's hop replayed 1.01 cm off the plan at 1.25 ms and
+    12.5 cm at 0.625 ms (measured), so a verdict needs this difference to be small."""
+    fine = _halved(m)
+    ref, _ = reference(sol, fine)
+    st = track_contact(
+        fine, ref, feedback=True, position_tol_m=max_position_m, angle_tol_deg=max_angle_deg
+    )
+    n = len(stabilised.t)
+    diff = np.full((n, m.nv), np.inf)
+    if not st.diverged and not stabilised.diverged:
+        for k in range(n):
+            mujoco.mj_differentiatePos(m, diff[k], 1.0, stabilised.qpos[k], st.qpos[2 * k])
+    angle = stabilised.is_angle
+    pos_m = float(np.abs(diff[:, ~angle]).max(initial=0.0))
+    ang_deg = float(np.degrees(np.abs(diff[:, angle]).max(initial=0.0)))
+    share = max(pos_m / max_position_m, ang_deg / max_angle_deg)
+    return {
+        "timestep_s": float(fine.opt.timestep),
+        "max_position_difference_m": pos_m if math.isfinite(pos_m) else None,
+        "max_angle_difference_deg": ang_deg if math.isfinite(ang_deg) else None,
+        "share_of_limits": share if math.isfinite(share) else None,
+        "diverged": bool(st.diverged),
+    }
+
+
+def _halved(m: mujoco.MjModel) -> mujoco.MjModel:
+    fine = copy.copy(m)
+    fine.opt.timestep = m.opt.timestep / 2
+    return fine
 
 
 # A plan's flight keeps its momentum to its discretisation error: 0.2-0.3% of M v on the
@@ -336,6 +390,21 @@ def contact_verdict(
             f"{100 * rep.interval_force_rms_of_weight:.3g}% of the weight (RMS over the mesh "
             f"intervals; limit {100 * lim.max_force_error:g}%)"
         )
+    sc = j.step_check
+    if sc is not None:
+        share = sc["share_of_limits"]
+        if share is None or share > STEP_CHECK_SHARE:
+            got = (
+                "diverges"
+                if sc["diverged"]
+                else f"differs by {sc['max_position_difference_m']:.3g} m / "
+                f"{sc['max_angle_difference_deg']:.3g} deg"
+            )
+            reasons.append(
+                f"MuJoCo's contact replay depends on its own step: at half the step "
+                f"({sc['timestep_s']:.3g} s) the stabilised replay {got}, more than "
+                f"{STEP_CHECK_SHARE:g} of the limits, so the verdict cannot rest on this replay"
+            )
     if reasons:
         return Verdict.NOT_REALISABLE, reasons
     worst = max(st.max_correction.tolist(), default=0.0)
