@@ -10,9 +10,11 @@ the model's integrator) at timesteps that divide the mesh step h exactly: by def
 interval takes the largest h/n that is at most the model's timestep, at most
 MAX_REPLAY_TIMESTEP (2^-10 s: third-party models often use 0.01 s, whose own integration and
 control-hold errors an unstable motion amplifies beyond the verdict's limits) and at most
-0.2 / omega_max over the interval's own points, so that the stiffest spring of the interval is
-itself resolved by the simulation (otherwise "diverged" would describe the simulator, not the
-plan) and a soft interval does not pay for a stiff one elsewhere (the thesis's published MTC2c
+0.2 / omega_max, omega_max the interval's stiffest spring (its stiffness at the interval's
+points over its joint's smallest effective inertia over all poses, so a replay that leaves the
+plan's poses stays stable), so that the spring is itself resolved by the simulation (otherwise
+"diverged" would describe the simulator, not the plan) and a soft interval does not pay for a
+stiff one elsewhere (the thesis's published MTC2c
 schedule reaches 1000 N.m/rad in a few intervals: one step for the whole motion took 290,000
 RK4 steps of 7 us). A step given explicitly is used in every interval; one that does not divide
 h is refused. Contacts are disabled as in the optimisation (`Model.mj`);
