@@ -855,8 +855,9 @@ class Bench:
                 start = time.perf_counter()
                 proc = subprocess.run(cmd, capture_output=True, text=True)
                 walls.append(time.perf_counter() - start)
-            last = ((proc.stderr + proc.stdout).strip().splitlines() or [""])[-1]
-            said = re.search(r"(\d+) runs in ([0-9.]+) s", proc.stderr + proc.stdout)
+            said_all = proc.stderr + proc.stdout
+            last = (said_all.strip().splitlines() or [""])[-1]
+            said = re.search(r"(\d+) runs in ([0-9.]+) s", said_all)
             own.append(float(said.group(2)) if said else math.nan)
             lines.append(last)
             codes.append(proc.returncode)

@@ -176,11 +176,10 @@ def test_per_interval_steps_leave_the_interval_errors_as_they_were():
     assert len(np.unique(sch.steps)) > 1 and len(np.unique(even.steps)) == 1
     assert sch.steps.sum() < 0.8 * even.steps.sum()
     a, b = interval_replay(sol, sch=sch), interval_replay(sol, sch=even)
-    largest = max(float(np.nanmax(b.base_m)), float(np.nanmax(b.angle_deg)))
     coords = sol.model.coordinates
     base, angle = position_angle(coords, a.error - b.error)
     assert np.nanmax(base) < 1e-3 * np.nanmax(b.base_m), np.nanmax(base)
-    assert np.nanmax(angle) < 1e-3 * np.nanmax(b.angle_deg), (np.nanmax(angle), largest)
+    assert np.nanmax(angle) < 1e-3 * np.nanmax(b.angle_deg), np.nanmax(angle)
 
 
 @pytest.mark.parametrize("bad", [np.nan, -1e7])

@@ -24,7 +24,6 @@ says it cannot rest on it.
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -49,6 +48,7 @@ from .replay import (
     position_angle,
     simulate,
     split_state,
+    with_timestep,
 )
 
 
@@ -193,7 +193,7 @@ def step_check(
     the coarse steps, positions (m) and angles (deg), and as a share of the limits. Soft contact
     and its tracker are stiff: the hopper's hop replayed 1.01 cm off the plan at 1.25 ms and
     12.5 cm at 0.625 ms (measured), so a verdict needs this difference to be small."""
-    fine = _halved(m)
+    fine = with_timestep(m, m.opt.timestep / 2)
     ref, _ = reference(sol, fine)
     st = track_contact(
         fine, ref, feedback=True, position_tol_m=max_position_m, angle_tol_deg=max_angle_deg
@@ -214,12 +214,6 @@ def step_check(
         "share_of_limits": share if math.isfinite(share) else None,
         "diverged": bool(st.diverged),
     }
-
-
-def _halved(m: mujoco.MjModel) -> mujoco.MjModel:
-    fine = copy.copy(m)
-    fine.opt.timestep = m.opt.timestep / 2
-    return fine
 
 
 # A plan's flight keeps its momentum to its discretisation error: 0.2-0.3% of M v on the

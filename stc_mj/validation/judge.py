@@ -131,6 +131,7 @@ def judged_replay(
     most JUDGE_SHARE of the thresholds (max_base_m, max_angle_deg)."""
     sch = schedule(sol, model, timestep, omega, integrator)
     rep = replay(sol, sch=sch)
+    uniform = False  # every interval at the stiffest step (after the retry below)
     if rep.diverged and len(np.unique(sch.steps)) > 1:
         # Each interval's step resolves its own springs where the plan goes; a replay that
         # left the plan far enough to blow up is tried again at the stiffest interval's step
@@ -138,18 +139,17 @@ def judged_replay(
         even = schedule(sol, model, timestep, omega, integrator, uniform=True)
         rep_even = replay(sol, sch=even)
         if not rep_even.diverged:
-            sch, rep = even, rep_even
+            sch, rep, uniform = even, rep_even, True
     far = _far_off(sol, rep, (max_base_m, max_angle_deg))
     if far:  # the verdict cannot hang on the judge: say so, spend no finer replay on it
         return JudgedReplay(
             sch, rep, JudgeError(math.nan, math.nan, sch.timestep, 0, math.nan, far)
         )
-    even_steps = len(np.unique(sch.steps)) == 1
     previous: tuple[float, float] | None = None
     for k in range(MAX_REFINEMENTS + 1):
         try:  # every interval's physics step halved
             half = schedule(
-                sol, model, timestep, omega, integrator, refine=2 ** (k + 1), uniform=even_steps
+                sol, model, timestep, omega, integrator, refine=2 ** (k + 1), uniform=uniform
             )
         except ValueError as exc:  # too many physics steps for a finer replay
             err = JudgeError(math.nan, math.nan, sch.timestep, k, math.nan, str(exc))

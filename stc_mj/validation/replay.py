@@ -94,15 +94,12 @@ class Schedule:
     def runs(self) -> list[tuple[int, int, float]]:
         """(first step, end step, physics step in s) of each run of consecutive mesh intervals
         that share one physics step."""
-        first, out = self.first_step, []
-        k = 0
-        while k < len(self.steps):
-            e = k
-            while e + 1 < len(self.steps) and self.steps[e + 1] == self.steps[k]:
-                e += 1
-            out.append((int(first[k]), int(first[e + 1]), self.h / int(self.steps[k])))
-            k = e + 1
-        return out
+        first = self.first_step
+        cuts = np.concatenate([[0], np.flatnonzero(np.diff(self.steps)) + 1, [len(self.steps)]])
+        return [
+            (int(first[a]), int(first[b]), self.h / int(self.steps[a]))
+            for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+        ]
 
 
 @contextlib.contextmanager
@@ -158,11 +155,11 @@ def schedule(
     p, o = sol.problem, sol.options
     tr = get_transcription(o.transcription)
     lay = tr.layout(p.duration, o.partitions)
-    if omega is None:
-        omega = spring_omega(model, sol.trajectory.qpos, sol.trajectory.ctrl)
     if timestep is not None:
         steps = np.full(o.partitions, physics_timestep(lay.h, model.opt.timestep, timestep))
     else:
+        if omega is None:
+            omega = spring_omega(model, sol.trajectory.qpos, sol.trajectory.ctrl)
         nodes = np.flatnonzero(lay.is_node)
         ring = np.fmax(omega, worst_pose_omega(sol, model))
         steps = np.array([
