@@ -243,6 +243,8 @@ def test_standing_still_stabilised_with_contacts_on_within_a_centimetre(
     assert d["replay_kind"].startswith("stabilised")
     assert d["invariant_drift"] is None  # the floor's impulses change the momentum: not reported
     assert d["contact"]["settings"]["timeconst_s"] == pytest.approx(standing.h / 5)
+    # standing still, no site drifts: the damping stays at h / 5
+    assert d["contact"]["settings"]["damping_timeconst_needed_s"] is None
     assert d["contact"]["resting_offset_m"] > 0
     # Standing still, the stabilised replay does not depend on the judge's step: at half the
     # physics step it agrees to 1e-3 of the limits (measured 4e-5; the verdict needs 0.1).
@@ -292,7 +294,9 @@ def test_springs_alone_move_a_builder_lamp_on_its_foot(tmp_path):
     head by 78 deg on the way (springs 0.35-2.6 N.m/rad, below the resolution bounds 2.09, 3.32,
     0.67). Judged with contacts on: open loop the Z tips (measured 1.1 deg); the stabiliser,
     which can only stiffen or soften the springs, follows within 0.01 mm and 0.01 deg
-    (measured 6 um, 0.002 deg) with corrections below 1% of the 0..1000 N.m/rad range."""
+    (measured 6 um, 0.002 deg; 22 um, 0.008 deg with the judge's softer contact spring, within
+    the feet's own compression: their penetration varies by 44 um as the load moves between
+    heel and toe) with corrections below 1% of the 0..1000 N.m/rad range."""
     path = tmp_path / "stand.toml"
     path.write_text(LAMP_STAND)
     sol = stc_mj.solve(stc_mj.load_scenario(path))
@@ -312,7 +316,10 @@ def test_springs_alone_move_a_builder_lamp_on_its_foot(tmp_path):
     assert v.contact is not None
     st, ol = v.contact.stabilised, v.contact.open_loop
     assert ol.max_angle_deg > 0.5  # the Z tips open loop: the judge needs its stabiliser
-    assert st.max_position_m < 1e-5 and st.max_angle_deg < 0.01, v.reasons
+    # the plan is rigid, MuJoCo's contact a spring: the base may follow the feet's compression
+    depth = st.penetration[np.isfinite(st.penetration)]
+    assert st.max_position_m <= np.ptp(depth) and st.max_position_m < 1e-4, v.reasons
+    assert st.max_angle_deg < 0.01, v.reasons
     assert max(st.max_correction) < 0.01
     assert v.verdict.value == "realisable", v.reasons
 
@@ -425,31 +432,171 @@ def test_hopper_hop_plan(transcription, hop):
 
 
 @pytest.mark.slow
-def test_hopper_hop_judged_with_contacts_on(hop, hop_validation):
-    """The hop's stabilised replay with MuJoCo's contacts on: the take-offs happen within one
-    mesh step of the plan's (heel at 0.5 s, toe at 0.6 s); the tracker keeps the replay 5x
-    closer to the plan than the open-loop replay and within 3 cm (measured: 1.01 cm).
-    The heel's landing (50 ms late) and issue 14's slip and force targets are not met yet
-    (README, Contact):
-    this test states what holds, so that a regression shows."""
+def test_hopper_hop_realisable_with_contacts_on(hop, hop_validation):
+    """Issue 14's row for the hop's stabilised replay with MuJoCo's contacts on, each number
+    against its target: every take-off and landing within one mesh step of the plan's; the
+    root within 2 cm over the motion and 1 cm at the end; angles within 3 deg; penetration and
+    slip within 2 mm; the stance force within 10% of the weight (RMS over the intervals);
+    and the replay not the simulator's: at half the physics step it agrees to 0.1 of the
+    limits. Measured: take-offs 2.7 / -1.9 ms, landings 22.9 / 18.0 ms late; root 0.089 cm
+    (0.050 at the end), 0.68 deg; penetration 0.23 mm, slip 0.85 / 0.86 mm, force 7.3%; the
+    step check 0.027 of the limits (README, Contact)."""
     sol, v = hop, hop_validation
     j = v.contact
     assert j is not None
     h = sol.h
-    for site, planned in (("heel", 0.5), ("toe", 0.6)):
-        rep = next(s for s in j.report.sites if s.site == site)
-        assert any(abs(t - planned) <= h for t in rep.takeoff_s), (site, rep.takeoff_s)
-    assert j.stabilised.max_position_m * 5 <= j.open_loop.max_position_m
-    assert j.stabilised.max_position_m <= 0.03
-    assert v.verdict.value in ("realisable", "not_realisable")
-    assert v.reasons  # each names its cause
-    # The judge's own step: the stabilised replay at half the physics step, compared with this
-    # one. For the hop they part by far more than 0.1 of the limits (measured 12.5 cm / 17 deg
-    # at 0.625 ms against 1.25 ms), and the verdict says its replay cannot decide.
+    for s in j.report.sites:
+        for plan, got in ((s.planned_takeoff_s, s.takeoff_s), (s.planned_landing_s, s.landing_s)):
+            for t in plan:
+                assert any(abs(x - t) <= h + 1e-9 for x in got), (s.site, plan, got)
+        assert s.max_penetration_m <= 0.002, s
+        assert s.max_slip_m <= 0.002, s
+    assert j.stabilised.max_position_m <= 0.02
+    assert j.report.final_position_error_m <= 0.01
+    assert j.stabilised.max_angle_deg <= 3.0
+    assert j.report.interval_force_rms_of_weight <= 0.10
     sc = j.step_check
     assert sc is not None and sc["timestep_s"] == pytest.approx(j.model.opt.timestep / 2)
-    flagged = any("depends on its own step" in r for r in v.reasons)
-    assert flagged == (sc["share_of_limits"] is None or sc["share_of_limits"] > 0.1), sc
+    assert sc["share_of_limits"] is not None and sc["share_of_limits"] <= 0.1, sc
+    assert v.verdict.value == "realisable", v.reasons
+    # The damping the plan needs: MuJoCo's predicted drift over any planned stance at most
+    # half the 2 mm slip limit (13 mm at the default h / 5; the choice is recorded).
+    assert j.drift is not None and j.drift.stance_drift_m.max() <= 0.5 * 0.002 * (1 + 1e-9)
+    needed = j.settings["damping_timeconst_needed_s"]
+    assert needed is not None and j.settings["timeconst_s"] == pytest.approx(needed)
+    assert needed < h / 5
+
+
+@pytest.mark.slow
+def test_mujocos_contact_drifts_with_its_damping_time_constant(hop):
+    """Why the judge chooses the contact's damping from the plan: MuJoCo holds a contact
+    through J qacc = -b J v - k r, without the contact point's J'v, so a site of a pivoting foot
+    drifts at about J'v / b. The hop's toe, open loop over its toe-only stance (0.5-0.6 s):
+    the slide halves with the solref time constant (b = 2 / (dmax timeconst)), measured
+    1.65 / 0.85 / 0.43 mm at 5 / 2.5 / 1.25 ms, and the J'v / b term of `predicted_drift`
+    accounts for 70-80% of it (measured 73-75%; the rest is the soft constraint's own
+    compliance). Ratios within 10% of 2; shares within 0.6..1."""
+    from stc_mj.validation.contact_drift import predicted_drift
+    from stc_mj.validation.contact_judge import reference
+    from stc_mj.validation.contact_model import contact_model
+    from stc_mj.validation.contact_replay import track_contact
+
+    sol = hop
+    p = sol.problem
+    assert p.contact is not None
+    slides = []
+    for tau in (0.005, 0.0025, 0.00125):
+        m, _ = contact_model(sol.model, sol.h, p.contact.sites, p.contact.floor, tau)
+        ref, _ = reference(sol, m)
+        open_loop = track_contact(m, ref, feedback=False)
+        pred = predicted_drift(m, ref)
+        dt = m.opt.timestep
+        a, b = round(0.5 / dt), round(0.6 / dt)
+        toe = p.contact.sites.index("toe")
+        slide = open_loop.site_pos[b - 1, toe, 0] - open_loop.site_pos[a, toe, 0]
+        predicted = float(np.trapezoid(pred.velocity[a:b, toe, 0], dx=dt))
+        assert slide < 0 and predicted < 0  # the toe slides back as the foot pivots
+        assert 0.6 <= predicted / slide <= 1.0, (tau, slide, predicted)
+        slides.append(slide)
+    for coarse, fine in zip(slides, slides[1:], strict=False):
+        assert coarse / fine == pytest.approx(2.0, rel=0.1), slides
+
+
+@pytest.mark.slow
+def test_a_late_landing_names_its_launch(hop, hop_validation):
+    """The launch report: the replay's centre-of-mass velocity minus the plan's at the take-off
+    and its position minus the plan's at the planned landing, as MuJoCo computes them; in the
+    replay's flight no floor force acts, so its centre of mass is ballistic (to 1e-6 m: RK4
+    integrates constant gravity exactly), which is why no tracker can undo a launch error. A
+    landing outside one mesh step says how far the flight's launch was off and how fast
+    MuJoCo's contact let a site drift before it."""
+    import dataclasses
+
+    from stc_mj.validation.contact_judge import ContactLimits, contact_verdict
+
+    j = hop_validation.contact
+    assert j is not None
+    (f,) = j.launches
+    m, ref, st = j.model, j.reference, j.stabilised
+    dt = m.opt.timestep
+    k0, k1 = round(f["start_s"] / dt), round(f["end_s"] / dt)
+    d = mujoco.MjData(m)
+    jac = np.zeros((3, m.nv))
+
+    def com(q, v):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSubtreeCom(m, d, jac, 0)
+        return d.subtree_com[0].copy(), jac @ v
+
+    (c0, v0), (c1, _) = com(st.qpos[k0], st.qvel[k0]), com(st.qpos[k1], st.qvel[k1])
+    assert np.array(f["com_velocity_error_mps"]) == pytest.approx(
+        v0 - com(ref.qpos[k0], ref.qvel[k0])[1], abs=1e-12
+    )
+    assert np.array(f["com_position_error_at_landing_m"]) == pytest.approx(
+        c1 - com(ref.qpos[k1], ref.qvel[k1])[0], abs=1e-12
+    )
+    # the replay's feet are off the floor from 0.5977 s to 0.9177 s (measured): ballistic
+    off = max(max(x for x in s.takeoff_s if x < f["end_s"]) for s in j.report.sites)
+    on = min(min(x for x in s.landing_s if x > f["start_s"]) for s in j.report.sites)
+    assert off <= f["start_s"] + dt and on >= f["end_s"]
+    span = (k1 - k0) * dt
+    ballistic = c0 + v0 * span + 0.5 * m.opt.gravity * span**2
+    assert np.abs(c1 - ballistic).max() < 1e-6
+    heel = next(s for s in j.report.sites if s.site == "heel")
+    late = dataclasses.replace(heel, landing_s=(f["end_s"] + 0.05,))
+    sites = tuple(late if s is heel else s for s in j.report.sites)
+    judged = dataclasses.replace(j, report=dataclasses.replace(j.report, sites=sites))
+    _, reasons = contact_verdict(hop, judged, ContactLimits(0.01, 1.0, 0.002, 0.002, 0.1))
+    (why,) = [r for r in reasons if r.startswith("heel: the planned landing")]
+    assert "left with the centre of mass" in why and "drift at up to" in why, why
+
+
+def test_landing_attitude_cost_weights_the_sites_height_difference():
+    import dataclasses
+
+    """The tracker's flight cost (contact_replay.attitude_costs): at a flight state before a
+    two-site landing, x' C x is (dz_heel - dz_toe)^2 / tol^2 for a small change of the pose,
+    dz from MuJoCo's own kinematics (finite differences, 1e-7 rad: agreement to 1e-4
+    relative); zero in a stance and before a one-site landing."""
+    from stc_mj.validation.contact_replay import ContactReference, attitude_costs
+
+    m = mujoco.MjModel.from_xml_path(str(HOPPER))
+    n, nv = 4, m.nv
+    q = np.tile(np.array(CROUCH) + [0, 0.2, 0, 0, 0, 0], (n + 1, 1))  # feet in the air
+    force = np.zeros((n + 1, 2, 3))
+    force[3:, :, 2] = 50.0  # flight at states 0-2, both sites land at state 3
+    ref = ContactReference(
+        np.arange(n + 1) * 0.01,
+        q,
+        np.zeros((n + 1, nv)),
+        np.zeros((n, m.nu)),
+        force,
+        ("heel", "toe"),
+        -np.ones(m.nu),
+        np.ones(m.nu),
+    )
+    tol = 3e-4
+    cost = attitude_costs(m, ref, tol, 0.05)
+    assert cost is not None
+    assert np.abs(cost[3:]).max() == 0.0  # stance states carry no attitude cost
+    rng = np.random.default_rng(7)
+    dq = 1e-7 * rng.standard_normal(nv)
+    d = mujoco.MjData(m)
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in ("heel", "toe")]
+
+    def heights(qq):
+        d.qpos[:] = qq
+        mujoco.mj_kinematics(m, d)
+        return d.site_xpos[ids, 2].copy()
+
+    dz = heights(q[0] + dq) - heights(q[0])
+    expected = (dz[0] - dz[1]) ** 2 / tol**2
+    x = np.concatenate([dq, np.zeros(nv)])
+    assert x @ cost[0] @ x == pytest.approx(expected, rel=1e-4)
+    force[3:, 1, 2] = 0.0  # only the heel lands: no pair, no cost
+    assert attitude_costs(m, dataclasses.replace(ref, contact_force=force), tol, 0.05) is None
 
 
 def _free_hop_text(**ranges) -> str:

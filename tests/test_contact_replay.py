@@ -343,12 +343,15 @@ def test_open_loop_is_mujocos_own_rollout():
 
 
 def test_settings_of_the_hopper():
+    """The contact's solref as two time constants: the spring's (timeconst x dampratio) 0.4 h,
+    the damping's (timeconst) h / 5 unless the plan's drift asks for less; the physics step
+    divides h and is at most h / 20, timeconst / 2 and the model's own."""
     m, settings = hopper()
     assert settings["timeconst_s"] == pytest.approx(H / 5)
-    assert settings["dampratio"] == 1.0 and not settings["solref_from_model"]
+    assert settings["dampratio"] == pytest.approx(2.0) and not settings["solref_from_model"]
     steps = settings["steps_per_interval"]
     assert settings["timestep_s"] * steps == pytest.approx(H, rel=1e-12)
-    assert settings["timestep_s"] <= settings["timeconst_s"] / 4
+    assert settings["timestep_s"] <= min(settings["timeconst_s"] / 2, H / 20) * (1 + 1e-12)
     assert settings["timestep_s"] <= 0.002  # the model's own
     assert settings["integrator"] == "RK4"
     assert not settings["floor_added"] and settings["floor_geom"] == "floor"
@@ -360,7 +363,14 @@ def test_settings_of_the_hopper():
     ]
     assert {"floor", "heel", "toe"} <= set(settings["contact_geoms"])  # the foot's spheres
     assert "foot" not in settings["contact_geoms"]  # its capsule does not collide
-    np.testing.assert_allclose(m.geom_solref[touching], np.tile([H / 5, 1.0], (len(touching), 1)))
+    np.testing.assert_allclose(m.geom_solref[touching], np.tile([H / 5, 2.0], (len(touching), 1)))
+    # A damping time constant from the plan: taken (the spring stays at 0.4 h), and kept
+    # within [h / 100, h / 5].
+    for asked, got in ((H / 50, H / 50), (H / 1000, H / 100), (H, H / 5)):
+        _, s2 = contact_model(load_model(HOPPER), H, SITES, 0.0, asked)
+        assert s2["timeconst_s"] == pytest.approx(got)
+        assert s2["timeconst_s"] * s2["dampratio"] == pytest.approx(0.4 * H)
+        assert s2["timestep_s"] <= got / 2 * (1 + 1e-12)
     assert not m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     assert json.loads(json.dumps(settings)) == settings
     assert json.loads(json.dumps(resting_offset(m, CROUCH, standing()[0].ctrl[0], SITES).to_dict()))
@@ -402,9 +412,15 @@ def test_settings_floor_added_and_own_solref_kept():
     mujoco.mj_forward(m, d)
     [c] = [d.contact[i] for i in range(d.ncon) if sole in d.contact[i].geom]
     np.testing.assert_allclose(c.solref, [0.01, 0.8])
-    # The shin's 2 cm margin is gone; the step resolves the model's own 10 ms, divides 20 ms.
+    # The shin's 2 cm margin is gone; the step is at most h / 20 (the model's own 10 ms would
+    # allow 5 ms) and divides 20 ms.
     np.testing.assert_array_equal(m.geom_margin, 0.0)
-    assert settings["timestep_s"] == pytest.approx(0.0025) and settings["steps_per_interval"] == 8
+    assert settings["timestep_s"] == pytest.approx(0.001) and settings["steps_per_interval"] == 20
+    # The model's own solref is kept whatever damping the plan's drift asks for.
+    _, again = contact_model(
+        load_model(_leg_xml(foot='solref="0.01 0.8"')), 0.02, ("sole",), 0.1, 0.0005
+    )
+    assert again["timeconst_s"] == 0.01 and again["dampratio"] == 0.8
 
 
 def test_settings_refuse_a_floor_elsewhere_and_unknown_sites():

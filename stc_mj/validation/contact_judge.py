@@ -37,6 +37,7 @@ from ..phases import boundaries
 from ..solution import Solution
 from ..transcription import get_transcription
 from .checks import invariants
+from .contact_drift import DriftPrediction, drift_timeconst, launches, predicted_drift
 from .contact_model import contact_model, lowered, resting_offset
 from .contact_replay import ContactReference, ContactTracking, track_contact
 from .contact_sites import ContactReport, contact_report
@@ -66,6 +67,8 @@ class ContactJudgement:
     model: mujoco.MjModel  # the contact model the replays ran on
     flights: tuple[dict, ...] = ()  # the plan's momentum drift in each flight (flight_drifts)
     step_check: dict | None = None  # the stabilised replay again at half the step (step_check)
+    drift: DriftPrediction | None = None  # MuJoCo's contact drift J'v / b along the plan
+    launches: tuple[dict, ...] = ()  # the stabilised replay's centre of mass in each flight
 
     def to_dict(self) -> dict[str, Any]:
         """validation.json's "contact" block."""
@@ -74,7 +77,10 @@ class ContactJudgement:
             "resting_offset_m": self.resting_offset_m,
             "flights": list(self.flights),
             "step_check": self.step_check,
-            "stabilised": self.stabilised.to_dict() | self.report.to_dict(),
+            "drift": None if self.drift is None else self.drift.to_dict(),
+            "stabilised": self.stabilised.to_dict()
+            | self.report.to_dict()
+            | {"launches": list(self.launches)},
             "open_loop": self.open_loop.to_dict()
             | {
                 k: v
@@ -150,18 +156,51 @@ def judged_step(sol: Solution) -> float:
     return d / math.ceil(d / sol.h - 1e-9)
 
 
-def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) -> ContactJudgement:
-    """Build the contact model, sample the plan, replay it open loop and stabilised."""
+# MuJoCo's predicted drift over a planned stance at most this share of the slip limit: the
+# contact's damping is chosen for it (contact_drift). The hopper's hop: 13 mm at the default
+# damping (solref time constant h / 5), 1 mm at the 0.38 ms this gives.
+DRIFT_SHARE = 0.5
+# The tracker's tolerances as a share of the verdict's limits (an error of a tolerance costs as
+# much as a tenth of a control's span). The hop at 0.38 ms, measured: with the limits
+# themselves (1 cm, 1 deg) the heel landed 25.0 ms late and the floor force was 12.9% off; with
+# half of them 23.5 ms and 9.1%.
+TRACK_SHARE = 0.5
+# The landing attitude's tolerance in flight (contact_replay.attitude_costs) as a share of the
+# penetration limit: 0.3 mm for the 2 mm default. The hop, measured: 1 mm landed the heel
+# 25.2 ms late (one step: 25 ms), 0.3 mm 22.7 ms, 0.1 mm 22.3 ms.
+ATTITUDE_SHARE = 0.15
+
+
+def judge_contact(
+    sol: Solution,
+    max_position_m: float,
+    max_angle_deg: float,
+    max_slip_m: float = 0.002,
+    max_penetration_m: float = 0.002,
+) -> ContactJudgement:
+    """Build the contact model (its damping chosen from the plan's predicted drift), sample the
+    plan, replay it open loop and stabilised."""
     p = sol.problem
     assert p.contact is not None
-    m, settings = contact_model(sol.model, judged_step(sol), p.contact.sites, p.contact.floor)
+    h, sites, floor = judged_step(sol), p.contact.sites, p.contact.floor
+    allowed = DRIFT_SHARE * max_slip_m
+    m, settings = contact_model(sol.model, h, sites, floor)
     ref, offset = reference(sol, m)
+    needed = None
+    for _ in range(3):  # the drift's integral depends a little on the step it is sampled at
+        more = None if settings["solref_from_model"] else drift_timeconst(m, ref, allowed)
+        if more is None or (needed is not None and settings["timeconst_s"] <= more):
+            break  # enough, the model's own solref, or at the floor MIN_TIMECONST_PER_H h
+        needed = more
+        m, settings = contact_model(sol.model, h, sites, floor, damping_timeconst=needed)
+        ref, offset = reference(sol, m)
+    settings["damping_timeconst_needed_s"] = needed
     open_loop = track_contact(m, ref, feedback=False)
-    stabilised = track_contact(
-        m, ref, feedback=True, position_tol_m=max_position_m, angle_tol_deg=max_angle_deg
-    )
+    track = _tracking(max_position_m, max_angle_deg, max_penetration_m)
+    stabilised = track_contact(m, ref, feedback=True, **track)
     events = planned_events(sol)
-    check = step_check(sol, m, stabilised, max_position_m, max_angle_deg)
+    check = step_check(sol, m, stabilised, track, (max_position_m, max_angle_deg))
+    drift = predicted_drift(m, ref)
     return ContactJudgement(
         settings=settings,
         resting_offset_m=offset,
@@ -173,6 +212,8 @@ def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) ->
         model=m,
         flights=flight_drifts(sol),
         step_check=check,
+        drift=drift,
+        launches=launches(sol, m, ref, stabilised),
     )
 
 
@@ -181,23 +222,32 @@ def judge_contact(sol: Solution, max_position_m: float, max_angle_deg: float) ->
 STEP_CHECK_SHARE = 0.1
 
 
+def _tracking(max_position_m: float, max_angle_deg: float, max_penetration_m: float) -> dict:
+    """The tracker's settings from the verdict's limits (track_contact's keywords)."""
+    return {
+        "position_tol_m": TRACK_SHARE * max_position_m,
+        "angle_tol_deg": TRACK_SHARE * max_angle_deg,
+        "attitude_tol_m": ATTITUDE_SHARE * max_penetration_m,
+    }
+
+
 def step_check(
     sol: Solution,
     m: mujoco.MjModel,
     stabilised: ContactTracking,
-    max_position_m: float,
-    max_angle_deg: float,
+    track: dict,
+    limits: tuple[float, float],
 ) -> dict:
     """The stabilised replay again on the contact model at half its physics step (the same
     solref, gains and reference resampled): the largest difference between the two replays at
     the coarse steps, positions (m) and angles (deg), and as a share of the limits. Soft contact
-    and its tracker are stiff: the hopper's hop replayed 1.01 cm off the plan at 1.25 ms and
-    12.5 cm at 0.625 ms (measured), so a verdict needs this difference to be small."""
+    and its tracker are stiff: with the earlier contact (solref (h / 5, 1)) the hopper's hop
+    replayed 1.01 cm off the plan at 1.25 ms and 12.5 cm at 0.625 ms; with the damping its
+    stances need (contact_drift) the two replays agree to 0.08 mm / 0.022 deg (measured), and
+    a verdict needs this difference to be small."""
     fine = with_timestep(m, m.opt.timestep / 2)
     ref, _ = reference(sol, fine)
-    st = track_contact(
-        fine, ref, feedback=True, position_tol_m=max_position_m, angle_tol_deg=max_angle_deg
-    )
+    st = track_contact(fine, ref, feedback=True, **track)
     n = len(stabilised.t)
     diff = np.full((n, m.nv), np.inf)
     if not st.diverged and not stabilised.diverged:
@@ -206,7 +256,7 @@ def step_check(
     angle = stabilised.is_angle
     pos_m = float(np.abs(diff[:, ~angle]).max(initial=0.0))
     ang_deg = float(np.degrees(np.abs(diff[:, angle]).max(initial=0.0)))
-    share = max(pos_m / max_position_m, ang_deg / max_angle_deg)
+    share = max(pos_m / limits[0], ang_deg / limits[1])
     return {
         "timestep_s": float(fine.opt.timestep),
         "max_position_difference_m": pos_m if math.isfinite(pos_m) else None,
@@ -354,9 +404,10 @@ def contact_verdict(
                 if not near:
                     seen = min(got, key=lambda t: abs(t - t_plan)) if got else None
                     when = "never happens" if seen is None else f"happens at {seen:.4g} s"
+                    cause = _landing_cause(j, t_plan) if kind == "landing" else ""
                     reasons.append(
                         f"{s.site}: the planned {kind} at {t_plan:.4g} s {when} in the replay "
-                        f"(limit one mesh step, {h:.3g} s)"
+                        f"(limit one mesh step, {h:.3g} s){cause}"
                     )
         if s.max_penetration_m > lim.max_penetration_m:
             reasons.append(
@@ -364,9 +415,17 @@ def contact_verdict(
                 f"(limit {1000 * lim.max_penetration_m:g} mm)"
             )
         if s.max_slip_m > lim.max_slip_m:
+            own = ""
+            if j.drift is not None and s.site in j.drift.sites:
+                i = j.drift.sites.index(s.site)
+                own = (
+                    f"; MuJoCo's contact alone drifts up to "
+                    f"{1000 * j.drift.stance_drift_m[i]:.3g} mm over one of its planned "
+                    "stances under the plan's motion"
+                )
             reasons.append(
                 f"{s.site} slips {1000 * s.max_slip_m:.3g} mm during a stance "
-                f"(limit {1000 * lim.max_slip_m:g} mm)"
+                f"(limit {1000 * lim.max_slip_m:g} mm{own})"
             )
     for f in j.flights:
         worst = max(f["momentum_x_Ns"], f["momentum_z_plus_Mgt_Ns"])
@@ -408,6 +467,32 @@ def contact_verdict(
         f"{100 * worst:.3g}% of the control range; take-offs and landings within one mesh "
         f"step; floor force within {100 * rep.interval_force_rms_of_weight:.3g}% of the weight"
     ]
+
+
+def _landing_cause(j: ContactJudgement, t_land: float) -> str:
+    """'; the flight before it left with the centre of mass ...': the launch error of the flight
+    that ends at t_land and, when MuJoCo's contact drifted before it, by how much."""
+    flight = next((f for f in j.launches if abs(f["end_s"] - t_land) < 1e-6), None)
+    if flight is None:
+        return ""
+    dv = np.array(flight["com_velocity_error_mps"])
+    dc = np.array(flight["com_position_error_at_landing_m"])
+    text = (
+        f"; the flight from {flight['start_s']:.4g} s left with the centre of mass "
+        f"{100 * np.linalg.norm(dv):.3g} cm/s off the plan's velocity and reached the planned "
+        f"landing {1000 * np.linalg.norm(dc):.3g} mm off ({1000 * dc[2]:+.3g} mm in height)"
+    )
+    if j.drift is not None:
+        before = j.drift.t <= flight["start_s"] + 1e-9
+        speed = np.linalg.norm(j.drift.velocity[before][..., :2], axis=-1)
+        if speed.size and speed.max() > 0:
+            k, i = np.unravel_index(int(np.argmax(speed)), speed.shape)
+            text += (
+                f"; before it MuJoCo's contact let {j.drift.sites[i]} drift at up to "
+                f"{1000 * speed[k, i]:.3g} mm/s (J'v / b at t = {j.drift.t[before][k]:.4g} s, "
+                f"b = {j.drift.rate[i]:.3g}/s from solref)"
+            )
+    return text
 
 
 def _where(sol: Solution, st: ContactTracking, angles: bool) -> str:

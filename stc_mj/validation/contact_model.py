@@ -6,12 +6,18 @@ model as written and states every choice in a JSON-ready dict:
 
 - margin and gap 0 on every geom that can touch (a pair's margin is the sum of its geoms'; a
   positive margin makes a resting foot hover or, started on the floor, bounce);
-- solref (timeconst, dampratio 1) with timeconst at most h / 5 (the plan's mesh step h): the
-  soft contact's penetration and take-off delay follow the time constant, and h / 5 keeps both
-  below what a mesh interval can resolve. A solref the model's MJCF states itself is kept (and
-  the reported time constant is the smallest among the touching geoms');
-- a physics timestep that divides h exactly, resolves the time constant (at most timeconst / 4)
-  and is at most the model's own; the model's integrator;
+- solref (timeconst, dampratio) read as two time constants (MuJoCo: damping b = 2 / (dmax
+  timeconst), stiffness k = 1 / (dmax timeconst dampratio)^2): the spring's, timeconst x
+  dampratio = 0.4 h (h the plan's mesh step), and the damping's, timeconst, at most h / 5 and
+  smaller where the plan needs it (`damping_timeconst`, from `contact_drift`: MuJoCo's contact
+  lets a stance site drift at J'v / b, so b must be large where a foot pivots). The hopper's hop,
+  measured: with (h / 5, 1), the earlier default, its feet slid 10-11.5 mm, its contacts broke
+  for single steps 35-48 times and its stabilised replay depended on the step (12.5 cm at half
+  of it); a spring of h / 5 with the damping of 0.5 ms chattered 89-119 times, one of 0.4 h
+  none, one of 0.8 h sank 40% deeper and landed later. A solref the model's MJCF states itself
+  is kept (and the reported time constant is the smallest among the touching geoms');
+- a physics timestep that divides h exactly, at most h / 20, timeconst / 2 (MuJoCo's rule for
+  a stable soft constraint: b dt ~ 1) and the model's own; the model's integrator;
 - a floor plane at z = floor when the model has none (an upward plane on the world body), with
   the lowest priority so that its contacts take the touching geom's solref and friction.
 
@@ -36,9 +42,11 @@ from ..contacts import contact_pairs, contacts_disabled, vertical_base_dof
 from ..model import Model
 from .contact_sites import SiteContacts, floor_geom, site_ids
 
-TIMECONST_PER_H = 0.2  # solref time constant at most this share of the mesh step h
-STEPS_PER_TIMECONST = 4  # physics steps per solref time constant, at least
-DAMPRATIO = 1.0  # critically damped contact
+TIMECONST_PER_H = 0.2  # solref time constant (the damping's) at most this share of h
+SPRING_PER_H = 0.4  # the spring's time constant (timeconst x dampratio), share of h
+MIN_TIMECONST_PER_H = 0.01  # the damping's time constant at least this share of h (cost)
+STEPS_PER_TIMECONST = 2  # physics steps per solref time constant, at least
+STEPS_PER_H = 20  # physics steps per mesh interval, at least
 FLOOR_NAME = "stc_floor"  # name of the floor plane added to a model without one
 _DEFAULT_SOLREF = (0.02, 1.0)  # MuJoCo's default geom solref
 
@@ -68,7 +76,11 @@ def _with_floor(model: Model, floor: float) -> mujoco.MjModel:
 
 
 def contact_model(
-    model: Model, h: float, sites: tuple[str, ...], floor: float
+    model: Model,
+    h: float,
+    sites: tuple[str, ...],
+    floor: float,
+    damping_timeconst: float | None = None,
 ) -> tuple[mujoco.MjModel, dict]:
     """The replay model with contacts on (see module docstring) and its settings.
 
@@ -77,6 +89,9 @@ def contact_model(
         h: the plan's mesh step, s.
         sites: the contact sites (MuJoCo site names).
         floor: the floor's height, m (world z).
+        damping_timeconst: the solref time constant the plan's stances need (s; None: h / 5),
+            kept within [MIN_TIMECONST_PER_H h, TIMECONST_PER_H h]; unused where the model
+            states its own solref.
 
     Returns:
         (the contact model, a JSON-ready dict of its contact settings).
@@ -128,10 +143,13 @@ def contact_model(
         timeconst = float(m.geom_solref[kept, 0].min())
         dampratio = float(m.geom_solref[kept, 1].min())
     else:
-        timeconst, dampratio = TIMECONST_PER_H * h, DAMPRATIO
+        timeconst = TIMECONST_PER_H * h
+        if damping_timeconst is not None:
+            timeconst = min(timeconst, max(damping_timeconst, MIN_TIMECONST_PER_H * h))
+        dampratio = SPRING_PER_H * h / timeconst
         m.geom_solref[ids] = (timeconst, dampratio)
         m.pair_solref[:] = (timeconst, dampratio)
-    dt_max = written.opt.timestep
+    dt_max = min(written.opt.timestep, h / STEPS_PER_H)
     if timeconst > 0:  # a negative solref is (-stiffness, -damping): no time constant
         dt_max = min(dt_max, timeconst / STEPS_PER_TIMECONST)
     steps = max(1, math.ceil(h / dt_max - 1e-9))

@@ -15,6 +15,14 @@ tells about the instability, not the plan. `track_contact` adds the correction a
    tolerances: a position error of position_tol_m (slides, a free joint's position) or
    angle_tol_deg (hinges, rotations) costs as much as a correction of correction_share of the
    control's span; a velocity error of tolerance / velocity_time_s as much as that position;
+   in a planned flight that ends on several sites at once, also the landing attitude: the
+   heights of those sites relative to each other (`attitude_costs`), an error of
+   attitude_tol_m costing as much as a tolerance-sized position error. In flight the centre
+   of mass is ballistic and nothing corrects it, but the feet's attitude can be: a plan sets
+   its feet down with zero velocity, so a site a few mm high lands tens of ms late (the
+   hopper's hop, measured: heel 3.6 mm high and toe 0.9 mm at the planned touchdown, the heel
+   29 ms late, one mesh step being 25 ms; with the attitude weighted at 0.3 mm, 22.7 ms, and
+   the floor force within 6.9% of the weight instead of 11.6%);
 3. the closed loop u_k = ctrl_k - K_k (x_k - x_ref,k) - k_k, clipped to the control bounds.
 
 State x = (qpos tangent, qvel) in MuJoCo's order (m, rad, m/s, rad/s). At every physics step
@@ -31,7 +39,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .contact_sites import SiteContacts, position_angle_dofs
+from .contact_sites import SiteContacts, position_angle_dofs, site_ids
 from .replay import collected_warnings
 
 CORRECTION_SHARE = 0.1  # a tolerance-sized error is worth a correction of 10% of the span
@@ -193,8 +201,10 @@ def _gains(
     ref: ContactReference,
     q_w: np.ndarray,
     r_w: np.ndarray,
+    extra: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(K (n, nu, 2nv), feedforward (n, nu)) of the affine TV-LQR about the reference."""
+    """(K (n, nu, 2nv), feedforward (n, nu)) of the affine TV-LQR about the reference with
+    state cost q_w (+ extra[k] at state k, (n + 1, 2nv, 2nv), when given)."""
     lin = copy.copy(m)
     if lin.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         lin.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
@@ -214,8 +224,11 @@ def _gains(
     gains = np.zeros((n, nu, 2 * nv))
     ff = np.zeros((n, nu))
     p, s = q_w.copy(), np.zeros(2 * nv)
+    if extra is not None:
+        p = p + extra[n]
     for k in range(n - 1, -1, -1):
         a, b = a_mats[k], b_mats[k]
+        q_k = q_w if extra is None else q_w + extra[k]
         bp = b.T @ p
         lhs = r_w + bp @ b
         gains[k] = np.linalg.solve(lhs, bp @ a)
@@ -223,9 +236,47 @@ def _gains(
         ff[k] = np.linalg.solve(lhs, b.T @ pc)
         closed = a - b @ gains[k]
         s = closed.T @ pc
-        p = q_w + a.T @ p @ closed
+        p = q_k + a.T @ p @ closed
         p = 0.5 * (p + p.T)
     return gains, ff
+
+
+def attitude_costs(
+    m: mujoco.MjModel, ref: ContactReference, tol_m: float, velocity_time_s: float
+) -> np.ndarray | None:
+    """(n + 1, 2nv, 2nv) the landing attitude's cost at every state of a planned flight (no site
+    with a planned floor force) that ends on two sites or more: for every pair (i, j) of the
+    sites the next stance starts on, the row r = J_i,z - J_j,z (their height difference per
+    unit of state), weighted 1 / tol_m^2 on positions and (velocity_time_s / tol_m)^2 on
+    velocities: an error of tol_m costs as much as a position tolerance (the q_w of
+    track_contact). None when no flight ends on two sites."""
+    on: np.ndarray = np.asarray(ref.contact_force)[..., 2] > 0  # (n + 1, nsites)
+    flight = np.logical_not(np.any(on, axis=1))
+    ids = site_ids(m, ref.sites)
+    nv, n1 = m.nv, len(ref.t)
+    out = np.zeros((n1, 2 * nv, 2 * nv))
+    landing: np.ndarray | None = None  # the sites the next stance starts on
+    d = mujoco.MjData(m)
+    jac = np.zeros((len(ids), 3, nv))
+    used = False
+    for k in range(n1 - 1, -1, -1):  # backwards: a flight state knows its touchdown
+        if not flight[k]:
+            landing = on[k]
+            continue
+        if landing is None or landing.sum() < 2:
+            continue
+        d.qpos[:] = ref.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        for i, s in enumerate(ids):
+            mujoco.mj_jacSite(m, d, jac[i], None, int(s))
+        sel = np.flatnonzero(landing)
+        rows = np.array([jac[i, 2] - jac[j, 2] for a, i in enumerate(sel) for j in sel[a + 1 :]])
+        w = 1.0 / tol_m**2
+        out[k, :nv, :nv] = w * rows.T @ rows
+        out[k, nv:, nv:] = w * velocity_time_s**2 * rows.T @ rows
+        used = True
+    return out if used else None
 
 
 def _unsupported(m: mujoco.MjModel, ref: ContactReference, meter: SiteContacts) -> int:
@@ -254,6 +305,7 @@ def track_contact(
     affine: bool = True,
     qpos0: np.ndarray | None = None,
     qvel0: np.ndarray | None = None,
+    attitude_tol_m: float | None = None,
 ) -> ContactTracking:
     """Replay ref on the contact model m, with the TV-LQR tracker or open loop.
 
@@ -268,6 +320,8 @@ def track_contact(
         affine: False drops the feedforward of the affine term (pure TV-LQR, for comparison).
         qpos0: the initial positions (nq,), if not the reference's first (a disturbance).
         qvel0: the initial velocities (nv,), likewise.
+        attitude_tol_m: the landing attitude's tolerance in flight, m (None: not weighted;
+            see the module docstring).
     """
     if abs(ref.timestep - m.opt.timestep) > _STEP_RTOL * m.opt.timestep:
         raise ValueError(
@@ -285,7 +339,10 @@ def track_contact(
             tol = np.where(angle, math.radians(angle_tol_deg), position_tol_m)
             q_w = np.diag(np.concatenate([1 / tol**2, (velocity_time_s / tol) ** 2]))
             r_w = np.diag(1.0 / (correction_share * span) ** 2)
-            gains, ff = _gains(m, ref, q_w, r_w)
+            extra = None
+            if attitude_tol_m is not None:
+                extra = attitude_costs(m, ref, attitude_tol_m, velocity_time_s)
+            gains, ff = _gains(m, ref, q_w, r_w, extra)
             if not affine:
                 ff[:] = 0.0
         else:

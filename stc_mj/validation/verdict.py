@@ -385,7 +385,13 @@ def validate(
 
 def _validate_contact(sol: Solution, th: Thresholds, omega: np.ndarray) -> Validation:
     """A motion with contact phases: judged by its stabilised replay with contacts on."""
-    j = judge_contact(sol, th.max_base_deviation_m, th.max_angle_deviation_deg)
+    j = judge_contact(
+        sol,
+        th.max_base_deviation_m,
+        th.max_angle_deviation_deg,
+        th.max_slip_m,
+        th.max_penetration_m,
+    )
     limits = ContactLimits(
         th.max_base_deviation_m,
         th.max_angle_deviation_deg,
