@@ -512,7 +512,7 @@ def test_a_late_landing_names_its_launch(hop, hop_validation):
     MuJoCo's contact let a site drift before it."""
     import dataclasses
 
-    from stc_mj.validation.contact_judge import ContactLimits, contact_verdict
+    from stc_mj.validation.contact_verdict import ContactLimits, contact_verdict
 
     j = hop_validation.contact
     assert j is not None
@@ -727,7 +727,8 @@ def test_a_flight_that_does_not_keep_its_momentum_is_named(hop, hop_validation):
     verdict's reason names the flight."""
     import dataclasses
 
-    from stc_mj.validation.contact_judge import ContactLimits, contact_verdict, flight_drifts
+    from stc_mj.validation.contact_judge import flight_drifts
+    from stc_mj.validation.contact_verdict import ContactLimits, contact_verdict
 
     sol = hop
     (f,) = flight_drifts(sol)

@@ -30,14 +30,8 @@ from ..outcome import Verdict
 from ..solution import Solution
 from ..units import Coordinates
 from .checks import Invariants, Resolution, invariants, invariants_apply, resolution
-from .contact_judge import (
-    ContactJudgement,
-    ContactLimits,
-    as_replay,
-    contact_verdict,
-    interval_errors,
-    judge_contact,
-)
+from .contact_judge import ContactJudgement, as_replay, interval_errors, judge_contact
+from .contact_verdict import ContactLimits, contact_verdict
 from .feedback import Tracking, track
 from .judge import JudgeError, judged_replay
 from .limits import LimitMet, limits_met
