@@ -2,11 +2,12 @@
 
 Run on demand (not in CI; tests/test_bench.py runs only --quick as a smoke test):
     .venv/bin/python bench/bench.py [--quick] [--repeats R] [--out DIR] [--sweep] [--drake]
-        [--scaling-backends mujoco,symbolic] [--sections 1,2,3,4,5,6,7]
+        [--scaling-backends mujoco,symbolic] [--sections 1,2,3,4,5,6,7,8]
 Sections: 1 MuJoCo vs symbolic backend, and the MuJoCo backend's C kernel vs its Python loops;
 2 IPOPT vs scipy SLSQP on the same NLP; 3 mesh scaling with fitted growth exponents;
 4 coarse-to-fine warm start vs cold start; 5 breakdown of one solve (residual / Jacobian
-evaluations, IPOPT's own time, validation); 6 Drake (optional); 7 the 27-example sweep (--sweep).
+evaluations, IPOPT's own time, validation); 6 Drake (optional); 7 the 27-example sweep (--sweep);
+8 the hopper hop with contacts on (solve, and the contact judge's time).
 Every configuration runs R times in this one process, the configurations compared in a ratio
 interleaved repeat by repeat; medians and min-max spreads.
 All times are wall-clock seconds (time.perf_counter). Writes bench.csv (one row per measured
@@ -902,6 +903,65 @@ class Bench:
             + f"\n  last summary line: {lines[-1]} (exit codes {codes})"
         )
 
+    # ------------------------------------------------------------------ 8 contact
+    def contact(self) -> None:
+        """The example hop (examples/hopper_hop.toml: fixed phases, 60 partitions) solved and
+        judged with MuJoCo's contacts on, --repeats times in this process: the solve, the
+        validation and, inside it, the stabilised replay's linearisation and simulation and the
+        contact settings the judge chose (its damping from the plan's predicted drift).
+        quick: one repeat."""
+        import stc_mj
+
+        root = Path(__file__).resolve().parent.parent
+        scenario = stc_mj.load_scenario(root / "examples" / "hopper_hop.toml")
+        solves, validates, linearise, simulate, iters = [], [], [], [], []
+        last = None
+        for rep in range(1 if self.quick else self.repeats):
+            sol, wall = timed_solve(scenario)
+            start = time.perf_counter()
+            v = stc_mj.validate(sol)
+            validates.append(time.perf_counter() - start)
+            solves.append(wall)
+            iters.append(sol.iterations)
+            assert v.contact is not None
+            linearise.append(v.contact.stabilised.seconds[0])
+            simulate.append(v.contact.stabilised.seconds[1])
+            last = v
+            self.rows.append(
+                solve_row("8_contact", "hopper_hop", rep, sol, wall, validate_s=validates[-1])
+            )
+            self.progress(f"hop {rep + 1}: solve {wall:.1f} s, validate {validates[-1]:.1f} s")
+        assert last is not None and last.contact is not None
+        settings = last.contact.settings
+        self.summary["8_contact"] = {
+            "solve_s": spread(solves),
+            "validate_s": spread(validates),
+            "linearise_s": spread(linearise),
+            "simulate_s": spread(simulate),
+            "iterations": int(np.median(iters)),
+            "verdict": last.verdict.value,
+            "timeconst_s": settings["timeconst_s"],
+            "timestep_s": settings["timestep_s"],
+        }
+        self.say(
+            table(
+                f"8. the hopper hop with contacts on ({len(solves)} runs; median, min-max)",
+                ["measure", "median_s", "min_s", "max_s"],
+                [
+                    [name, f"{np.median(v):.3g}", f"{np.min(v):.3g}", f"{np.max(v):.3g}"]
+                    for name, v in (
+                        ("solve", solves),
+                        ("validate (all its replays)", validates),
+                        ("  stabilised: linearise", linearise),
+                        ("  stabilised: simulate", simulate),
+                    )
+                ],
+            )
+            + f"\n  {int(np.median(iters))} iterations; verdict {last.verdict.value}; solref "
+            f"timeconst {1000 * settings['timeconst_s']:.3g} ms, physics step "
+            f"{1000 * settings['timestep_s']:.3g} ms"
+        )
+
     # ------------------------------------------------------------------ targets
     def targets(self) -> None:
         """Evaluate the issue's targets with the measured numbers (reported, never asserted)."""
@@ -961,6 +1021,16 @@ class Bench:
             )
         else:
             add("27-example sweep (s)", float("nan"), 20.0, "<=", "not run (--sweep)")
+        hop = self.summary.get("8_contact")
+        if hop:
+            add(
+                "hopper hop, fixed phases, solve (s)",
+                hop["solve_s"]["median"],
+                10.0,
+                "<=",
+                f"{hop['iterations']} iterations (target <= 150); validation "
+                f"{hop['validate_s']['median']:.1f} s, {hop['verdict']}",
+            )
         sc = self.summary.get("3_scaling")
         if sc:
             for key, val in sc.items():
@@ -1130,6 +1200,7 @@ SECTIONS: dict[str, Callable[[Bench], None]] = {
     "5": Bench.breakdown,
     "6": Bench.drake,
     "7": Bench.sweep,
+    "8": Bench.contact,
 }
 
 
@@ -1149,7 +1220,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default="mujoco",
         help="comma-separated backends for section 3 (mujoco,symbolic)",
     )
-    ap.add_argument("--sections", default="1,2,3,4,5,6,7", help="which sections to run")
+    ap.add_argument("--sections", default="1,2,3,4,5,6,7,8", help="which sections to run")
     ap.add_argument(
         "--warm-meshes",
         metavar="COARSE,FINE",

@@ -35,6 +35,7 @@ def test_bench_quick_prints_summary_and_writes_results(tmp_path: Path) -> None:
         "== 3b. growth",
         "== 4. coarse-to-fine",
         "== 5. breakdown",
+        "== 8. the hopper hop",
         "== targets",
     ):
         assert heading in out, f"missing section {heading!r} in:\n{out}"
@@ -44,11 +45,13 @@ def test_bench_quick_prints_summary_and_writes_results(tmp_path: Path) -> None:
     with open(tmp_path / "bench.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     sections = {r["section"] for r in rows}
-    assert {"1_backends", "2_slsqp", "3_scaling", "4_warm", "5_breakdown"} <= sections
+    assert {"1_backends", "2_slsqp", "3_scaling", "4_warm", "5_breakdown", "8_contact"} <= sections
     assert all(float(r["solve_s"]) > 0 for r in rows if r.get("solve_s"))
     assert any(r["solver"] == "slsqp" for r in rows)
 
     doc = json.loads((tmp_path / "bench.json").read_text())
     assert doc["summary"]["targets"], "the targets table is missing from the JSON"
+    hop = doc["summary"]["8_contact"]  # the contact judge's settings, as chosen for the hop
+    assert hop["verdict"] == "realisable" and 0 < hop["timeconst_s"] <= 0.025 / 5
     assert len(doc["raw"]) == len(rows)
     assert (tmp_path / "bench_scaling.png").stat().st_size > 0
