@@ -102,7 +102,7 @@ def test_view_web_serves_the_run_to_a_headless_browser(report, tmp_path):
             "--port",
             str(port),
             "--max-seconds",
-            "90",
+            "150",
         ],
         stdout=subprocess.PIPE,
         stderr=log,
@@ -128,13 +128,20 @@ def test_view_web_serves_the_run_to_a_headless_browser(report, tmp_path):
         # before Studio's client has drawn its first frame: with --timeout a blank page (0
         # pixels, seen 1 time in 3, every time under load here); with a virtual-time budget the
         # lamp (1816 pixels), but under two busy cores 1 time in 4 the rest pose before the
-        # first streamed pose (59). Up to five screenshots, each a fresh page with a longer
-        # budget; the rest pose never passes (above).
-        for attempt in range(5):
+        # first streamed pose (59), and once (CI, both cores busy with contact replays) the
+        # rest pose in all five virtual-time attempts (303 pixels with the floor, "0 KiB/s").
+        # So the attempts alternate, a virtual-time budget then a real-time wait, each a fresh
+        # page with a longer budget than the last; the rest pose never passes (above).
+        for attempt in range(6):
             shot = tmp_path / f"web{attempt}.png"
+            wait = (
+                f"--virtual-time-budget={5000 + 1500 * attempt}"
+                if attempt % 2 == 0
+                else f"--timeout={8000 + 2000 * attempt}"
+            )
             done = _browser(
                 "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                "--window-size=800,600", f"--virtual-time-budget={5000 + 3000 * attempt}",
+                "--window-size=800,600", wait,
                 f"--screenshot={shot}", url=f"http://127.0.0.1:{port}/",
             )  # fmt: skip
             assert done.returncode == 0 and shot.is_file(), done.stderr
