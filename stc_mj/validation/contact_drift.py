@@ -128,15 +128,13 @@ def predicted_drift(m: mujoco.MjModel, ref: ContactReference) -> DriftPrediction
     return DriftPrediction(np.array(ref.t), vel, tuple(ref.sites), rate, drift)
 
 
-def drift_timeconst(m: mujoco.MjModel, ref: ContactReference, allowed_m: float) -> float | None:
-    """The solref time constant (s) at which MuJoCo's predicted drift over every planned stance
-    is at most allowed_m, from a prediction on m (the drift is proportional to 1 / b, i.e. to
-    the time constant); None when m's own already keeps it there (or it has no stance)."""
-    pred = predicted_drift(m, ref)
+def drift_timeconst(pred: DriftPrediction, timeconst: float, allowed_m: float) -> float | None:
+    """The solref time constant (s) at which the predicted drift over every planned stance is at
+    most allowed_m, from a prediction `pred` made at `timeconst` (the drift is J'v / b, and b =
+    2 / (dmax timeconst): proportional to the time constant); None when it already is."""
     worst = float(pred.stance_drift_m.max(initial=0.0))
     if worst <= allowed_m:
         return None
-    timeconst = 2.0 / float(pred.rate.min()) / float(m.geom_solimp[:, 1].max())
     return timeconst * allowed_m / worst * (1 - 1e-6)
 
 

@@ -188,21 +188,26 @@ def judge_contact(
     allowed = DRIFT_SHARE * max_slip_m
     m, settings = contact_model(sol.model, h, sites, floor)
     ref, offset = reference(sol, m)
+    drift = predicted_drift(m, ref)
     needed = None
     for _ in range(3):  # the drift's integral depends a little on the step it is sampled at
-        more = None if settings["solref_from_model"] else drift_timeconst(m, ref, allowed)
-        if more is None or (needed is not None and settings["timeconst_s"] <= more):
-            break  # enough, the model's own solref, or at the floor MIN_TIMECONST_PER_H h
-        needed = more
-        m, settings = contact_model(sol.model, h, sites, floor, damping_timeconst=needed)
+        if settings["solref_from_model"]:
+            break
+        more = drift_timeconst(drift, settings["timeconst_s"], allowed)
+        if more is None:
+            break
+        m_more, s_more = contact_model(sol.model, h, sites, floor, damping_timeconst=more)
+        if s_more["timeconst_s"] >= settings["timeconst_s"]:
+            break  # at the floor MIN_TIMECONST_PER_H h: no smaller time constant to take
+        needed, m, settings = more, m_more, s_more
         ref, offset = reference(sol, m)
+        drift = predicted_drift(m, ref)
     settings["damping_timeconst_needed_s"] = needed
     open_loop = track_contact(m, ref, feedback=False)
     track = _tracking(max_position_m, max_angle_deg, max_penetration_m)
     stabilised = track_contact(m, ref, feedback=True, **track)
     events = planned_events(sol)
     check = step_check(sol, m, stabilised, track, (max_position_m, max_angle_deg))
-    drift = predicted_drift(m, ref)
     return ContactJudgement(
         settings=settings,
         resting_offset_m=offset,
