@@ -246,7 +246,8 @@ def _flag_on_bounds(ax, sol, labels: list[str]) -> None:
             at |= at_hi[:, j]
         if not d["spring"] and d["lower_points"] > FEW_POINTS:
             at |= at_lo[:, j]
-        ax.plot(tr.t[at], tr.ctrl[at, j], "o", ms=7, mfc="none", mec=colours.DIVERGED, mew=1)
+        if at.any():  # a spring switched off (on its lower bound 0) is not ringed
+            ax.plot(tr.t[at], tr.ctrl[at, j], "o", ms=7, mfc="none", mec=colours.DIVERGED, mew=1)
     ax.set_title("\n".join(lines), fontsize=7, color=colours.DIVERGED, loc="left")
 
 
