@@ -48,7 +48,11 @@ class SolveOptions:
     "auto" (`midpoint_ctrl_for`: linear without contact phases in the default mode, else free).
     ctrl_rate_weight: weight of integral |du/dt / span|^2 dt (s^-1, span = ctrl_upper -
     ctrl_lower) added to the objective and reported apart (Solution.objective_regulariser);
-    0 adds nothing. Contact problems carry their own rate cost (nlp/build.py).
+    0 adds nothing; None (the default) chooses it where the answer is compared with the motion
+    with every control at 0 (a path objective, lower_bound "try"; nlp/needed.py): the answer
+    is solved again from itself with the weight RATE_PER_OBJECTIVE (5e-7) x |its objective|;
+    elsewhere 0. The weight used is
+    Solution.ctrl_rate_weight. Contact problems carry their own rate cost (nlp/build.py).
     lower_bound: "try" first looks for a motion with every control at 0 where that would be
     the objective's exact optimum (power, force, effort: objective 0; nlp/lower_bound.py);
     "off" solves the NLP as stated.
@@ -64,7 +68,7 @@ class SolveOptions:
     tol: float = 1e-6
     ipopt: tuple[tuple[str, Any], ...] = ()
     midpoint_ctrl: str = "auto"
-    ctrl_rate_weight: float = 0.0
+    ctrl_rate_weight: float | None = None
     lower_bound: str = "try"
 
     def __post_init__(self) -> None:
@@ -93,7 +97,10 @@ class SolveOptions:
         if not isinstance(self.max_iter, int) or not 1 <= self.max_iter <= 100000:
             raise ValueError(f"max_iter must be an integer in [1, 100000] (got {self.max_iter!r})")
         rw = self.ctrl_rate_weight
-        if not (isinstance(rw, (int, float)) and math.isfinite(rw) and 0 <= rw <= 1e6):
+        if rw is not None and not (
+            isinstance(rw, (int, float)) and not isinstance(rw, bool) and math.isfinite(rw)
+            and 0 <= rw <= 1e6
+        ):  # fmt: skip
             raise ValueError(f"ctrl_rate_weight must be in [0, 1e6] (got {rw!r})")
         tol = self.tol
         if not (isinstance(tol, (int, float)) and math.isfinite(tol) and 1e-14 <= tol <= 1.0):
@@ -139,6 +146,7 @@ class SolveOptions:
         known = {f.name for f in fields(SolveOptions)}
         kw = {k: v for k, v in d.items() if k in known}
         kw.setdefault("midpoint_ctrl", "free")  # the formulation of runs from before the option
+        kw.setdefault("ctrl_rate_weight", 0.0)  # runs from before the automatic weight
         if kw.get("ctrl_guess") is not None:
             kw["ctrl_guess"] = tuple(kw["ctrl_guess"])
         return SolveOptions(**kw)

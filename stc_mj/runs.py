@@ -339,6 +339,8 @@ def load_run(run_dir: str | Path) -> Solution:
         solve_seconds=float(fields["solve_seconds"]),
         trajectory=tr,
         objective_node_sum=float(summary.get("objective_node_sum", float("nan"))),
+        objective_regulariser=float(summary.get("objective_regulariser", 0.0)),
+        ctrl_rate_weight=float(summary.get("ctrl_rate_weight", 0.0)),
         nlp=nlp,
         worst_constraint_unit=str(summary.get("worst_constraint_unit", "")),
         started_utc=str(summary.get("started_utc", "")),

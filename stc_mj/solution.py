@@ -86,6 +86,7 @@ class Solution:
     trajectory: Trajectory
     objective_node_sum: float = float("nan")
     objective_regulariser: float = 0.0  # added to the objective for the solve, reported apart
+    ctrl_rate_weight: float = 0.0  # the control-rate weight the solve used, s^-1 (nlp/needed.py)
     nlp: dict[str, np.ndarray] | None = None
     # IPOPT's own record per iteration (0 = the start): HISTORY_COLUMNS -> (iterations + 1,)
     ipopt_history: dict[str, np.ndarray] | None = None
@@ -174,6 +175,7 @@ class Solution:
             "objective": self.objective,
             "objective_node_sum": self.objective_node_sum,
             "objective_regulariser": self.objective_regulariser,
+            "ctrl_rate_weight": self.ctrl_rate_weight,
             "max_constraint_violation": self.max_constraint_violation,
             "worst_constraint": self.worst_constraint,
             "worst_constraint_unit": self.worst_constraint_unit,

@@ -138,19 +138,20 @@ def test_a_run_folder_says_how_it_came_about(tmp_path):
 
 @pytest.mark.slow
 def test_a_control_on_its_bound_is_said(tmp_path, capsys):
-    """MTB1c at 64 partitions: spring2 presses against its resolution bound at a third of the
-    points (measured 33%; IPOPT stops 0.14% of the span short of it). The summary line and
-    summary.json say so; spring1, idle at 0, is listed with its lower share only."""
+    """MTB1c at 64 partitions: spring2 presses against its resolution bound at over a quarter
+    of the points (measured 28%, its switches rounded by the default rate cost; 33% without).
+    The summary line and summary.json say so; spring1, not needed and exactly 0, is listed
+    with its lower share only."""
     import json
 
     out = tmp_path / "r"
     argv = ["solve", "--example", "MTB1c", "--partitions", "64", "--out", str(out)]
     assert main([*argv, "--no-validate"]) == 0
     said = capsys.readouterr().out
-    assert "note: spring2 on its resolution bound 0.004328 at 33% of the points" in said
+    assert "note: spring2 on its resolution bound 0.004328 at 28% of the points" in said
     on = json.loads((out / "summary.json").read_text())["controls_on_bounds"]
     assert 0.2 < on["spring2"]["upper_share"] < 0.5 and on["spring2"]["upper_is_resolution"]
-    assert on["spring1"]["upper_share"] == 0.0 and on["spring1"]["lower_share"] > 0.9
+    assert on["spring1"]["upper_share"] == 0.0 and on["spring1"]["lower_share"] == 1.0
 
 
 @pytest.mark.slow

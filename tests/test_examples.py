@@ -100,7 +100,9 @@ def test_objective_matches_independent_evaluation(model, name):
 
 
 def test_warm_start_from_itself_takes_very_few_iterations():
-    first = solved("MTB2b", "hermite_simpson", "mujoco")
+    # the NLP as stated (lower_bound "off"): by default the answer may hold a control at
+    # exactly 0, on its bound, where an interior point cannot restart in a step (nlp/needed.py)
+    first = solved("MTB2b", "hermite_simpson", "mujoco", lower_bound="off")
     again = solve(first.problem, first.options, warm=first)
     assert again.status == "converged"
     assert again.iterations <= 3

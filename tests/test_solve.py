@@ -301,12 +301,16 @@ def test_refine_check_reports_the_schedule_and_motion_change(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_refine_check_says_when_a_schedule_is_not_mesh_converged():
+    """MTB1c solved as stated (lower_bound "off": no comparison with the unpowered flight, no
+    rate cost): spring1 is barrier noise that grows with the mesh, so the schedule moves by
+    8.4% RMS / 75% max of its range from 64 to 128 partitions (measured), and the check says
+    so. (By default it is mesh-converged: tests/test_needed.py.)"""
     from stc_mj import get_example, solve
-    from stc_mj.validation.refine import refine_check
+    from stc_mj.validation.refine import CONVERGED_RMS, refine_check
 
-    rc = refine_check(solve(get_example("MTB1c", partitions=64)))
+    rc = refine_check(solve(get_example("MTB1c", partitions=64).replace(lower_bound="off")))
     assert rc.status == "converged" and not rc.converged
-    assert rc.schedule_rms > 0.1 and "NOT mesh-converged" in rc.summary
+    assert rc.schedule_rms > 2 * CONVERGED_RMS and "NOT mesh-converged" in rc.summary
 
 
 def test_the_exact_lower_bound_is_returned_and_said_and_skipped_where_it_cannot_exist():

@@ -29,8 +29,11 @@ def mtc1a(tmp_path_factory):
     from stc_mj.validation import write_validation
 
     # free midpoint controls: spring1 on its bound at 4 points (with the default's linear
-    # midpoints at 2, which is not more than a few)
-    sol = stc_mj.solve(stc_mj.get_example("MTC1a").replace(midpoint_ctrl="free"))
+    # midpoints at 2, which is not more than a few); without the default control-rate
+    # regulariser, which smooths the schedule off its bound (nlp/needed.py)
+    sol = stc_mj.solve(
+        stc_mj.get_example("MTC1a").replace(midpoint_ctrl="free", ctrl_rate_weight=0.0)
+    )
     v = stc_mj.validate(sol)
     folder = tmp_path_factory.mktemp("mtc1a") / "run"
     stc_mj.save_run(sol, folder, extra=lambda d: write_validation(v, d, plots=False))

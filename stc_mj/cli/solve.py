@@ -59,13 +59,16 @@ def add_solve_parser(sub: argparse._SubParsersAction) -> None:
         "--ctrl-rate-weight",
         type=float,
         metavar="W",
-        help="weight of the control-rate cost, reported apart from the objective (default 0)",
+        help="weight of the control-rate cost, reported apart from the objective (default: "
+        "5e-7 x the answer's objective for a path objective, solved again from the answer; "
+        "else 0)",
     )
     s.add_argument(
         "--lower-bound",
         choices=list(LOWER_BOUNDS),
         help="try (default): first look for a motion with every control at 0 where that is the "
-        "exact optimum (power, force, effort); off: solve as stated",
+        "exact optimum (power, force, effort), and return it or the controls at 0 that a path "
+        "objective does not need; off: solve as stated",
     )
     s.add_argument(
         "--ipopt",
@@ -130,7 +133,7 @@ def _validate_into(sol, args, *, reference: bool, refine=None):
     v = validate(
         sol, thresholds=th, timestep=args.replay_timestep, integrator=args.replay_integrator
     )
-    ref = unpowered_reference(sol, th) if reference else None
+    ref = unpowered_reference(sol, th, validation=v) if reference else None
     return v, ref, lambda folder: write_validation(v, folder, reference=ref, refine=refine)
 
 

@@ -49,6 +49,9 @@ class Nlp:
     timing: PhaseTiming | None = None  # free phase durations (None: a fixed mesh)
     units: tuple[str, ...] = ()  # every row of g's unit (constraints.Block.unit)
     blocks: tuple[str, ...] = ()  # every row of g's block name (constraints.Block.name)
+    # the control-rate cost (ctrl_rate_cost) without its weight, not yet in f: the automatic
+    # weight (ctrl_rate_weight None) is chosen by the solve (nlp/needed.py, with_rate)
+    rate_cost: ca.MX | None = None
 
     @property
     def model(self) -> Model:
@@ -115,7 +118,7 @@ def build_nlp(
     else:
         start = initial_guess(problem, options, lay.t)
     x0 = tr.pack(lay, start)
-    w, regulariser = dec.w, None
+    w, regulariser, rate_cost = dec.w, None, None
     if cv is not None:  # the forces follow the transcription's variables in w
         w = ca.vertcat(w, ca.vec(cv.force))
         lbx, ubx = np.concatenate([lbx, cv.lbx]), np.concatenate([ubx, cv.ubx])
@@ -125,6 +128,8 @@ def build_nlp(
             cv, lay, dec.points, problem.ctrl_lower, ctrl_upper, timing
         )
         f = f + regulariser
+    elif options.ctrl_rate_weight is None:  # the weight is the solve's choice (needed.py)
+        rate_cost = ctrl_rate_cost(lay, dec.points, problem.ctrl_lower, ctrl_upper)
     elif options.ctrl_rate_weight > 0:
         regulariser = options.ctrl_rate_weight * ctrl_rate_cost(
             lay, dec.points, problem.ctrl_lower, ctrl_upper
@@ -158,6 +163,7 @@ def build_nlp(
         timing,
         cons.units,
         cons.blocks,
+        rate_cost=rate_cost,
     )
 
 

@@ -65,8 +65,19 @@ def warm_duals(nlp: Nlp, warm: Solution | None) -> tuple[np.ndarray, dict[str, n
     return x0, duals
 
 
-def ipopt_options(nlp: Nlp, *, verbose: bool, warm_started: bool) -> dict[str, Any]:
-    """CasADi nlpsol options: tolerance, Hessian, printing, warm-start settings, then the
+# A converged answer resampled onto another mesh (no multipliers to reuse) is close to the
+# new optimum: a barrier started at IPOPT's default mu 0.1 and bound push 1e-2 walks away from
+# it. Measured on MTB1c, 64 -> 128 partitions: default start, 39 iterations to a poorer local
+# optimum (16.834923, worse than no springs, 16.834853; the schedule 61% of its range off);
+# with these, 26 iterations to the cold solve's own optimum (16.834682).
+NEAR_START = {"ipopt.mu_init": 1e-6, "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8}
+
+
+def ipopt_options(
+    nlp: Nlp, *, verbose: bool, warm_started: bool, near_start: bool = False
+) -> dict[str, Any]:
+    """CasADi nlpsol options: tolerance, Hessian, printing, warm-start settings (warm_started:
+    with multipliers; near_start: a converged answer from another mesh, NEAR_START), then the
     options' own IPOPT settings (which win)."""
     o = nlp.options
     opts: dict[str, Any] = {
@@ -88,6 +99,8 @@ def ipopt_options(nlp: Nlp, *, verbose: bool, warm_started: bool) -> dict[str, A
                 "ipopt.warm_start_slack_bound_push": 1e-9,
             }
         )
+    elif near_start:
+        opts.update(NEAR_START)
     if o.midpoint_ctrl_for(nlp.problem) == "linear":
         # MUMPS's permuting scaling (a maximum-weight matching) is what the midpoint tie rows
         # make slow: MPA1c at 1024 partitions, 3 iterations, 13.3 s with it, 3.9 s without

@@ -19,11 +19,15 @@ equality rows than free variables (a swing-up from rest: the start fixes the who
 motion, which then has to hit the final pose too) is skipped (`plausible`); measured on the
 cart-pole swing-up, the look took 318 iterations and 5.6 s to give up, 14x the solve itself.
 Otherwise it gets at most ATTEMPT_MAX_ITER iterations (the MPA examples need 4).
+
+A path objective does not vanish with the controls; for it the same motion is the reference
+the answer is compared with after the solve (`compares`, nlp/needed.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
@@ -41,13 +45,11 @@ LOWER_BOUND_NOTE = (
 )
 
 
-def applies(problem: Problem, lower_bound: str) -> bool:
-    """Whether a motion with all controls at 0 would have objective 0 and be admissible:
-    objective terms among power/force/effort, 0 within every control's bounds, actuators with
-    no bias (force proportional to the control), no contact phases."""
+def admissible(problem: Problem, lower_bound: str) -> bool:
+    """Whether a motion with every control at 0 is a candidate at all: lower_bound "try", 0
+    within every control's bounds, actuators with no bias (force proportional to the control,
+    so 0 is no force), no contact phases."""
     if lower_bound != "try" or problem.contact is not None:
-        return False
-    if any(name not in ZERO_AT_ZERO_CTRL for _, name in objective_terms(problem.objective)):
         return False
     bounds = zip(problem.ctrl_lower, problem.ctrl_upper, strict=True)
     if not all(lo <= 0.0 <= hi for lo, hi in bounds):
@@ -55,6 +57,20 @@ def applies(problem: Problem, lower_bound: str) -> bool:
     m = problem.model.mj
     no_bias = (m.actuator_biastype == 0) | np.all(m.actuator_biasprm == 0, axis=1)
     return m.nu > 0 and bool(np.all(no_bias))
+
+
+def applies(problem: Problem, lower_bound: str) -> bool:
+    """Whether a motion with all controls at 0 would have objective 0 and be admissible:
+    objective terms among power/force/effort and `admissible`. Looked for before the solve."""
+    if any(name not in ZERO_AT_ZERO_CTRL for _, name in objective_terms(problem.objective)):
+        return False
+    return admissible(problem, lower_bound)
+
+
+def compares(problem: Problem, lower_bound: str) -> bool:
+    """Whether the solve's answer is compared with every control at 0 after the solve: an
+    admissible motion whose objective does not vanish with the controls (a path)."""
+    return admissible(problem, lower_bound) and not applies(problem, lower_bound)
 
 
 def ctrl_index(nlp: Nlp) -> np.ndarray:
@@ -66,17 +82,26 @@ def ctrl_index(nlp: Nlp) -> np.ndarray:
     return cols
 
 
-def fixed_at_zero(nlp: Nlp) -> Nlp:
-    """The same NLP with every control fixed at 0 (lbx = ubx = x0 = 0 there). Rows that only tie
-    controls to each other (midpoint_ctrl "linear") hold at once then and are left unbounded:
-    kept as equalities they would outnumber the free variables, and IPOPT would relax the fixed
+def fixed_at_zero(nlp: Nlp, controls: Sequence[int] | None = None) -> Nlp:
+    """The same NLP with the given controls (indices of the actuators; None: every one) fixed
+    at 0 at every point (lbx = ubx = x0 = 0 there). Rows that only tie fixed controls to each
+    other (midpoint_ctrl "linear") hold at once then and are left unbounded: kept as
+    equalities they would outnumber the free variables, and IPOPT would relax the fixed
     controls' bounds (it did: controls of +-1e-9 in 12 iterations instead of 0 in 4)."""
     from .constraints import CTRL_MIDPOINT
 
-    i = ctrl_index(nlp)
+    nu = nlp.points.ctrl.shape[0]
+    which = list(range(nu)) if controls is None else list(controls)
+    i = ctrl_index(nlp).reshape(-1, nu)[:, which].ravel()
     lbx, ubx, x0 = nlp.lbx.copy(), nlp.ubx.copy(), nlp.x0.copy()
     lbx[i] = ubx[i] = x0[i] = 0.0
     ties = np.array([block == CTRL_MIDPOINT for block in nlp.blocks], bool)
+    if ties.any() and len(which) < nu:  # only the rows whose every variable is fixed
+        pattern = ca.jacobian_sparsity(nlp.g, nlp.w)
+        rows, cols = np.array(pattern.row(), int), np.array(pattern.get_col(), int)
+        free = np.zeros(nlp.lbg.size, int)
+        np.add.at(free, rows, (lbx[cols] < ubx[cols]).astype(int))
+        ties &= free == 0
     lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
     lbg[ties], ubg[ties] = -np.inf, np.inf
     return dataclasses.replace(nlp, lbx=lbx, ubx=ubx, x0=x0, lbg=lbg, ubg=ubg)

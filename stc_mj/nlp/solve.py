@@ -24,8 +24,8 @@ from ..options import Scenario, SolveOptions
 from ..outcome import Status
 from ..problem import Problem
 from ..solution import Solution, Trajectory
-from . import lower_bound
-from .build import Nlp, build_nlp
+from . import lower_bound, needed
+from .build import RATE_REGULARISATION, Nlp, build_nlp
 from .interrupt import interruptible
 from .ipopt import classify, ipopt_options, run_ipopt, warm_duals
 from .progress import Progress
@@ -157,10 +157,27 @@ def solve(
                 if at_zero.status is Status.CONVERGED:
                     return dataclasses.replace(at_zero, started_utc=started)
                 spent, tried = at_zero.solve_seconds, at_zero.iterations
+            reference, weight = None, options.ctrl_rate_weight
+            if lower_bound.compares(problem, options.lower_bound):  # a path: see needed.py
+                reference = needed.unpowered(nlp, _runner(verbose))
+                interrupts.check()
+            auto = weight is None and nlp.contact is None
+            if nlp.contact is not None:  # contact problems carry their own (build.py)
+                weight = RATE_REGULARISATION
+            elif auto and warm is not None and warm.ctrl_rate_weight > 0:
+                weight, auto = warm.ctrl_rate_weight, False  # the warm start's own, at once
+                nlp = needed.with_rate(nlp, weight)
             x0, duals = warm_duals(nlp, warm)
-            opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
+            near = warm is not None and warm.success and not duals and nlp.contact is None
+            opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals), near_start=near)
             res, stats, seconds = run_ipopt(nlp, x0, duals, opts, progress)
             solution = _unpack(nlp, res, stats, seconds + spent)
+            weight = 0.0 if weight is None else weight
+            if auto and not needed.no_better(solution, reference, options.tol):  # needed.py
+                solution, nlp, weight = needed.regularised(nlp, solution, _runner(verbose))
+            solution = dataclasses.replace(solution, ctrl_rate_weight=weight)
+            if reference is not None:
+                solution = needed.decide(nlp, solution, reference, _runner(verbose))
             if tried:  # the search for the bound's motion is part of this solve's work
                 solution = dataclasses.replace(
                     solution,
@@ -170,6 +187,19 @@ def solve(
         finally:
             nlp.release()  # memory stays flat over many solves in one process (tested)
     return dataclasses.replace(solution, started_utc=started)
+
+
+def _runner(verbose: bool) -> needed.Run:
+    """Solve an NLP from x0 for at most max_iter iterations; with duals (lam_x0, lam_g0)
+    warm-started near the end of the central path, else cold."""
+
+    def run(nlp: Nlp, x0: np.ndarray, max_iter: int, duals: dict | None = None) -> Solution:
+        opts = ipopt_options(nlp, verbose=verbose, warm_started=bool(duals))
+        opts["ipopt.max_iter"] = min(opts["ipopt.max_iter"], max_iter)
+        res, stats, seconds = run_ipopt(nlp, x0, duals or {}, opts)
+        return _unpack(nlp, res, stats, seconds)
+
+    return run
 
 
 def _at_lower_bound(fixed: Nlp, verbose: bool) -> Solution:

@@ -169,9 +169,11 @@ def _solver(r: _Reader, solver: dict, mode: str) -> dict[str, Any]:
     default = "off" if mode == "thesis" else "try"  # the thesis's NLP as published, as examples
     bound = r.choice(solver.get("lower_bound", default), "solver.lower_bound", LOWER_BOUNDS)
     midpoint = r.choice(solver.get("midpoint_ctrl", "auto"), "solver.midpoint_ctrl", MIDPOINT_CTRLS)
-    rate = r.number(solver.get("ctrl_rate_weight", 0.0), "solver.ctrl_rate_weight")
-    if not 0 <= rate <= 1e6:
-        r.fail("solver.ctrl_rate_weight", "a number in [0, 1e6]", rate)
+    rate = solver.get("ctrl_rate_weight")  # absent: chosen by the solve (nlp/needed.py)
+    if rate is not None:
+        rate = r.number(rate, "solver.ctrl_rate_weight")
+        if not 0 <= rate <= 1e6:
+            r.fail("solver.ctrl_rate_weight", "a number in [0, 1e6]", rate)
     return {
         "max_iter": max_iter,
         "tol": tol,

@@ -335,23 +335,31 @@ def _path_springs(rows: list[dict]) -> str:
     values = np.array([g for _, g in gains])
     best = max(gains, key=lambda g: g[1])
     worse = [n for n, g in gains if g <= 0]
-    return (
+    zero = [r["name"] for r in rows if r["name"] in dict(gains) and r.get("max_stiffness") == 0]
+    text = (
         f"- **Why the path examples' schedules depend on the mesh** (the thesis saw its "
         "schedules differ widely between discretisations of one example and could not say "
-        "why): the springs barely change a path objective. Against the unpowered flight "
-        "between the same poses (every spring 0, solved for the same objective), our springs "
-        f"improve it by a median {100 * float(np.median(values)):.2g}% and at most "
-        f"{100 * best[1]:.2g}% ({best[0]})"
-        + (
-            f"; in {', '.join(worse)} the unpowered flight is as good or better (the springs "
-            "are solver noise there)"
-            if worse
-            else ""
+        "why): the springs barely change a path objective (in flight the centre of mass is "
+        "ballistic whatever they do). Against the unpowered flight between the same poses "
+        "(every spring 0, solved for the same objective), our springs improve it by a median "
+        f"{100 * float(np.median(values)):.2g}% and at most {100 * best[1]:.2g}% ({best[0]})"
+    )
+    if zero:
+        text += (
+            f"; in {len(zero)} examples ({', '.join(zero)}) they are not needed at all within "
+            "the solve's tolerance, and the default mode returns every spring exactly 0 there "
+            "(nlp/needed.py)"
         )
-        + ". An objective that changes this little along the schedule does not decide it: "
-        "meshes of one example reach the same objective with different schedules "
-        "(`stc-mj solve --refine-check` measures how different for any run; the README's "
-        '"A schedule the problem decides" gives MTB1c and MTC1c at 64 and 128 partitions).'
+    elif worse:
+        text += f"; in {', '.join(worse)} the unpowered flight is as good or better"
+    return text + (
+        ". An objective that changes this little along the schedule does not decide it: "
+        "solved as stated (`--lower-bound off`), the barrier's noise and the mesh do, and "
+        "meshes of one example reach the same objective with different schedules. The "
+        "default mode returns the springs a path does not need at exactly 0 and rounds the "
+        "switches of the others with a small control-rate cost (`stc-mj solve "
+        "--refine-check` measures the change for any run; the README's \"A schedule the "
+        'problem decides" gives MTB1c and MTC1c at 64 and 128 partitions).'
     )
 
 

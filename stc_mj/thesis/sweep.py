@@ -183,7 +183,7 @@ def _solve_and_write(task: Task, row: dict) -> dict:
     row["partitions"] = scenario.options.partitions
     sol = solve(scenario)
     v = validate(sol)
-    ref = unpowered_reference(sol) if task.partitions is None else None
+    ref = unpowered_reference(sol, validation=v) if task.partitions is None else None
     refine = None
     if task.refine and sol.success:
         from ..validation.refine import refine_check

@@ -15,11 +15,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from ..options import Scenario, SolveOptions
 from ..outcome import Status, Verdict
 from ..problem import Problem
 from ..solution import Solution
-from .verdict import Thresholds, json_safe, validate
+from .verdict import Thresholds, Validation, json_safe, validate
 
 UNPOWERED_CTRL = 1e-9  # N.m/rad: the springs' upper bound in the reference (0 would be lo = hi)
 
@@ -37,6 +39,7 @@ class Reference:
     max_angle_deviation_deg: float = math.nan
     takeoff_qvel: tuple[float, ...] = ()
     plan_objective: str = "power"  # the plan's objective (the bound is the power objective's)
+    is_the_plan: bool = False  # the plan is itself the unpowered flight: no solve of its own
 
     @property
     def exists(self) -> bool:
@@ -56,9 +59,10 @@ class Reference:
             if "power" in self.plan_objective
             else "springs at 0; with this objective it is a reference motion, not a bound"
         )
+        which = " (the plan itself, every control exactly 0)" if self.is_the_plan else ""
         return (
-            f"an unpowered flight ({bound}) exists between these poses; MuJoCo replays it to "
-            f"{self.max_base_deviation_m:.2g} m / {self.max_angle_deviation_deg:.2g} deg "
+            f"an unpowered flight ({bound}) exists between these poses{which}; MuJoCo replays "
+            f"it to {self.max_base_deviation_m:.2g} m / {self.max_angle_deviation_deg:.2g} deg "
             f"({self.verdict})"
         )
 
@@ -90,18 +94,39 @@ def unpowered_problem(problem: Problem, options: SolveOptions) -> Scenario:
         hessian="exact",
         ctrl_guess=(0.0,) * nu,
         ipopt=(),
+        lower_bound="off",  # the reference itself: no comparison with itself (nlp/needed.py)
+        ctrl_rate_weight=0.0,
     )
     return Scenario(p, o)
 
 
-def unpowered_reference(sol: Solution, thresholds: Thresholds | None = None) -> Reference | None:
+def unpowered_reference(
+    sol: Solution, thresholds: Thresholds | None = None, validation: Validation | None = None
+) -> Reference | None:
     """Solve and replay the unpowered flight between sol's poses; None for a model that is not
     a planar chain, and for a motion with contact phases (it starts and ends on the floor at
-    rest: a flight with a free launch velocity is not its reference)."""
+    rest: a flight with a free launch velocity is not its reference). A converged plan with
+    every control exactly 0 (the default mode's answer where the controls are not needed,
+    nlp/needed.py and nlp/lower_bound.py) is that flight itself: no solve, its own replay
+    (validation, when given, else validated here)."""
     from ..nlp.solve import solve
 
     if not sol.model.is_planar_chain or sol.problem.contact is not None:
         return None
+    if sol.success and not np.any(sol.trajectory.ctrl):
+        v = validation if validation is not None else validate(sol, thresholds=thresholds)
+        return Reference(
+            sol.status,
+            0,
+            sol.objective,
+            0.0,
+            verdict=v.verdict,
+            max_base_deviation_m=v.max_base_deviation_m,
+            max_angle_deviation_deg=v.max_angle_deviation_deg,
+            takeoff_qvel=tuple(float(x) for x in sol.trajectory.qvel[0]),
+            plan_objective=sol.problem.objective,
+            is_the_plan=True,
+        )
     ref = solve(unpowered_problem(sol.problem, sol.options))
     out = Reference(
         ref.status,
