@@ -51,8 +51,8 @@ class SolveOptions:
     0 adds nothing; None (the default) chooses it where the answer is compared with the motion
     with every control at 0 (a path objective, lower_bound "try"; nlp/needed.py): the answer
     is solved again from itself with the weight RATE_PER_OBJECTIVE (5e-7) x |its objective|;
-    elsewhere 0. The weight used is
-    Solution.ctrl_rate_weight. Contact problems carry their own rate cost (nlp/build.py).
+    elsewhere 0. The weight used is Solution.ctrl_rate_weight. Contact problems carry their
+    own rate cost (nlp/build.py).
     lower_bound: "try" first looks for a motion with every control at 0 where that would be
     the objective's exact optimum (power, force, effort: objective 0; nlp/lower_bound.py);
     "off" solves the NLP as stated.

@@ -27,17 +27,21 @@ the answer is compared with after the solve (`compares`, nlp/needed.py).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import casadi as ca
 import numpy as np
 
 from ..objectives import objective_terms
 from ..problem import Problem
+from ..solution import Solution
 from .build import Nlp
 
 ZERO_AT_ZERO_CTRL = ("power", "force", "effort")  # integrands that vanish with the controls
 ATTEMPT_MAX_ITER = 50  # IPOPT iterations for the look (the MPA examples: 4 at every mesh)
+
+# How the solve runs IPOPT on an NLP: (nlp, x0, max_iter, duals or None) -> its Solution
+Run = Callable[[Nlp, np.ndarray, int, "dict[str, np.ndarray] | None"], Solution]
 
 LOWER_BOUND_NOTE = (
     "the objective's lower bound 0 is reached: a motion with every control at 0 (no actuator "
@@ -113,3 +117,12 @@ def plausible(fixed: Nlp) -> bool:
     equalities = int(np.count_nonzero(fixed.lbg == fixed.ubg))
     free = int(np.count_nonzero(fixed.lbx < fixed.ubx))
     return equalities <= free
+
+
+def at_zero(nlp: Nlp, run: Run, max_iter: int) -> Solution | None:
+    """The NLP with every control fixed at 0, solved by run from its start for at most
+    max_iter iterations; None where it cannot have a solution by counting (`plausible`)."""
+    fixed = fixed_at_zero(nlp)
+    if not plausible(fixed):
+        return None
+    return run(fixed, fixed.x0, max_iter, None)

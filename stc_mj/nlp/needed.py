@@ -46,7 +46,6 @@ The reported objective stays the user's; the regulariser is reported apart
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 
 import numpy as np
 
@@ -72,17 +71,12 @@ MAX_CONTROLS_TESTED = 8  # each control is one more solve; larger models skip th
 # 1.8% of its span; its mean 0.03%), while a spring in use averages tens of per cent.
 IDLE_SHARE = 0.01
 
-# (nlp, x0, max_iter, duals or None) -> its Solution
-Run = Callable[[Nlp, np.ndarray, int, "dict[str, np.ndarray] | None"], Solution]
+Run = lower_bound.Run  # (nlp, x0, max_iter, duals or None) -> its Solution
 
 
 def unpowered(nlp: Nlp, run: Run) -> Solution | None:
-    """The NLP's optimum with every control at 0 from nlp's start; None where that cannot
-    exist by counting (lower_bound.plausible)."""
-    fixed = lower_bound.fixed_at_zero(nlp)
-    if not lower_bound.plausible(fixed):
-        return None
-    return run(fixed, fixed.x0, MAX_ITER, None)
+    """The reference: lower_bound.at_zero with MAX_ITER iterations."""
+    return lower_bound.at_zero(nlp, run, MAX_ITER)
 
 
 def no_better(answer: Solution, reference: Solution | None, tol: float) -> bool:
@@ -151,11 +145,11 @@ def relative(candidate: float, answer: float) -> float:
     return (candidate - answer) / abs(answer) if answer else 0.0
 
 
-def decide(nlp: Nlp, answer: Solution, reference: Solution | None, run: Run) -> Solution:
+def decide(nlp: Nlp, answer: Solution, reference: Solution, run: Run) -> Solution:
     """The answer with the controls it does not need at exactly 0 (see the module's text). Its
     iterations and IPOPT record stay the solve's own (as for lower_bound's look); the seconds
     count every solve, and the message says what was found and the iterations it took."""
-    if answer.status is not Status.CONVERGED or reference is None:
+    if answer.status is not Status.CONVERGED:
         return answer
     names = nlp.model.actuator_names
     tol, best = nlp.options.tol, total(answer)

@@ -148,18 +148,18 @@ def solve(
         nlp = build_nlp(problem, options, warm=warm, stop=stop)
         try:
             interrupts.check()
-            spent, tried = 0.0, 0
-            fixed = None
-            if lower_bound.applies(problem, options.lower_bound):
-                fixed = lower_bound.fixed_at_zero(nlp)
-            if fixed is not None and lower_bound.plausible(fixed):
-                at_zero = _at_lower_bound(fixed, verbose)
-                if at_zero.status is Status.CONVERGED:
-                    return dataclasses.replace(at_zero, started_utc=started)
+            spent, tried, run = 0.0, 0, _runner(verbose)
+            at_zero = None
+            if lower_bound.applies(problem, options.lower_bound):  # the look (lower_bound.py)
+                at_zero = lower_bound.at_zero(nlp, run, lower_bound.ATTEMPT_MAX_ITER)
+            if at_zero is not None:
+                if at_zero.status is Status.CONVERGED:  # the objective's lower bound 0 reached
+                    note = f"{at_zero.message}; {lower_bound.LOWER_BOUND_NOTE}"
+                    return dataclasses.replace(at_zero, message=note, started_utc=started)
                 spent, tried = at_zero.solve_seconds, at_zero.iterations
             reference, weight = None, options.ctrl_rate_weight
             if lower_bound.compares(problem, options.lower_bound):  # a path: see needed.py
-                reference = needed.unpowered(nlp, _runner(verbose))
+                reference = needed.unpowered(nlp, run)
                 interrupts.check()
             auto = weight is None and nlp.contact is None
             if nlp.contact is not None:  # contact problems carry their own (build.py)
@@ -174,10 +174,10 @@ def solve(
             solution = _unpack(nlp, res, stats, seconds + spent)
             weight = 0.0 if weight is None else weight
             if auto and not needed.no_better(solution, reference, options.tol):  # needed.py
-                solution, nlp, weight = needed.regularised(nlp, solution, _runner(verbose))
+                solution, nlp, weight = needed.regularised(nlp, solution, run)
             solution = dataclasses.replace(solution, ctrl_rate_weight=weight)
             if reference is not None:
-                solution = needed.decide(nlp, solution, reference, _runner(verbose))
+                solution = needed.decide(nlp, solution, reference, run)
             if tried:  # the search for the bound's motion is part of this solve's work
                 solution = dataclasses.replace(
                     solution,
@@ -189,7 +189,7 @@ def solve(
     return dataclasses.replace(solution, started_utc=started)
 
 
-def _runner(verbose: bool) -> needed.Run:
+def _runner(verbose: bool) -> lower_bound.Run:
     """Solve an NLP from x0 for at most max_iter iterations; with duals (lam_x0, lam_g0)
     warm-started near the end of the central path, else cold."""
 
@@ -200,16 +200,3 @@ def _runner(verbose: bool) -> needed.Run:
         return _unpack(nlp, res, stats, seconds)
 
     return run
-
-
-def _at_lower_bound(fixed: Nlp, verbose: bool) -> Solution:
-    """Solve the NLP with every control fixed at 0 (see lower_bound.py), for at most
-    ATTEMPT_MAX_ITER iterations: converged means that the objective's lower bound 0 is reached,
-    said in the message."""
-    opts = ipopt_options(fixed, verbose=verbose, warm_started=False)
-    opts["ipopt.max_iter"] = min(opts["ipopt.max_iter"], lower_bound.ATTEMPT_MAX_ITER)
-    res, stats, seconds = run_ipopt(fixed, fixed.x0, {}, opts)
-    sol = _unpack(fixed, res, stats, seconds)
-    if sol.status is Status.CONVERGED:
-        return dataclasses.replace(sol, message=f"{sol.message}; {lower_bound.LOWER_BOUND_NOTE}")
-    return sol
