@@ -24,6 +24,7 @@ from fractions import Fraction
 import numpy as np
 
 PHASE_KINDS = ("stance", "flight")
+LANDINGS = ("at_rest", "impact")  # how a site lands: see Contact
 BOUNDARY_TOL = 1e-9
 ZERO_FORCE_AT_BOUNDARIES = True  # relative: a phase boundary this close to a node is that node
 
@@ -33,12 +34,17 @@ class Contact:
     """The sites that may touch the floor, the Coulomb friction coefficient (-), the floor's
     height (m, world z) and the clearance (m) every contact site keeps above the floor in the
     middle of a stretch off it (a parabola in time, 0 at take-off and touchdown): without it
-    the optimiser may skim a foot 0.5 mm over the floor through a whole "flight"."""
+    the optimiser may skim a foot 0.5 mm over the floor through a whole "flight".
+
+    landing: "at_rest" (a site lands with zero velocity, the floor's force rising from 0) or
+    "impact" (it lands moving and the floor stops it at once with an impulse inside the
+    friction cone: nlp/impact.py)."""
 
     sites: tuple[str, ...]
     friction: float = 1.0
     floor: float = 0.0
     clearance: float = 0.0
+    landing: str = "at_rest"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sites", tuple(str(s) for s in self.sites))
@@ -52,6 +58,10 @@ class Contact:
             raise ValueError(f"contact.floor must be a finite height in m (got {self.floor!r})")
         if not (math.isfinite(self.clearance) and 0 <= self.clearance <= 10):
             raise ValueError(f"contact.clearance must be in [0, 10] m (got {self.clearance!r})")
+        if self.landing not in LANDINGS:
+            raise ValueError(
+                f"contact.landing must be one of {', '.join(LANDINGS)} (got {self.landing!r})"
+            )
 
 
 @dataclass(frozen=True)
@@ -183,7 +193,9 @@ class PointSchedule:
     touchdown nodes);
     stance_of: (npts, nsite) int, index of the stance phase holding the point for that site
     (-1: none; at a node shared by two stances, the later one);
-    touchdown: (nsite,) list of point indices where a stance of the site begins after a flight.
+    touchdown: (nsite,) list of point indices where a stance of the site begins after a flight;
+    impacts: with landing "impact", (point index, sites on the floor there) of every node where
+    a site lands (the impulse acts on every site in stance at that node).
     """
 
     stance: np.ndarray
@@ -191,6 +203,7 @@ class PointSchedule:
     stance_of: np.ndarray
     touchdown: tuple[tuple[int, ...], ...]
     phase_start: np.ndarray  # (nphase + 1,) point index of every phase boundary
+    impacts: tuple[tuple[int, tuple[int, ...]], ...] = ()
 
 
 def point_schedule(
@@ -222,7 +235,11 @@ def point_schedule(
             after = stance[k + 1, j] if k < last else True
             if ZERO_FORCE_AT_BOUNDARIES and not (before and after):
                 active[k, j] = False  # take-off or touchdown: the force is 0 there
-    return PointSchedule(stance, active, stance_of, tuple(tuple(x) for x in touch), starts)
+    impacts: tuple[tuple[int, tuple[int, ...]], ...] = ()
+    if contact.landing == "impact":
+        lands = sorted({k for ks in touch for k in ks})
+        impacts = tuple((k, tuple(np.flatnonzero(stance[k]).tolist())) for k in lands)
+    return PointSchedule(stance, active, stance_of, tuple(tuple(x) for x in touch), starts, impacts)
 
 
 def phase_at(phases: tuple[Phase, ...], t: float) -> str:

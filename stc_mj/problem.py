@@ -264,7 +264,11 @@ class Problem:
         if d.get("contact") is not None:
             c = d["contact"]
             d["contact"] = Contact(
-                tuple(c["sites"]), c["friction"], c["floor"], c.get("clearance", 0.0)
+                tuple(c["sites"]),
+                c["friction"],
+                c["floor"],
+                c.get("clearance", 0.0),
+                c.get("landing", "at_rest"),
             )
         d["phases"] = tuple(
             Phase(

@@ -178,6 +178,9 @@ def _writing(run_dir: Path):
         raise
 
 
+# solution.npz's arrays of landings with an impact (Trajectory's fields of the same names)
+IMPACT_ARRAYS = ("impact_index", "qvel_pre_impact", "qacc_pre_impact", "impulse")
+
 _OUTPUT_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EDQUOT, errno.EPERM}
 
 
@@ -186,6 +189,9 @@ def _write_files(sol: Solution, tmp: Path, summary_extra: dict | None) -> None:
     arrays = {k: getattr(tr, k) for k in ARRAYS}
     if tr.contact_force is not None:  # (points, sites, 3) N, world axes
         arrays["contact_force"] = tr.contact_force
+    for k in IMPACT_ARRAYS:  # landings with an impact (the point indices stored as floats)
+        if getattr(tr, k) is not None:
+            arrays[k] = np.asarray(getattr(tr, k), float)
     arrays.update({f"nlp_{k}": v for k, v in (sol.nlp or {}).items()})
     np.savez(tmp / "solution.npz", **arrays)  # pyright: ignore[reportArgumentType]
     digest = hashlib.sha256((tmp / "solution.npz").read_bytes()).hexdigest()
@@ -395,6 +401,7 @@ def _read_arrays(npath: Path, digest: str | None) -> tuple[Trajectory, dict | No
             tr = Trajectory(
                 **{k: z[k] for k in ARRAYS},
                 contact_force=z["contact_force"] if "contact_force" in z.files else None,
+                **_impact_arrays(z),
             )
             nlp = {k[4:]: z[k] for k in z.files if k.startswith("nlp_")} or None
     except (zipfile.BadZipFile, EOFError, OSError) as exc:
@@ -405,6 +412,16 @@ def _read_arrays(npath: Path, digest: str | None) -> tuple[Trajectory, dict | No
 MAX_SUMMARY_BYTES = 10_000_000
 MAX_NPZ_BYTES = 2_000_000_000
 MAX_ARRAY_ELEMENTS = 100_000_000  # far above the largest mesh (4096 partitions, 2 points each)
+
+
+def _impact_arrays(z) -> dict[str, Any]:
+    """The impact arrays of an open solution.npz (None where absent), the point indices as
+    ints."""
+    out = {k: (z[k] if k in z.files else None) for k in IMPACT_ARRAYS}
+    index = out["impact_index"]
+    if index is not None:
+        out["impact_index"] = np.rint(index).astype(int)
+    return out
 
 
 def _check_npz_headers(npath: Path, data: bytes) -> None:

@@ -35,10 +35,39 @@ class Trajectory:
     is_node: np.ndarray  # (n,) bool
     dynamics_enforced: np.ndarray  # (n,) bool
     contact_force: np.ndarray | None = None  # (n, nsite, 3) N, world axes; 0 in flight
+    # landings with an impact (nlp/impact.py; None without): the point index of every impact
+    # node (qvel and qacc there are the post-impact values), the pre-impact velocity and
+    # acceleration there (nimpact, nv), and the floor's impulse on every site (nimpact,
+    # nsite, 3) N.s, world axes
+    impact_index: np.ndarray | None = None
+    qvel_pre_impact: np.ndarray | None = None
+    qacc_pre_impact: np.ndarray | None = None
+    impulse: np.ndarray | None = None
 
     def points(self) -> Points:
-        """Column-per-point view, as the transcriptions use."""
-        return Points(self.qpos.T, self.qvel.T, self.qacc.T, self.ctrl.T)
+        """Column-per-point view, as the transcriptions use (with the pre-impact values that the
+        interval ending at an impact integrates)."""
+        if self.impact_index is None:
+            return Points(self.qpos.T, self.qvel.T, self.qacc.T, self.ctrl.T)
+        assert self.qvel_pre_impact is not None and self.qacc_pre_impact is not None
+        return Points(
+            self.qpos.T,
+            self.qvel.T,
+            self.qacc.T,
+            self.ctrl.T,
+            pre_at=tuple(int(k) for k in self.impact_index),
+            pre_v=self.qvel_pre_impact.T,
+            pre_a=self.qacc_pre_impact.T,
+        )
+
+    def qvel_before(self) -> np.ndarray:
+        """(n, nv) qvel with the pre-impact velocity at every impact node: the velocity each
+        point has coming from the past (the flight's end at a landing)."""
+        if self.impact_index is None:
+            return self.qvel
+        out = self.qvel.copy()
+        out[self.impact_index] = self.qvel_pre_impact
+        return out
 
     def contact_force_at(self, times: np.ndarray) -> np.ndarray:
         """contact_force (N, world axes) at other times (s), linear between the points,

@@ -19,6 +19,7 @@ from ..transcription import Layout, Points, Transcription, get_transcription
 from . import constraints
 from .checks import check_memory, check_model, check_problem
 from .contact import ContactVariables, contact_variables
+from .impact import IMPULSE_UNIT_S, ImpactVariables, impact_start, impact_variables
 from .resolution import resolved_ctrl_upper
 from .timing import PhaseTiming, check_free_phases, interval_steps, phase_timing
 
@@ -52,6 +53,7 @@ class Nlp:
     # the control-rate cost (ctrl_rate_cost) without its weight, not yet in f: the automatic
     # weight (ctrl_rate_weight None) is chosen by the solve (nlp/needed.py, with_rate)
     rate_cost: ca.MX | None = None
+    impacts: ImpactVariables | None = None  # landings with an impulse (None: none)
 
     @property
     def model(self) -> Model:
@@ -104,9 +106,10 @@ def build_nlp(
     dec = tr.decision(lay, m.nq, m.nu)
     ctrl_upper = resolved_ctrl_upper(problem, options.partitions)
     cv = contact_variables(problem, lay)
+    iv = impact_variables(problem, lay, cv)
     timing = phase_timing(problem, tr, lay, _warm_durations(warm, problem))
     ctx = constraints.Context(
-        problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv, timing
+        problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv, timing, iv
     )
     cons = constraints.assemble([b for family in constraints.FAMILIES for b in family(ctx)])
     weights = None if timing is None else timing.weights
@@ -128,6 +131,13 @@ def build_nlp(
             cv, lay, dec.points, problem.ctrl_lower, ctrl_upper, timing
         )
         f = f + regulariser
+        if iv is not None:  # the pre-impact states and impulses follow the forces
+            impulses = impulse_regulariser(iv, lay)
+            regulariser += FORCE_REGULARISATION * impulses
+            f = f + FORCE_REGULARISATION * impulses
+            w = ca.vertcat(w, iv.w)
+            lbx, ubx = np.concatenate([lbx, iv.lbx]), np.concatenate([ubx, iv.ubx])
+            x0 = np.concatenate([x0, impact_start(iv, lay, start.q, start.v, start.a)])
     elif options.ctrl_rate_weight is None:  # the weight is the solve's choice (needed.py)
         rate_cost = ctrl_rate_cost(lay, dec.points, problem.ctrl_lower, ctrl_upper)
     elif options.ctrl_rate_weight > 0:
@@ -164,6 +174,7 @@ def build_nlp(
         cons.units,
         cons.blocks,
         rate_cost=rate_cost,
+        impacts=iv,
     )
 
 
@@ -190,6 +201,14 @@ def _warm_times(warm: Solution, lay: Layout, tr: Transcription) -> np.ndarray:
 # at 1e-6 it is far below the objectives' own size; it is reported apart, in
 # Solution.objective_regulariser with the rate cost below.
 FORCE_REGULARISATION = 1e-6
+
+
+def impulse_regulariser(iv: ImpactVariables, lay) -> ca.MX:
+    """Sum over impacts of |Lambda_c / (m g)|^2 / h, s: an impulse counted as the force that
+    would deliver it over one mean mesh step h, as force_regulariser counts a force (two sites
+    on one foot share an impulse as they share a force: the split is the least-norm one)."""
+    h = lay.duration / lay.partitions
+    return ca.sumsqr(iv.impulse) * IMPULSE_UNIT_S**2 / h
 
 
 def force_regulariser(cv: ContactVariables, lay, weights: ca.MX | None = None) -> ca.MX:

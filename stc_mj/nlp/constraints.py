@@ -32,6 +32,7 @@ from .contact import (
     qfrc_contact,
     site_functions,
 )
+from .impact import ImpactVariables, pre_impact_points, with_pre_impact_columns
 from .timing import PhaseTiming
 
 
@@ -50,6 +51,7 @@ class Context:
     stop: threading.Event  # the solve's cancellation token
     contact: ContactVariables | None = None  # the contact forces (None: contact-free)
     timing: PhaseTiming | None = None  # free phase durations (None: a fixed mesh)
+    impacts: ImpactVariables | None = None  # landings with an impulse (None: none)
 
     @property
     def point_labels(self) -> list[str]:
@@ -95,8 +97,17 @@ class Block:
 
 
 def defects(c: Context) -> list[Block]:
-    """The transcription's defects (its integration rule), per interval."""
+    """The transcription's defects (its integration rule), per interval; an interval that ends
+    at an impact integrates to the pre-impact state (impact.py)."""
     names = c.model.joint_names
+    steps = None if c.timing is None else c.timing.steps
+    found = c.transcription.defects(c.layout, c.points, steps)
+    if c.impacts is not None:
+        pre = c.transcription.defects(c.layout, pre_impact_points(c.points, c.impacts), steps)
+        found = [
+            (name, with_pre_impact_columns(expr, pre_expr, c.impacts))
+            for (name, expr), (_, pre_expr) in zip(found, pre, strict=True)
+        ]
     return [
         Block(
             name,
@@ -107,9 +118,7 @@ def defects(c: Context) -> list[Block]:
             c.interval_labels,
             unit=[u if name.startswith("q") else f"{u}/s" for u in c.coordinate_units],
         )
-        for name, expr in c.transcription.defects(
-            c.layout, c.points, None if c.timing is None else c.timing.steps
-        )
+        for name, expr in found
     ]
 
 
@@ -358,6 +367,100 @@ def friction_cone(c: Context) -> list[Block]:
     return out
 
 
+def _residual(c: Context, npts: int, name: str):
+    """The backend's residual qfrc_inverse - qfrc_actuator as a function of (q; v; a; ctrl)
+    columns (npts of them), and the callback that owns it (None for the symbolic backend)."""
+    if c.options.backend == "mujoco":
+        owner = MujocoResidual(
+            name,
+            c.model.mj,
+            npts,
+            second_order=c.options.hessian_approximation() == "exact",
+            stop=c.stop,
+        )
+        return owner, owner
+    assert c.symbolic is not None
+    return c.symbolic.residual.map(npts), None
+
+
+def impacts(c: Context) -> list[Block]:
+    """At every landing with an impact (impact.py): the flight's equations of motion at the
+    pre-impact state (N, N.m), impulse-momentum M (v+ - v-) = sum J^T Lambda (N.s, N.m.s), the
+    impulse in the friction cone (m g s) and the landing sites approaching the floor (m/s)."""
+    iv, cv, contact = c.impacts, c.contact, c.problem.contact
+    if iv is None or cv is None or contact is None:
+        return []
+    p, n, nv = c.points, len(iv.nodes), c.model.mj.nv
+    nodes = list(iv.nodes)
+    q, v, u = p.q[:, nodes], p.v[:, nodes], p.ctrl[:, nodes]
+    zero = ca.MX.zeros(nv, n)
+    z = ca.horzcat(
+        ca.vertcat(q, iv.v_pre, iv.a_pre, u),
+        ca.vertcat(q, zero, v - iv.v_pre, u),
+        ca.vertcat(q, zero, zero, u),
+    )
+    fn, owner = _residual(c, 3 * n, "impact_residual")
+    r = fn(z)
+    if c.symbolic is not None:
+        jtf = planar_qfrc_contact(c.symbolic, cv.site_ids).map(n)
+    else:
+        jtf = qfrc_contact(c.model, cv.site_ids).map(n)
+    # the node's own forces act before the impact too (0 at the sites that land)
+    flight = r[:, :n] - jtf(q, cv.newton[:, nodes])
+    m_dv = r[:, n : 2 * n] - r[:, 2 * n :]
+    labels = [c.point_labels[k] for k in nodes]
+    names = c.model.joint_names
+    units = c.force_units
+    out = [
+        Block("pre-impact dynamics", flight, 0.0, 0.0, names, labels, True, owner, unit=units),
+        Block(
+            "impulse",
+            m_dv - jtf(q, iv.newton_seconds),
+            0.0,
+            0.0,
+            names,
+            labels,
+            unit=[f"{x}.s" for x in units],
+        ),
+    ]
+    mu = contact.friction
+    for j, site in enumerate(contact.sites):
+        at = [i for i in range(n) if j in iv.sites[i]]
+        if not at:
+            continue
+        lam = iv.impulse[3 * j : 3 * j + 3, at]
+        for a in (ax for ax in cv.free_axes if ax != 2):
+            out.append(
+                Block(
+                    f"impulse cone {AXES[a]}",
+                    ca.vertcat(lam[a, :] - mu * lam[2, :], lam[a, :] + mu * lam[2, :]),
+                    np.array([-np.inf, 0.0]),
+                    np.array([0.0, np.inf]),
+                    [f"{site}: L{AXES[a]} - mu Lz", f"{site}: L{AXES[a]} + mu Lz"],
+                    [labels[i] for i in at],
+                    unit="m g s",
+                )
+            )
+    _, velocity = site_functions(c.model, cv.site_ids)
+    vel = velocity.map(n)(q, iv.v_pre)  # (3, nsite * n)
+    for j, site in enumerate(contact.sites):
+        at = [i for i in range(n) if j in iv.landing[i]]
+        if at:
+            vz = ca.horzcat(*[vel[2, i * len(cv.site_ids) + j] for i in at])
+            out.append(
+                Block(
+                    "approach vz",
+                    vz,
+                    -np.inf,
+                    0.0,
+                    [site],
+                    [labels[i] for i in at],
+                    unit="m/s",
+                )
+            )
+    return out
+
+
 def stance_pins(c: Context) -> list[Block]:
     """Sites in stance on the floor without slipping, and at rest where they land (m, m/s)."""
     cv, contact = c.contact, c.problem.contact
@@ -381,11 +484,16 @@ def stance_pins(c: Context) -> list[Block]:
         lo, hi = int(starts[i]), int(starts[i + 1])
         local = [contact.sites.index(s) for s in ph.sites]
         rows = pin_rows(c.model, [cv.site_ids[j] for j in local], cv.free_axes)
+        before = c.problem.phases[i - 1] if i > 0 else None
         for ls, a in rows:
             j, site = local[ls], contact.sites[local[ls]]
             nodes = [k for k in range(lo, hi + 1) if c.layout.is_node[k]]
+            # a stance right before that holds this site pins it at the shared node already (an
+            # independent set of its rows fixes the site there): the same rows twice would
+            # break the constraint qualification
+            held = before is not None and before.kind == "stance" and site in before.sites
             if a == 2:
-                pts = [k for k in nodes if k not in fixed]
+                pts = [k for k in nodes if k not in fixed and not (held and k == lo)]
                 target: ca.MX | float = contact.floor
             else:
                 pts = [k for k in nodes[1:] if not (k in fixed and lo in fixed)]
@@ -413,6 +521,8 @@ def stance_pins(c: Context) -> list[Block]:
             still = [k for k in cv.schedule.touchdown[j] if k == lo]
             if not c.layout.is_node.all():
                 still = [k for k in nodes if k not in rest or k in still]
+            if held:
+                still = [k for k in still if k != lo]
             if still:
                 at_v = velocity.map(len(still))(p.q[:, still], p.v[:, still])
                 out.append(
@@ -442,6 +552,7 @@ FAMILIES: tuple[Callable[[Context], list[Block]], ...] = (
     angular_speed,
     friction_cone,
     stance_pins,
+    impacts,
     phase_durations,
 )
 

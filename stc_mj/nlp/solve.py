@@ -52,9 +52,21 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
     extra = nlp.regulariser if nlp.regulariser is not None else ca.MX(0)
     force = nlp.contact.newton if nlp.contact is not None else ca.MX(0)
     times = nlp.timing.times if nlp.timing is not None else ca.MX(ca.DM(lay.t))
-    outs = [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum, extra, force, times]
+    iv = nlp.impacts
+    pre = (iv.v_pre, iv.a_pre, iv.newton_seconds) if iv is not None else (ca.MX(0),) * 3
+    outs = [p.q, p.v, p.a, p.ctrl, nlp.g, node_sum, extra, force, times, *pre]
     unpack = ca.Function("unpack", [nlp.w], outs)
-    q, v, a, ctrl, g, node_sum, extra, force, times = (np.array(x) for x in unpack(w))
+    q, v, a, ctrl, g, node_sum, extra, force, times, v_pre, a_pre, impulse = (
+        np.array(x) for x in unpack(w)
+    )
+    impacts: dict[str, Any] = {}
+    if iv is not None:
+        impacts = {
+            "impact_index": np.array(iv.nodes, int),
+            "qvel_pre_impact": v_pre.T,
+            "qacc_pre_impact": a_pre.T,
+            "impulse": impulse.T.reshape(len(iv.nodes), -1, 3),
+        }
     t = lay.t.copy() if nlp.timing is None else times.ravel()
     if nlp.timing is not None:
         t[-1] = problem.duration  # the sum constraint holds it to IPOPT's tolerance
@@ -105,6 +117,7 @@ def _unpack(nlp: Nlp, res: dict[str, Any], stats: dict[str, Any], seconds: float
             is_node=lay.is_node.copy(),
             dynamics_enforced=lay.dynamics.copy(),
             contact_force=(None if nlp.contact is None else force.T.reshape(lay.npts, -1, 3)),
+            **impacts,
         ),
     )
 

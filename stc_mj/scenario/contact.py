@@ -4,6 +4,8 @@
 sites = ["heel", "toe"]     # MuJoCo sites that may touch the floor
 friction = 0.9              # Coulomb coefficient (default 1)
 floor = 0.0                 # the floor's height, m (default 0)
+clearance = 0.005           # m above the floor in mid-flight (default 0)
+landing = "impact"          # "at_rest" (default: sites land with zero velocity) or "impact"
 
 [[phases]]                  # in time order; their durations add up to the duration
 kind = "stance"             # "stance" (sites on the floor) or "flight"
@@ -18,10 +20,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..phases import PHASE_KINDS, Contact, Phase
+from ..phases import LANDINGS, PHASE_KINDS, Contact, Phase
 from .reader import ScenarioError, _Reader
 
-CONTACT_KEYS = ("sites", "friction", "floor", "clearance")
+CONTACT_KEYS = ("sites", "friction", "floor", "clearance", "landing")
 PHASE_KEYS = ("kind", "sites", "duration", "free", "min_duration", "max_duration")
 
 
@@ -48,6 +50,7 @@ def contact_fields(r: _Reader, data: dict) -> dict[str, Any]:
         r.number(table.get("friction", 1.0), "contact.friction", positive=True),
         r.number(table.get("floor", 0.0), "contact.floor"),
         r.number(table.get("clearance", 0.0), "contact.clearance"),
+        r.choice(table.get("landing", "at_rest"), "contact.landing", LANDINGS),
     )
     raw = data.get("phases")
     if not isinstance(raw, list) or not raw or not all(isinstance(p, dict) for p in raw):

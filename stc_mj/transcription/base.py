@@ -78,6 +78,20 @@ class Points:
     v: Any
     a: Any
     ctrl: Any
+    # impacts (numpy values only): at the points pre_at, the velocity and acceleration before
+    # the impact, (nv, len(pre_at)) each; the interval that ends there integrates them
+    pre_at: tuple[int, ...] = ()
+    pre_v: Any = None
+    pre_a: Any = None
+
+    def before(self) -> Points:
+        """The points with the pre-impact values in place at pre_at (self without impacts)."""
+        if not self.pre_at:
+            return self
+        v, a = np.array(self.v, float), np.array(self.a, float)
+        v[:, list(self.pre_at)] = self.pre_v
+        a[:, list(self.pre_at)] = self.pre_a
+        return Points(self.q, v, a, self.ctrl)
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,10 +194,13 @@ class Transcription(ABC):
         idx, starts = intervals_holding(layout, times)
         rows = [p.q.shape[0], p.v.shape[0], p.ctrl.shape[0]]
         out = [np.empty((times.size, r)) for r in rows]
+        ends = np.flatnonzero(layout.is_node)[1:]  # the point where every interval ends
+        before = p.before()
         for i in np.unique(idx):
             sel = idx == i
             tau = (times[sel] - starts[sel])[None, :]
-            for o, x in zip(out, self.segment(layout, p, int(i), tau), strict=True):
+            own = before if int(ends[i]) in p.pre_at else p  # an interval ending at an impact
+            for o, x in zip(out, self.segment(layout, own, int(i), tau), strict=True):
                 o[sel] = np.asarray(x).T
         return tuple(out)
 

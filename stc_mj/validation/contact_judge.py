@@ -121,6 +121,7 @@ def reference(sol: Solution, m: mujoco.MjModel) -> tuple[ContactReference, float
     q, v, _ = tr.sample(lay, pts, t)
     ctrl = tr.sample(lay, pts, (np.arange(nstep) + 0.5) * dt)[2]
     force = sol.trajectory.contact_force_at(t)
+    force = with_impulses(force, sol.trajectory, dt)
     offset = 0.0
     starts_on_floor = p.phases[0].kind == "stance"
     if starts_on_floor and _has_vertical_base(m):
@@ -128,6 +129,19 @@ def reference(sol: Solution, m: mujoco.MjModel) -> tuple[ContactReference, float
         q = lowered(m, q, offset)
     lo, hi = actuator_limits(m, p.ctrl_lower, p.ctrl_upper)
     return ContactReference(t, q, v, ctrl, force, p.contact.sites, lo, hi), offset
+
+
+def with_impulses(force: np.ndarray, tr, dt: float) -> np.ndarray:
+    """The planned forces at the physics steps (len(t), nsite, 3) N with every landing's impulse
+    (N.s) spread over the physics step that starts at its node, as a force of impulse / dt: the
+    interval averages then carry the momentum the plan's impact takes out."""
+    if tr.impulse is None:
+        return force
+    out = force.copy()
+    for k, impulse in zip(tr.impact_index, tr.impulse, strict=True):
+        step = min(round(float(tr.t[k]) / dt), len(out) - 1)
+        out[step] += impulse / dt
+    return out
 
 
 def actuator_limits(m: mujoco.MjModel, lower, upper) -> tuple[np.ndarray, np.ndarray]:
@@ -288,7 +302,8 @@ def flight_drifts(sol: Solution) -> tuple[dict, ...]:
         if ph.kind != "flight":
             continue
         on = (tr.t >= b[i] - 1e-9) & (tr.t <= b[i + 1] + 1e-9)
-        inv = invariants(m, tr.t[on], tr.qpos[on], tr.qvel[on])
+        # a landing with an impact ends the flight at its pre-impact velocity
+        inv = invariants(m, tr.t[on], tr.qpos[on], tr.qvel_before()[on])
         mass = float(m.body_subtreemass[0])
         g = -float(m.opt.gravity[2])
         vz = inv.momentum_z_plus_mgt / mass - g * inv.t
