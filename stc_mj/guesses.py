@@ -9,6 +9,7 @@ a = 0 as the thesis had it), ctrl constant at the problem's ctrl_guess.
   com_path    centre of mass on the curve, angles linear (thesis, com_path)
   ballistic   centre of mass on the free-flight parabola between the poses' centres of mass,
               angles linear: the motion every unpowered flight follows
+  rollout     MuJoCo's simulation of a given control schedule (rollout.py)
   auto        the thesis's choice for the objective (linear, base_path or com_path); linear
               for every other objective and for models that are not planar chains
 base_path, com_path and ballistic move a planar chain's base (the lamp, a [figure]).
@@ -24,6 +25,7 @@ from .objectives import path_targets
 from .options import GUESSES, SolveOptions
 from .phases import boundaries
 from .problem import OBJECTIVES, Problem, objective_terms
+from .rollout import rollout_guess
 from .solution import Solution
 from .transcription import Points, get_transcription
 
@@ -98,6 +100,8 @@ def initial_guess(problem: Problem, options: SolveOptions, t: np.ndarray) -> Poi
         raise ValueError(f"unknown guess '{kind}'; accepted: {', '.join(GUESSES)}")
     if kind == "auto":
         kind = auto_guess(problem)
+    if kind == "rollout":  # MuJoCo's simulation of a control schedule (rollout.py)
+        return rollout_guess(problem, options.rollout_ctrl, t)
     if kind != "linear" and not problem.model.is_planar_chain:
         raise ValueError(
             f"guess '{kind}' moves a planar chain's base; this model is not one: use linear"

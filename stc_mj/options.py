@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from .ipopt_options import check_ipopt_option
 from .problem import Problem
+from .rollout import check_schedule
 from .transcription import TRANSCRIPTIONS as _TRANSCRIPTIONS
 
 if TYPE_CHECKING:
@@ -25,7 +26,7 @@ BACKENDS = ("mujoco", "symbolic")  # dynamics/: MuJoCo's inverse dynamics, or th
 HESSIANS = ("auto", "exact", "limited-memory")
 LOWER_BOUNDS = ("try", "off")  # nlp/lower_bound.py
 MIDPOINT_CTRLS = ("auto", "free", "linear")  # Hermite-Simpson's midpoint controls
-GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic")  # guesses.py
+GUESSES = ("auto", "linear", "base_path", "com_path", "ballistic", "rollout")  # guesses.py
 TRANSCRIPTIONS = tuple(_TRANSCRIPTIONS)  # the registry in transcription/
 
 
@@ -39,7 +40,9 @@ class SolveOptions:
     hessian: "exact" (symbolic: automatic differentiation; mujoco: central differences of
     MuJoCo's Jacobians), "limited-memory" (IPOPT's L-BFGS) or "auto" (= exact).
     guess: the initial guess (guesses.py); ctrl_guess: the controls' start (None: 0 clipped into
-    the bounds), one per actuator. max_iter, tol: IPOPT's iteration limit and tolerance.
+    the bounds), one per actuator; rollout_ctrl: guess "rollout"'s control schedule, rows (t s,
+    u_1 .. u_nu), each held until the next row (rollout.py). max_iter, tol: IPOPT's
+    iteration limit and tolerance.
     ipopt: further IPOPT options, name -> value, from the allow-list of ipopt_options.py
     (numerical and algorithmic options only: nothing that loads a library or writes a file);
     stored as sorted pairs, `ipopt_options` gives a dict.
@@ -64,6 +67,7 @@ class SolveOptions:
     hessian: str = "auto"
     guess: str = "auto"
     ctrl_guess: tuple[float, ...] | None = None
+    rollout_ctrl: tuple[tuple[float, ...], ...] = ()
     max_iter: int = 1000
     tol: float = 1e-6
     ipopt: tuple[tuple[str, Any], ...] = ()
@@ -80,6 +84,14 @@ class SolveOptions:
             for i, x in enumerate(self.ctrl_guess):
                 if not math.isfinite(x):
                     raise ValueError(f"ctrl_guess[{i}] must be a finite number (got {x!r})")
+        if self.guess == "rollout" and not self.rollout_ctrl:
+            raise ValueError(
+                "guess 'rollout' needs a control schedule (a scenario's [rollout] ctrl rows)"
+            )
+        if self.rollout_ctrl:
+            object.__setattr__(self, "rollout_ctrl", check_schedule(self.rollout_ctrl))
+            if self.guess != "rollout":
+                raise ValueError(f"rollout_ctrl needs guess 'rollout' (got guess '{self.guess}')")
         p = self.partitions
         if isinstance(p, bool) or not isinstance(p, int) or not 2 <= p <= MAX_PARTITIONS:
             raise ValueError(f"partitions must be an integer in [2, {MAX_PARTITIONS}] (got {p!r})")
@@ -149,6 +161,7 @@ class SolveOptions:
         kw.setdefault("ctrl_rate_weight", 0.0)  # runs from before the automatic weight
         if kw.get("ctrl_guess") is not None:
             kw["ctrl_guess"] = tuple(kw["ctrl_guess"])
+        kw["rollout_ctrl"] = tuple(tuple(r) for r in kw.get("rollout_ctrl", ()))
         return SolveOptions(**kw)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import casadi as ca
 import mujoco
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ import stc_mj
 from stc_mj.dynamics.inverse import MujocoResidual
 from stc_mj.dynamics.planar import planar_chain
 from stc_mj.dynamics.symbolic import symbolic_model
+from stc_mj.nlp.build import build_nlp
 from stc_mj.nlp.contact import planar_qfrc_contact, qfrc_contact
 from stc_mj.options import SolveOptions
 from stc_mj.phases import Contact, Phase, fitting_partitions, point_schedule
@@ -789,3 +791,18 @@ def test_phase_overlay_names_the_phase_at_a_time():
     assert phase_at(phases, 0.75) == "flight (3/4, 0.6-0.9 s)"
     assert phase_at(phases, 1.5) == "stance on heel, toe (4/4, 0.9-1.5 s)"
     assert phase_at((), 0.3) == ""
+
+
+def test_stance_pins_have_no_repeated_rows_where_two_stances_share_a_site():
+    """The hop's crouch (heel, toe) hands the toe over to the toe-only push-off at a shared
+    node: the push-off must not pin the toe there again (the same rows twice break the
+    constraint qualification; the springs-only lamp hop stalled at 1500 iterations with its
+    dual infeasibility on the shared node's velocity). The pins' Jacobian at the starting point
+    has full row rank (singular values above 1e-9 of the largest)."""
+    scenario = stc_mj.load_scenario(HOP)
+    nlp = build_nlp(scenario.problem, scenario.options)
+    rows = [i for i, b in enumerate(nlp.blocks) if b.startswith("stance")]
+    jac = ca.Function("j", [nlp.w], [ca.jacobian(nlp.g[rows], nlp.w)])
+    sv = np.linalg.svd(np.array(jac(nlp.x0)), compute_uv=False)
+    assert len(rows) > 0 and sv.min() > 1e-9 * sv.max()
+    nlp.release()

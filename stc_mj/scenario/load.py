@@ -58,8 +58,10 @@ TOP = (
     "expect",
     "contact",
     "phases",
+    "rollout",
 )
 TABLES = {
+    "rollout": ("ctrl",),
     "stiffness": ("lower", "upper", "guess"),
     "controls": ("lower", "upper", "guess"),
     "resolution": ("omega_h", "angle_step", "step"),
@@ -152,6 +154,23 @@ def _partitions(r: _Reader, data: dict) -> int:
     return partitions
 
 
+def _rollout(r: _Reader, data: dict) -> tuple[tuple[float, ...], ...]:
+    """[rollout] ctrl: the control schedule guess "rollout" simulates (rows t, u_1 .. u_nu)."""
+    if "rollout" not in data:
+        return ()
+    table = data["rollout"]
+    rows = table.get("ctrl") if isinstance(table, dict) else None
+    if not isinstance(rows, list) or not rows or not all(isinstance(x, list) for x in rows):
+        r.fail("rollout.ctrl", "rows [t, u_1, .., u_nu] (s, then one control per actuator)", rows)
+    assert isinstance(rows, list)
+    for i, row in enumerate(rows):
+        for j, x in enumerate(row):
+            r.number(x, f"rollout.ctrl[{i + 1}][{j + 1}]")
+    if data.get("guess", "rollout") != "rollout":
+        r.fail("guess", "'rollout' (or nothing) with a [rollout] table", data["guess"])
+    return tuple(tuple(float(x) for x in row) for row in rows)
+
+
 def _solver(r: _Reader, solver: dict, mode: str) -> dict[str, Any]:
     """SolveOptions fields max_iter, tol, ipopt, midpoint_ctrl and ctrl_rate_weight of the
     [solver] table (hessian: later)."""
@@ -223,6 +242,8 @@ def scenario_problem(
     solver_kw = _solver(r, solver, mode)  # SolveOptions sorts the IPOPT options
     floor, name = _floor_and_name(r, data, model.is_planar_chain or "contact" in data)
     ctrl_guess = fields.pop("ctrl_guess")
+    rollout_ctrl = _rollout(r, data)
+    default_guess = "rollout" if rollout_ctrl else "auto"
     try:
         problem = Problem(
             model=model,
@@ -246,8 +267,9 @@ def scenario_problem(
             ),
             backend=r.choice(data.get("backend", "mujoco"), "backend", BACKENDS),
             hessian=r.choice(solver.get("hessian", "auto"), "solver.hessian", HESSIANS),
-            guess=r.choice(data.get("guess", "auto"), "guess", GUESSES),
+            guess=r.choice(data.get("guess", default_guess), "guess", GUESSES),
             ctrl_guess=ctrl_guess,
+            rollout_ctrl=rollout_ctrl,
             **solver_kw,
         )
         return Scenario(problem, options, read_expect(r, data.get("expect")))
