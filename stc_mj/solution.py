@@ -215,9 +215,26 @@ class Solution:
             "dynamics_points": _describe_points(tr),
             "contact_sites": [] if p.contact is None else list(p.contact.sites),
             "phases": phase_table(self.phases),
+            "impacts": self.impact_table(),
             "problem": self.problem.to_dict(),
             "options": self.options.to_dict(),
         }
+
+    def impact_table(self) -> list[dict[str, Any]]:
+        """Every landing with an impact as summary.json lists it: t (s), and per contact site
+        the floor's impulse (N.s, world axes x, y, z; 0 where the site is off the floor)."""
+        tr, p = self.trajectory, self.problem
+        if tr.impact_index is None or tr.impulse is None or p.contact is None:
+            return []
+        return [
+            {
+                "t_s": float(tr.t[k]),
+                "impulse_Ns": {
+                    s: [float(x) for x in imp[j]] for j, s in enumerate(p.contact.sites)
+                },
+            }
+            for k, imp in zip(tr.impact_index, tr.impulse, strict=True)
+        ]
 
 
 def phase_table(phases: tuple[Phase, ...]) -> list[dict[str, Any]]:

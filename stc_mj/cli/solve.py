@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -196,6 +197,9 @@ def _print_solution(sol, out, on_bounds: dict) -> None:
             print(f"  note: {line}")
     if sol.free_durations:
         print(f"  phases as solved: {free_phases_text(sol)}")
+    for row in sol.impact_table():
+        parts = ", ".join(f"{s} {math.hypot(*v):.3g}" for s, v in row["impulse_Ns"].items())
+        print(f"  landing at {row['t_s']:.4g} s with an impact: floor impulse {parts} N.s")
     print(f"  written to {out}")
 
 

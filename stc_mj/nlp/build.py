@@ -19,6 +19,7 @@ from ..transcription import Layout, Points, Transcription, get_transcription
 from . import constraints
 from .checks import check_memory, check_model, check_problem
 from .contact import ContactVariables, contact_variables
+from .families import FAMILIES
 from .impact import IMPULSE_UNIT_S, ImpactVariables, impact_start, impact_variables
 from .resolution import resolved_ctrl_upper
 from .timing import PhaseTiming, check_free_phases, interval_steps, phase_timing
@@ -111,7 +112,7 @@ def build_nlp(
     ctx = constraints.Context(
         problem, options, model, tr, lay, dec.points, ctrl_upper, sym, stop, cv, timing, iv
     )
-    cons = constraints.assemble([b for family in constraints.FAMILIES for b in family(ctx)])
+    cons = constraints.assemble([b for family in FAMILIES for b in family(ctx)])
     weights = None if timing is None else timing.weights
     f = objective_expression(problem, model.kinematics, lay, dec.points, weights)
     lbx, ubx = _bounds(lay, dec.blocks, m.nq, m.nu, dec.w.numel(), problem.ctrl_lower, ctrl_upper)

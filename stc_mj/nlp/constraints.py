@@ -1,16 +1,16 @@
-"""The NLP's constraint families, one small builder each, and their assembly into g(w).
+"""The NLP's constraint families of the motion, one small builder each, and their assembly
+into g(w) (the families of contact are in stance.py, their order in families.py).
 
 Every family returns `Block`s: an expression (rows x columns, CasADi MX), its bounds, and labels
 so that the worst violation can be named ("floor z[tip3] at t=0.25s"). Units are the
 constraint's own: N and N.m (dynamics), m and rad (poses, keyframes, floor, ranges), rad/s
-(angular speed), the actuators' units (control hull), N / (m g) (friction cone), m and m/s
-(stance pins, touchdown velocities).
+(angular speed), the actuators' units (control hull).
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -25,12 +25,9 @@ from ..options import SolveOptions
 from ..problem import Problem
 from ..transcription import Layout, Points, Transcription
 from .contact import (
-    AXES,
     ContactVariables,
-    pin_rows,
     planar_qfrc_contact,
     qfrc_contact,
-    site_functions,
 )
 from .impact import ImpactVariables, pre_impact_points, with_pre_impact_columns
 from .timing import PhaseTiming
@@ -131,24 +128,29 @@ def phase_durations(c: Context) -> list[Block]:
     return [Block("phase durations", total, d, d, ["sum"], ["all phases"], unit="s")]
 
 
-def dynamics(c: Context) -> list[Block]:
-    """qfrc_inverse - qfrc_actuator = 0 at the transcription's dynamics points (N, N.m)."""
-    p, m = c.points, c.model.mj
-    idx = np.flatnonzero(c.layout.dynamics)
-    z = ca.vertcat(p.q, p.v, p.a, p.ctrl)[:, idx.tolist()]
-    owner = None
+def residual_function(c: Context, npts: int, name: str):
+    """The backend's residual qfrc_inverse - qfrc_actuator as a function of (q; v; a; ctrl)
+    columns (npts of them), and the callback that owns it (None for the symbolic backend)."""
     if c.options.backend == "mujoco":
         owner = MujocoResidual(
-            "mujoco_residual",
-            m,
-            idx.size,
+            name,
+            c.model.mj,
+            npts,
             second_order=c.options.hessian_approximation() == "exact",
             stop=c.stop,
         )
-        r = owner(z)
-    else:
-        assert c.symbolic is not None
-        r = c.symbolic.residual.map(idx.size)(z)
+        return owner, owner
+    assert c.symbolic is not None
+    return c.symbolic.residual.map(npts), None
+
+
+def dynamics(c: Context) -> list[Block]:
+    """qfrc_inverse - qfrc_actuator = 0 at the transcription's dynamics points (N, N.m)."""
+    p = c.points
+    idx = np.flatnonzero(c.layout.dynamics)
+    z = ca.vertcat(p.q, p.v, p.a, p.ctrl)[:, idx.tolist()]
+    fn, owner = residual_function(c, idx.size, "mujoco_residual")
+    r = fn(z)
     if c.contact is not None:  # - sum_c J_c^T f_c: the floor's push, from the backend's own
         # kinematics (the symbolic backend's planar geometry is the independent witness)
         if c.symbolic is not None:
@@ -340,221 +342,6 @@ def angular_speed(c: Context) -> list[Block]:
     rows = ca.DM(coords.angle_rows())
     v = rows @ c.points.v
     return [Block("angular speed", v, -w_max, w_max, names, c.point_labels, unit="rad/s")]
-
-
-def friction_cone(c: Context) -> list[Block]:
-    """|f_t| <= mu f_z for every tangential axis at every point of contact (forces / weight)."""
-    cv = c.contact
-    if cv is None:
-        return []
-    assert c.problem.contact is not None
-    mu, labels, out = c.problem.contact.friction, c.point_labels, []
-    for j, site in enumerate(c.problem.contact.sites):
-        pts = np.flatnonzero(cv.schedule.active[:, j]).tolist()
-        f = cv.force[3 * j : 3 * j + 3, pts]
-        for a in (ax for ax in cv.free_axes if ax != 2):
-            out.append(
-                Block(
-                    f"friction cone {AXES[a]}",
-                    ca.vertcat(f[a, :] - mu * f[2, :], f[a, :] + mu * f[2, :]),
-                    np.array([-np.inf, 0.0]),
-                    np.array([0.0, np.inf]),
-                    [f"{site}: f{AXES[a]} - mu fz", f"{site}: f{AXES[a]} + mu fz"],
-                    [labels[k] for k in pts],
-                    unit="m g",
-                )
-            )
-    return out
-
-
-def _residual(c: Context, npts: int, name: str):
-    """The backend's residual qfrc_inverse - qfrc_actuator as a function of (q; v; a; ctrl)
-    columns (npts of them), and the callback that owns it (None for the symbolic backend)."""
-    if c.options.backend == "mujoco":
-        owner = MujocoResidual(
-            name,
-            c.model.mj,
-            npts,
-            second_order=c.options.hessian_approximation() == "exact",
-            stop=c.stop,
-        )
-        return owner, owner
-    assert c.symbolic is not None
-    return c.symbolic.residual.map(npts), None
-
-
-def impacts(c: Context) -> list[Block]:
-    """At every landing with an impact (impact.py): the flight's equations of motion at the
-    pre-impact state (N, N.m), impulse-momentum M (v+ - v-) = sum J^T Lambda (N.s, N.m.s), the
-    impulse in the friction cone (m g s) and the landing sites approaching the floor (m/s)."""
-    iv, cv, contact = c.impacts, c.contact, c.problem.contact
-    if iv is None or cv is None or contact is None:
-        return []
-    p, n, nv = c.points, len(iv.nodes), c.model.mj.nv
-    nodes = list(iv.nodes)
-    q, v, u = p.q[:, nodes], p.v[:, nodes], p.ctrl[:, nodes]
-    zero = ca.MX.zeros(nv, n)
-    z = ca.horzcat(
-        ca.vertcat(q, iv.v_pre, iv.a_pre, u),
-        ca.vertcat(q, zero, v - iv.v_pre, u),
-        ca.vertcat(q, zero, zero, u),
-    )
-    fn, owner = _residual(c, 3 * n, "impact_residual")
-    r = fn(z)
-    if c.symbolic is not None:
-        jtf = planar_qfrc_contact(c.symbolic, cv.site_ids).map(n)
-    else:
-        jtf = qfrc_contact(c.model, cv.site_ids).map(n)
-    # the node's own forces act before the impact too (0 at the sites that land)
-    flight = r[:, :n] - jtf(q, cv.newton[:, nodes])
-    m_dv = r[:, n : 2 * n] - r[:, 2 * n :]
-    labels = [c.point_labels[k] for k in nodes]
-    names = c.model.joint_names
-    units = c.force_units
-    out = [
-        Block("pre-impact dynamics", flight, 0.0, 0.0, names, labels, True, owner, unit=units),
-        Block(
-            "impulse",
-            m_dv - jtf(q, iv.newton_seconds),
-            0.0,
-            0.0,
-            names,
-            labels,
-            unit=[f"{x}.s" for x in units],
-        ),
-    ]
-    mu = contact.friction
-    for j, site in enumerate(contact.sites):
-        at = [i for i in range(n) if j in iv.sites[i]]
-        if not at:
-            continue
-        lam = iv.impulse[3 * j : 3 * j + 3, at]
-        for a in (ax for ax in cv.free_axes if ax != 2):
-            out.append(
-                Block(
-                    f"impulse cone {AXES[a]}",
-                    ca.vertcat(lam[a, :] - mu * lam[2, :], lam[a, :] + mu * lam[2, :]),
-                    np.array([-np.inf, 0.0]),
-                    np.array([0.0, np.inf]),
-                    [f"{site}: L{AXES[a]} - mu Lz", f"{site}: L{AXES[a]} + mu Lz"],
-                    [labels[i] for i in at],
-                    unit="m g s",
-                )
-            )
-    _, velocity = site_functions(c.model, cv.site_ids)
-    vel = velocity.map(n)(q, iv.v_pre)  # (3, nsite * n)
-    for j, site in enumerate(contact.sites):
-        at = [i for i in range(n) if j in iv.landing[i]]
-        if at:
-            vz = ca.horzcat(*[vel[2, i * len(cv.site_ids) + j] for i in at])
-            out.append(
-                Block(
-                    "approach vz",
-                    vz,
-                    -np.inf,
-                    0.0,
-                    [site],
-                    [labels[i] for i in at],
-                    unit="m/s",
-                )
-            )
-    return out
-
-
-def stance_pins(c: Context) -> list[Block]:
-    """Sites in stance on the floor without slipping, and at rest where they land (m, m/s)."""
-    cv, contact = c.contact, c.problem.contact
-    if cv is None or contact is None:
-        return []
-    position, velocity = site_functions(c.model, cv.site_ids)
-    p, labels, last = c.points, c.point_labels, c.layout.npts - 1
-    fixed = {0, last}  # the poses fix q there: a pin would repeat them
-    rest = {
-        0 if k.t < 1e-12 else last
-        for k in c.problem.keyframes
-        if k.order == 1
-        and (k.t < 1e-12 or k.t > c.problem.duration - 1e-12)
-        and np.linalg.matrix_rank(np.array(k.rows)) == c.model.mj.nv
-    }  # fully fixed velocities there: a velocity pin would repeat them
-    out = []
-    starts = cv.schedule.phase_start
-    for i, ph in enumerate(c.problem.phases):
-        if ph.kind != "stance":
-            continue
-        lo, hi = int(starts[i]), int(starts[i + 1])
-        local = [contact.sites.index(s) for s in ph.sites]
-        rows = pin_rows(c.model, [cv.site_ids[j] for j in local], cv.free_axes)
-        before = c.problem.phases[i - 1] if i > 0 else None
-        for ls, a in rows:
-            j, site = local[ls], contact.sites[local[ls]]
-            nodes = [k for k in range(lo, hi + 1) if c.layout.is_node[k]]
-            # a stance right before that holds this site pins it at the shared node already (an
-            # independent set of its rows fixes the site there): the same rows twice would
-            # break the constraint qualification
-            held = before is not None and before.kind == "stance" and site in before.sites
-            if a == 2:
-                pts = [k for k in nodes if k not in fixed and not (held and k == lo)]
-                target: ca.MX | float = contact.floor
-            else:
-                pts = [k for k in nodes[1:] if not (k in fixed and lo in fixed)]
-                target = position(p.q[:, lo])[a, j]
-            if not pts:
-                continue
-            at = position.map(len(pts))(p.q[:, pts])[a, j :: len(cv.site_ids)]
-            out.append(
-                Block(
-                    f"stance {i + 1} {AXES[a]}",
-                    at - target,
-                    0.0,
-                    0.0,
-                    [site],
-                    [labels[k] for k in pts],
-                    unit="m",
-                )
-            )
-            # The site is at rest where it lands, and (when the scheme has points between the
-            # nodes, whose positions the node pins leave free) at every node of the stance:
-            # with Hermite-Simpson and positions pinned at the nodes only, the feet moved
-            # between nodes at up to 0.5 rad/s (the foot's angle) in the plan, which MuJoCo's
-            # contact then corrected with an impulse. Trapezoidal pins imply these velocities
-            # (q_{k+1} - q_k = h/2 (v_k + v_{k+1})) and would repeat them.
-            still = [k for k in cv.schedule.touchdown[j] if k == lo]
-            if not c.layout.is_node.all():
-                still = [k for k in nodes if k not in rest or k in still]
-            if held:
-                still = [k for k in still if k != lo]
-            if still:
-                at_v = velocity.map(len(still))(p.q[:, still], p.v[:, still])
-                out.append(
-                    Block(
-                        f"stance {i + 1} v{AXES[a]}",
-                        at_v[a, j :: len(cv.site_ids)],
-                        0.0,
-                        0.0,
-                        [site],
-                        [labels[k] for k in still],
-                        unit="m/s",
-                    )
-                )
-    return out
-
-
-# In this order the rows of g are laid out (dynamics second: as before the split).
-FAMILIES: tuple[Callable[[Context], list[Block]], ...] = (
-    defects,
-    dynamics,
-    poses,
-    keyframes,
-    floor,
-    joint_ranges,
-    control_hull,
-    control_midpoints,
-    angular_speed,
-    friction_cone,
-    stance_pins,
-    impacts,
-    phase_durations,
-)
 
 
 @dataclass(frozen=True, eq=False)

@@ -71,6 +71,7 @@ class ContactJudgement:
     step_check: dict | None = None  # the stabilised replay again at half the step (step_check)
     drift: DriftPrediction | None = None  # MuJoCo's contact drift J'v / b along the plan
     launches: tuple[dict, ...] = ()  # the stabilised replay's centre of mass in each flight
+    impacts: tuple[dict, ...] = ()  # the plan's landing impulses against MuJoCo's (impacts)
 
     def to_dict(self) -> dict[str, Any]:
         """validation.json's "contact" block."""
@@ -82,7 +83,7 @@ class ContactJudgement:
             "drift": None if self.drift is None else self.drift.to_dict(),
             "stabilised": self.stabilised.to_dict()
             | self.report.to_dict()
-            | {"launches": list(self.launches)},
+            | {"launches": list(self.launches), "impacts": list(self.impacts)},
             "open_loop": self.open_loop.to_dict()
             | {
                 k: v
@@ -235,7 +236,34 @@ def judge_contact(
         step_check=check,
         drift=drift,
         launches=launches(sol, m, ref, stabilised),
+        impacts=impacts(sol, ref, stabilised),
     )
+
+
+def impacts(sol: Solution, ref: ContactReference, tracking: ContactTracking) -> tuple[dict, ...]:
+    """Per landing with an impact: the floor's impulse on each site, planned (the impulse and
+    the force) and MuJoCo's in the stabilised replay, both integrated from half a mesh step
+    before the planned touchdown to one after it (N.s, world axes): a replay that lands a little
+    early or late still has its impact inside the window."""
+    tr = sol.trajectory
+    if tr.impact_index is None:
+        return ()
+    dt, h = float(ref.t[1] - ref.t[0]), sol.h
+    out = []
+    for k in tr.impact_index:
+        t = float(tr.t[k])
+        steps = (ref.t[:-1] >= t - 0.5 * h - 1e-12) & (ref.t[:-1] < t + h - 1e-12)
+        planned = ref.contact_force[:-1][steps].sum(axis=0) * dt  # (nsite, 3)
+        replayed = tracking.site_force[:-1][steps].sum(axis=0) * dt
+        out.append(
+            {
+                "t_s": t,
+                "window_s": [t - 0.5 * h, t + h],
+                "planned_Ns": {s: planned[j].tolist() for j, s in enumerate(ref.sites)},
+                "replayed_Ns": {s: replayed[j].tolist() for j, s in enumerate(ref.sites)},
+            }
+        )
+    return tuple(out)
 
 
 # The contact replay's own step error at most this share of the limits, or the verdict cannot
