@@ -101,7 +101,9 @@ def initial_guess(problem: Problem, options: SolveOptions, t: np.ndarray) -> Poi
     if kind == "auto":
         kind = auto_guess(problem)
     if kind == "rollout":  # MuJoCo's simulation of a control schedule (rollout.py)
-        return rollout_guess(problem, options.rollout_ctrl, t)
+        return rollout_guess(
+            problem, options.rollout_ctrl, t, problem.duration / options.partitions
+        )
     if kind != "linear" and not problem.model.is_planar_chain:
         raise ValueError(
             f"guess '{kind}' moves a planar chain's base; this model is not one: use linear"

@@ -5,8 +5,11 @@ phases can need a start that already moves like the real thing: a spring-driven 
 flight cannot be found from a lamp that floats up with frozen joints (the springs-only Luxo
 hop: infeasible in 727 iterations from the default guess, converged in 39 from a rollout). The
 schedule is data, rows (t, u_1 .. u_nu): each control held from its row's time (s) until the
-next row. MuJoCo simulates the model as written (contacts as the file sets them: a builder
-lamp with feet stands on its floor) from the initial pose at rest, and the simulation gives
+next row. MuJoCo simulates it from the initial pose at rest on the model the plan will be
+judged on: with contact phases the judge's contact model for the mesh step
+(validation/contact_model.py: the floor's contact resolved at h / 5, so the feet neither sink
+nor bounce as MuJoCo's default solref lets them), else the contact-free model the plan is
+solved on. The simulation gives
 every point's q and v, its acceleration the mean over the points' spacing around the point (an
 impact in the simulation is then a finite acceleration), and the schedule's controls clipped
 into the problem's bounds.
@@ -59,12 +62,17 @@ def schedule_at(rows: tuple[tuple[float, ...], ...], t: np.ndarray) -> np.ndarra
     return values[np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(rows) - 1)]
 
 
-def rollout_guess(problem: Problem, rows, t: np.ndarray) -> Points:
-    """The simulated motion at the points t (s), (n, len(t)) arrays (see module docstring).
+def rollout_guess(problem: Problem, rows, t: np.ndarray, h: float) -> Points:
+    """The simulated motion at the points t (s), (n, len(t)) arrays (see module docstring);
+    h: the mesh step (s), for the contact model.
 
     Raises:
         ValueError: a schedule that does not fit the model, or a simulation that diverges."""
-    m = problem.model.written
+    m = problem.model.mj
+    if problem.contact is not None:
+        from .validation.contact_model import contact_model  # the judge's: imported when used
+
+        m, _ = contact_model(problem.model, h, problem.contact.sites, problem.contact.floor)
     schedule = check_schedule(rows, m.nu)
     d = mujoco.MjData(m)
     d.qpos[:] = problem.initial_qpos

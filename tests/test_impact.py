@@ -208,7 +208,7 @@ def test_landing_and_rollout_fields_are_checked_with_one_line_errors(tmp_path):
 
 def test_a_rollout_guess_is_mujocos_simulation_of_the_schedule():
     """guess "rollout": the starting points are MuJoCo's own simulation of the schedule (the
-    model as written, contacts on): the hopper dropped with its motors off falls as MuJoCo
+    judge's contact model, contacts on): the hopper dropped with its motors off falls as MuJoCo
     drops it, z(t) = z0 - g t^2 / 2 before it touches (0.1 s: still 0.147 m up), to 1e-9 m:
     the hopper's RK4 is exact on a parabola and the points fall on its 2 ms steps."""
     problem, _ = _drop()
