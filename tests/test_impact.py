@@ -221,3 +221,49 @@ def test_a_rollout_guess_is_mujocos_simulation_of_the_schedule():
     assert np.abs(pts.q[1, early] - fall).max() < 1e-9
     assert np.abs(pts.ctrl).max() == 0.0
     nlp.release()
+
+
+@pytest.fixture(scope="module")
+def springs_hop():
+    """examples/luxo_springs_hop.toml solved (its rollout guess) and judged once."""
+    scenario = stc_mj.load_scenario(ROOT / "examples" / "luxo_springs_hop.toml")
+    sol = stc_mj.solve(scenario)
+    return sol, stc_mj.validate(sol)
+
+
+@pytest.mark.slow
+def test_springs_only_luxo_hop_lands_as_mujoco_lands_it(springs_hop):
+    """The builder Luxo lamp hops 0.125 m from rest to rest on its springs alone, landing with
+    an impact. Converged; its flight keeps its momentum to 2% of M v (measured 1.5%, the
+    verdict allows 5%; integrated to v+ instead of v- the flight would "drift" by the impulse,
+    about 60%);
+    in MuJoCo's stabilised replay with contacts on every take-off and landing is within one mesh
+    step of the plan's, the lamp within 1 cm, the feet within 2 mm of penetration and slip, the
+    floor force within 10% of the weight, and MuJoCo's floor impulse over the landing window
+    within 10% of the planned one at the toe, which takes most of it (the contact model stops
+    the feet as the plan's impulse does). Not asserted, because not met (README, Contact): the
+    joint angles, 1.04 deg off against the verdict's 1 deg, and the replay's step check, 0.18
+    of the limits against 0.1."""
+    sol, v = springs_hop
+    assert sol.status is stc_mj.Status.CONVERGED, sol.message
+    c = v.contact
+    assert c is not None
+    (flight,) = c.flights
+    drift = max(flight["momentum_x_Ns"], flight["momentum_z_plus_Mgt_Ns"])
+    assert drift < 0.02 * flight["momentum_scale_Ns"]
+    report = c.report
+    step = sol.h
+    for site in report.sites:
+        for planned, replayed in (
+            (site.planned_takeoff_s, site.takeoff_s),
+            (site.planned_landing_s, site.landing_s),
+        ):
+            assert len(planned) == len(replayed) == 1, site
+            assert abs(planned[0] - replayed[0]) <= step, site
+        assert site.max_penetration_m <= 0.002 and site.max_slip_m <= 0.002, site
+    assert report.interval_force_rms_of_weight <= 0.1
+    assert c.stabilised.max_position_m <= 0.01
+    (impact,) = c.impacts
+    planned = np.array(impact["planned_Ns"]["toe"])
+    replayed = np.array(impact["replayed_Ns"]["toe"])
+    assert np.linalg.norm(replayed - planned) <= 0.1 * np.linalg.norm(planned)
