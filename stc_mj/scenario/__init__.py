@@ -7,7 +7,7 @@
     duration = 2.0               # s, > 0
     partitions = 32              # integer in [2, 4096]
     objective = "power"          # power | base_path | com_path | "com_path + 0.1*power"
-    guess = "auto"               # auto | linear | base_path | com_path | ballistic
+    guess = "auto"               # auto | linear | base_path | com_path | ballistic | rollout
     transcription = "hermite_simpson"   # trapezoidal | hermite_simpson | thesis_fd
     backend = "mujoco"           # mujoco | symbolic
     mode = "default"             # default | thesis: sets [stiffness] and [resolution] defaults
@@ -38,6 +38,10 @@
     p1 = [1.0, 1.0]              # site_path: point = a site or body name, and either
     p2 = [3.0, 1.5]              # samples = [[t, x, y, z], ...] (m, joined linearly in time)
     timing = "arc_length"        # or p1, p2 = [x, y, z]; timing: arc_length | parameter
+    [contact]                    # contact with the floor and [[phases]]: see scenario/contact.py
+    sites = ["heel", "toe"]      # (friction, floor, clearance, landing = "at_rest" | "impact")
+    [rollout]                    # guess "rollout": MuJoCo simulates this control schedule, rows
+    ctrl = [[0.0, 1.0, 2.0]]     # t (s), then one control per actuator, held until the next row
     [solver]
     max_iter = 1000
     tol = 1e-6
