@@ -5,6 +5,7 @@ model file, and memory that stays flat over many solves in one process."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -167,7 +168,10 @@ def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
         if flag == "--scenario":
             argv = ["solve", "--scenario", value]
         parser.parse_args(argv)
-    # Every SolveOptions field is a flag, and one solve with all of them set records each.
+    # Every SolveOptions field is a flag but rollout_ctrl (a table of rows: a scenario's
+    # [rollout], tests/test_impact.py), and one solve with all of them set records each.
+    fields = {f.name for f in dataclasses.fields(stc_mj.SolveOptions)}
+    assert fields - set(FLAGS) == {"rollout_ctrl"}
     assert set(FLAGS.values()) <= set(flags) | {"--ctrl-guess", "--ipopt"}
     out = tmp_path / "all-flags"
     argv = ["solve", "--example", "MPA1a", "--out", str(out), "--no-validate"]
@@ -182,6 +186,7 @@ def test_every_readme_solve_flag_parses_and_reaches_summary(tmp_path):
         "hessian": "exact",
         "guess": "linear",
         "ctrl_guess": [0.001, 0.001],
+        "rollout_ctrl": [],
         "max_iter": 400,
         "tol": 1e-7,
         "ipopt": {"mu_init": 1e-5},
@@ -280,8 +285,6 @@ def test_auto_guess_of_a_weighted_sum_does_not_depend_on_term_order():
     from stc_mj.guesses import auto_guess
 
     base = stc_mj.get_example("MTC1a").problem
-    import dataclasses
-
     one = dataclasses.replace(base, objective="com_path + 0.1*power")
     other = dataclasses.replace(base, objective="0.1*power + com_path")
     assert auto_guess(one) == auto_guess(other) == "com_path"
@@ -302,8 +305,6 @@ def test_status_and_verdict_are_enums_with_one_meaning_table():
 
 
 def test_thresholds_have_one_registry_for_their_flags():
-    import dataclasses
-
     from stc_mj.validation.verdict import THRESHOLD_FLAGS
 
     assert set(THRESHOLD_FLAGS) == {f.name for f in dataclasses.fields(stc_mj.Thresholds)}
