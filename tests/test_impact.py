@@ -5,6 +5,7 @@ folder, the sampling of the flight's last interval, and the guess from a rollout
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import casadi as ca
@@ -108,6 +109,22 @@ def test_a_flat_drop_lands_with_the_closed_form_inelastic_impact(drop):
     assert np.abs(momentum(v_pre) / total - [0.0, 0.0, -G * FLIGHT]).max() < 1e-4
     change = momentum(v_post) - momentum(v_pre)
     assert np.abs(impulse.sum(axis=0) - change).max() <= 1e-6 * np.abs(change).max()
+
+
+def test_the_trapezoidal_rule_lands_with_the_same_closed_form():
+    """The impact does not depend on the scheme: with the trapezoidal rule too the post-impact
+    velocity is the closed-form inelastic one from MuJoCo's M and J, to 1e-6 of |v-|."""
+    problem, options = _drop()
+    sol = stc_mj.solve(problem, dataclasses.replace(options, transcription="trapezoidal"))
+    assert sol.status is stc_mj.Status.CONVERGED, sol.message
+    tr = sol.trajectory
+    assert tr.impact_index is not None and tr.qvel_pre_impact is not None
+    (k,) = tr.impact_index
+    mass, jac = _mass_and_jacobian(sol.model.mj, tr.qpos[k], ("heel", "toe"))
+    inv = np.linalg.inv(mass)
+    v_pre = tr.qvel_pre_impact[0]
+    expected = v_pre - inv @ jac.T @ np.linalg.pinv(jac @ inv @ jac.T) @ (jac @ v_pre)
+    assert np.abs(tr.qvel[k] - expected).max() <= 1e-6 * np.abs(v_pre).max()
 
 
 def test_the_flights_last_interval_integrates_the_pre_impact_state(drop):
