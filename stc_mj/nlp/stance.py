@@ -12,6 +12,28 @@ from .constraints import Block, Context, residual_function
 from .contact import AXES, pin_rows, planar_qfrc_contact, qfrc_contact, site_functions
 
 
+def cone_blocks(
+    name: str, symbol: str, f: ca.MX, mu: float, site: str, axes, cols: list[str], unit: str
+) -> list[Block]:
+    """|f_t| <= mu f_z for every tangential axis of f (3, k) (rows x, y, z; columns cols) as
+    two linear rows each: f_t - mu f_z <= 0 <= f_t + mu f_z."""
+    out = []
+    for a in (ax for ax in axes if ax != 2):
+        t = AXES[a]
+        out.append(
+            Block(
+                f"{name} {t}",
+                ca.vertcat(f[a, :] - mu * f[2, :], f[a, :] + mu * f[2, :]),
+                np.array([-np.inf, 0.0]),
+                np.array([0.0, np.inf]),
+                [f"{site}: {symbol}{t} - mu {symbol}z", f"{site}: {symbol}{t} + mu {symbol}z"],
+                cols,
+                unit=unit,
+            )
+        )
+    return out
+
+
 def friction_cone(c: Context) -> list[Block]:
     """|f_t| <= mu f_z for every tangential axis at every point of contact (forces / weight)."""
     cv = c.contact
@@ -22,18 +44,8 @@ def friction_cone(c: Context) -> list[Block]:
     for j, site in enumerate(c.problem.contact.sites):
         pts = np.flatnonzero(cv.schedule.active[:, j]).tolist()
         f = cv.force[3 * j : 3 * j + 3, pts]
-        for a in (ax for ax in cv.free_axes if ax != 2):
-            out.append(
-                Block(
-                    f"friction cone {AXES[a]}",
-                    ca.vertcat(f[a, :] - mu * f[2, :], f[a, :] + mu * f[2, :]),
-                    np.array([-np.inf, 0.0]),
-                    np.array([0.0, np.inf]),
-                    [f"{site}: f{AXES[a]} - mu fz", f"{site}: f{AXES[a]} + mu fz"],
-                    [labels[k] for k in pts],
-                    unit="m g",
-                )
-            )
+        cols = [labels[k] for k in pts]
+        out += cone_blocks("friction cone", "f", f, mu, site, cv.free_axes, cols, "m g")
     return out
 
 
@@ -83,18 +95,8 @@ def impacts(c: Context) -> list[Block]:
         if not at:
             continue
         lam = iv.impulse[3 * j : 3 * j + 3, at]
-        for a in (ax for ax in cv.free_axes if ax != 2):
-            out.append(
-                Block(
-                    f"impulse cone {AXES[a]}",
-                    ca.vertcat(lam[a, :] - mu * lam[2, :], lam[a, :] + mu * lam[2, :]),
-                    np.array([-np.inf, 0.0]),
-                    np.array([0.0, np.inf]),
-                    [f"{site}: L{AXES[a]} - mu Lz", f"{site}: L{AXES[a]} + mu Lz"],
-                    [labels[i] for i in at],
-                    unit="m g s",
-                )
-            )
+        cols = [labels[i] for i in at]
+        out += cone_blocks("impulse cone", "L", lam, mu, site, cv.free_axes, cols, "m g s")
     _, velocity = site_functions(c.model, cv.site_ids)
     vel = velocity.map(n)(q, iv.v_pre)  # (3, nsite * n)
     for j, site in enumerate(contact.sites):
