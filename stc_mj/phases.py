@@ -38,13 +38,16 @@ class Contact:
 
     landing: "at_rest" (a site lands with zero velocity, the floor's force rising from 0) or
     "impact" (it lands moving and the floor stops it at once with an impulse inside the
-    friction cone: nlp/impact.py)."""
+    friction cone: nlp/impact.py). impact_cost: with impacts, the weight of sum |Lambda_c|^2 /
+    (M x 1 m/s)^2 added to the objective (the impulses measured against the whole body's
+    momentum at 1 m/s; dimensionless): a softer landing than the objective alone would choose."""
 
     sites: tuple[str, ...]
     friction: float = 1.0
     floor: float = 0.0
     clearance: float = 0.0
     landing: str = "at_rest"
+    impact_cost: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sites", tuple(str(s) for s in self.sites))
@@ -58,6 +61,10 @@ class Contact:
             raise ValueError(f"contact.floor must be a finite height in m (got {self.floor!r})")
         if not (math.isfinite(self.clearance) and 0 <= self.clearance <= 10):
             raise ValueError(f"contact.clearance must be in [0, 10] m (got {self.clearance!r})")
+        if not (math.isfinite(self.impact_cost) and 0 <= self.impact_cost <= 1e6):
+            raise ValueError(f"contact.impact_cost must be in [0, 1e6] (got {self.impact_cost!r})")
+        if self.impact_cost > 0 and self.landing != "impact":
+            raise ValueError('contact.impact_cost needs landing = "impact"')
         if self.landing not in LANDINGS:
             raise ValueError(
                 f"contact.landing must be one of {', '.join(LANDINGS)} (got {self.landing!r})"

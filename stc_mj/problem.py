@@ -269,6 +269,7 @@ class Problem:
                 c["floor"],
                 c.get("clearance", 0.0),
                 c.get("landing", "at_rest"),
+                c.get("impact_cost", 0.0),
             )
         d["phases"] = tuple(
             Phase(

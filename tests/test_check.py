@@ -241,7 +241,7 @@ def test_baseline_same_commit_is_zero_and_another_transcription_is_reported(tmp_
     assert main([*argv, str(tmp_path / "base_trap"), *loose]) == 0
 
 
-@pytest.mark.slow  # the seven example scenarios: ~70 s, most of it the acrobot's 330 iterations,
+@pytest.mark.slow  # the eight example scenarios: ~85 s, most of it the acrobot's 330 iterations,
 # the motor lamp's 270 and the springs lamp's 116
 def test_check_examples_passes_with_a_junit_report(tmp_path):
     junit = tmp_path / "out.xml"
@@ -256,6 +256,6 @@ def test_check_examples_passes_with_a_junit_report(tmp_path):
     suite = _junit(junit)
     names = sorted(c.attrib["name"] for c in suite.findall("testcase"))
     expected = ["acrobot_swingup", "cartpole_swingup", "four_link_jump", "hopper_hop"]
-    expected += ["luxo_motor_hop", "luxo_springs_hop", "reacher_path"]
+    expected += ["hopper_hop_impact", "luxo_motor_hop", "luxo_springs_hop", "reacher_path"]
     assert names == expected  # one per scenario file
     assert suite.attrib["failures"] == "0" and suite.attrib["errors"] == "0"

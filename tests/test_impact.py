@@ -199,6 +199,10 @@ def test_the_run_folder_keeps_the_impacts(drop, tmp_path):
 def test_landing_and_rollout_fields_are_checked_with_one_line_errors(tmp_path):
     with pytest.raises(ValueError, match="contact.landing must be one of at_rest, impact"):
         Contact(("heel",), landing="bounce")
+    with pytest.raises(ValueError, match=r"contact.impact_cost must be in \[0, 1e6\]"):
+        Contact(("heel",), landing="impact", impact_cost=-1.0)
+    with pytest.raises(ValueError, match='impact_cost needs landing = "impact"'):
+        Contact(("heel",), impact_cost=1.0)
     with pytest.raises(ValueError, match="guess 'rollout' needs a control schedule"):
         SolveOptions(guess="rollout")
     with pytest.raises(ValueError, match="row 2: t = 0 s must be after"):
@@ -284,3 +288,24 @@ def test_springs_only_luxo_hop_lands_as_mujoco_lands_it(springs_hop):
     planned = np.array(impact["planned_Ns"]["toe"])
     replayed = np.array(impact["replayed_Ns"]["toe"])
     assert np.linalg.norm(replayed - planned) <= 0.1 * np.linalg.norm(planned)
+
+
+@pytest.mark.slow
+def test_an_impact_cost_softens_the_hoppers_landing_until_mujoco_holds_it():
+    """examples/hopper_hop_impact.toml: the hop landing with an impact, impact_cost 1. The cost
+    cuts the heel's impulse from 21.8 N.s (cost 0, README) to below 5 N.s (measured 2.5), and
+    MuJoCo's stabilised replay with contacts on judges it realisable: the landings within one
+    mesh step (measured 3.5 / 4.8 ms; the hop landing at rest is 23 / 19 ms late), within 2 cm
+    and 3 deg (issue 14's hop targets; measured 1.8 mm and 0.17 deg)."""
+    scenario = stc_mj.load_scenario(ROOT / "examples" / "hopper_hop_impact.toml")
+    sol = stc_mj.solve(scenario)
+    assert sol.status is stc_mj.Status.CONVERGED, sol.message
+    (row,) = sol.impact_table()
+    assert np.hypot(*np.array(row["impulse_Ns"]["heel"])[[0, 2]]) < 5.0
+    v = stc_mj.validate(sol)
+    assert v.verdict is stc_mj.Verdict.REALISABLE, v.reasons
+    c = v.contact
+    assert c is not None
+    for site in c.report.sites:
+        assert abs(site.landing_s[0] - site.planned_landing_s[0]) <= sol.h, site
+    assert c.stabilised.max_position_m <= 0.02 and c.stabilised.max_angle_deg <= 3.0

@@ -136,6 +136,9 @@ def build_nlp(
             impulses = impulse_regulariser(iv, lay)
             regulariser += FORCE_REGULARISATION * impulses
             f = f + FORCE_REGULARISATION * impulses
+            assert problem.contact is not None
+            if problem.contact.impact_cost > 0:  # the user's own term: part of the objective
+                f = f + problem.contact.impact_cost * impact_cost(iv, model)
             w = ca.vertcat(w, iv.w)
             lbx, ubx = np.concatenate([lbx, iv.lbx]), np.concatenate([ubx, iv.ubx])
             x0 = np.concatenate([x0, impact_start(iv, lay, start.q, start.v, start.a)])
@@ -202,6 +205,14 @@ def _warm_times(warm: Solution, lay: Layout, tr: Transcription) -> np.ndarray:
 # at 1e-6 it is far below the objectives' own size; it is reported apart, in
 # Solution.objective_regulariser with the rate cost below.
 FORCE_REGULARISATION = 1e-6
+
+
+def impact_cost(iv: ImpactVariables, model: Model) -> ca.MX:
+    """Sum over impacts and sites of |Lambda_c|^2 / (M x 1 m/s)^2, dimensionless: each impulse
+    against the momentum of the whole body (mass M, kg) at 1 m/s (Contact.impact_cost weighs
+    it)."""
+    mass = float(model.mj.body_mass.sum())
+    return ca.sumsqr(iv.newton_seconds) / mass**2
 
 
 def impulse_regulariser(iv: ImpactVariables, lay) -> ca.MX:

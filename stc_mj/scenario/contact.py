@@ -6,6 +6,7 @@ friction = 0.9              # Coulomb coefficient (default 1)
 floor = 0.0                 # the floor's height, m (default 0)
 clearance = 0.005           # m above the floor in mid-flight (default 0)
 landing = "impact"          # "at_rest" (default: sites land with zero velocity) or "impact"
+impact_cost = 1.0           # with impacts: weight of sum |impulse|^2 / (M x 1 m/s)^2 (default 0)
 
 [[phases]]                  # in time order; their durations add up to the duration
 kind = "stance"             # "stance" (sites on the floor) or "flight"
@@ -23,7 +24,7 @@ from typing import Any
 from ..phases import LANDINGS, PHASE_KINDS, Contact, Phase
 from .reader import ScenarioError, _Reader
 
-CONTACT_KEYS = ("sites", "friction", "floor", "clearance", "landing")
+CONTACT_KEYS = ("sites", "friction", "floor", "clearance", "landing", "impact_cost")
 PHASE_KEYS = ("kind", "sites", "duration", "free", "min_duration", "max_duration")
 
 
@@ -51,6 +52,7 @@ def contact_fields(r: _Reader, data: dict) -> dict[str, Any]:
         r.number(table.get("floor", 0.0), "contact.floor"),
         r.number(table.get("clearance", 0.0), "contact.clearance"),
         r.choice(table.get("landing", "at_rest"), "contact.landing", LANDINGS),
+        r.number(table.get("impact_cost", 0.0), "contact.impact_cost"),
     )
     raw = data.get("phases")
     if not isinstance(raw, list) or not raw or not all(isinstance(p, dict) for p in raw):
