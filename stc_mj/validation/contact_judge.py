@@ -129,7 +129,18 @@ def reference(sol: Solution, m: mujoco.MjModel) -> tuple[ContactReference, float
         offset = resting_offset(m, q[0], ctrl[0], p.contact.sites).offset_m
         q = lowered(m, q, offset)
     lo, hi = actuator_limits(m, p.ctrl_lower, p.ctrl_upper)
-    return ContactReference(t, q, v, ctrl, force, p.contact.sites, lo, hi), offset
+    impacts = impact_steps(sol.trajectory, dt, nstep)
+    return ContactReference(t, q, v, ctrl, force, p.contact.sites, lo, hi, impacts), offset
+
+
+def impact_steps(tr, dt: float, nstep: int) -> tuple[int, ...]:
+    """The physics steps across which the plan lands with an impact: the step that ends at
+    each impact's node, or, with free phase durations, the step the node falls in: the
+    reference before it samples the pre-impact velocity, after it the post-impact one."""
+    if tr.impact_index is None:
+        return ()
+    steps = (math.ceil(float(tr.t[k]) / dt - 1e-9) - 1 for k in tr.impact_index)
+    return tuple(k for k in steps if 0 <= k < nstep)
 
 
 def with_impulses(force: np.ndarray, tr, dt: float) -> np.ndarray:

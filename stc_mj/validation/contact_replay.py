@@ -6,11 +6,23 @@ is solved without MuJoCo's contacts; the judge replays it on the contact model
 stance on a crouched leg is unstable (the hopper's grows as e^(3.1 t)), so an open-loop replay
 tells about the instability, not the plan. `track_contact` adds the correction a robot would:
 
-1. MuJoCo's linearisation of one physics step WITH contacts, x+ = A_k x + B_k u + c_k
+1. MuJoCo's linearisation of one physics step with the plan's contacts, x+ = A_k x + B_k u + c_k
    (`mjd_transitionFD`, centred differences, on an Euler copy because it refuses RK4; control
    clamping off so that B is not 0 at a bound), at the reference's state and control at every
    physics step; c_k, the affine term, is the model's own step from the reference state minus
-   the next reference state (the plan is not exactly a MuJoCo trajectory);
+   the next reference state (the plan is not exactly a MuJoCo trajectory). The model follows
+   the plan's contact schedule (`scheduled`): contacts on in its stances and, without a break,
+   in the soft contact's own release and touchdown next to them (the reference is lowered into
+   the floor, so its feet touch a little after a planned take-off and before a landing);
+   contacts off in the rest of a flight. There a site may brush the floor between the plan's
+   points (the builder Luxo's heel: within 25 um for 25 ms after its take-off, below the
+   floor between points and under the lowering), and a linearisation with contacts on sees
+   floor forces the plan does not have and feeds forward against them: up to 6 x the springs'
+   span, growing as the step halves; the Luxo's replays at 0.625 / 0.31 / 0.16 / 0.08 ms parted
+   by 0.18 / 0.15 / 0.92 deg, and it turned 1.04 deg off the plan; scheduled, 0.034 deg
+   between the first two and 0.58 deg off. Across a planned impact c_k's velocity part is 0:
+   the floor delivers the impulse (MuJoCo's soft contact, over its time constant), not the
+   controls;
 2. the affine Riccati recursion backwards for gains K_k and feedforward k_k, with weights from
    tolerances: a position error of position_tol_m (slides, a free joint's position) or
    angle_tol_deg (hinges, rotations) costs as much as a correction of correction_share of the
@@ -73,6 +85,8 @@ class ContactReference:
             falls over with the tracker, 90 deg in 1.5 s; see unsupported_steps).
         sites: the contact sites' MuJoCo names, in contact_force's order.
         ctrl_lower, ctrl_upper: (nu,) control bounds (corrections are clipped to them).
+        impact_steps: the physics steps k (0 <= k < n) across which the plan lands with an
+            impact: qvel[k] is before it, qvel[k + 1] after (the floor's impulse between).
     """
 
     t: np.ndarray
@@ -83,6 +97,7 @@ class ContactReference:
     sites: tuple[str, ...]
     ctrl_lower: np.ndarray
     ctrl_upper: np.ndarray
+    impact_steps: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, float)
@@ -107,6 +122,10 @@ class ContactReference:
                 f"ContactReference.t must be evenly spaced and increasing (steps "
                 f"{dt.min():.9g} .. {dt.max():.9g} s)"
             )
+        steps = tuple(int(k) for k in self.impact_steps)
+        if any(not 0 <= k < n for k in steps):
+            raise ValueError(f"ContactReference.impact_steps {steps} must be in 0 .. {n - 1}")
+        object.__setattr__(self, "impact_steps", steps)
         if not np.all(self.ctrl_lower <= self.ctrl_upper):
             raise ValueError(
                 f"ctrl_lower {self.ctrl_lower} must be <= ctrl_upper {self.ctrl_upper}"
@@ -204,23 +223,35 @@ def _gains(
     extra: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(K (n, nu, 2nv), feedforward (n, nu)) of the affine TV-LQR about the reference with
-    state cost q_w (+ extra[k] at state k, (n + 1, 2nv, 2nv), when given)."""
+    state cost q_w (+ extra[k] at state k, (n + 1, 2nv, 2nv), when given).
+
+    The tracker's model follows the plan's contact schedule (`scheduled`): a step of a planned
+    stance is linearised, and its affine term taken, with MuJoCo's contacts on; a step of a
+    planned flight with them off. Across a planned impact the affine
+    term's velocity part is 0 (`ContactReference.impact_steps`): the floor, not the controls,
+    delivers the planned impulse."""
     lin = copy.copy(m)
     if lin.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         lin.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     lin.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
-    d_lin, d = mujoco.MjData(lin), mujoco.MjData(m)
+    lin_free, m_free = _contacts_off(lin), _contacts_off(m)
+    with_contact = scheduled(m, ref)
+    models = {True: (lin, m), False: (lin_free, m_free)}
+    data = {key: (mujoco.MjData(a), mujoco.MjData(b)) for key, (a, b) in models.items()}
     n, nv, nu = len(ref.ctrl), m.nv, m.nu
     a_mats = np.zeros((n, 2 * nv, 2 * nv))
     b_mats = np.zeros((n, 2 * nv, nu))
     drift = np.zeros((n, 2 * nv))
     for k in range(n):
+        key = bool(with_contact[k])
+        (ml, ms), (d_lin, d) = models[key], data[key]
         d_lin.qpos[:], d_lin.qvel[:], d_lin.ctrl[:] = ref.qpos[k], ref.qvel[k], ref.ctrl[k]
-        mujoco.mjd_transitionFD(lin, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
+        mujoco.mjd_transitionFD(ml, d_lin, FD_EPS, True, a_mats[k], b_mats[k], None, None)
         d.qpos[:], d.qvel[:], d.ctrl[:] = ref.qpos[k], ref.qvel[k], ref.ctrl[k]
-        mujoco.mj_step(m, d)
+        mujoco.mj_step(ms, d)
         _tangent(m, ref.qpos[k + 1], d.qpos, drift[k, :nv])
         drift[k, nv:] = d.qvel - ref.qvel[k + 1]
+    drift[list(ref.impact_steps), nv:] = 0.0
     gains = np.zeros((n, nu, 2 * nv))
     ff = np.zeros((n, nu))
     p, s = q_w.copy(), np.zeros(2 * nv)
@@ -239,6 +270,42 @@ def _gains(
         p = q_k + a.T @ p @ closed
         p = 0.5 * (p + p.T)
     return gains, ff
+
+
+def scheduled(m: mujoco.MjModel, ref: ContactReference) -> np.ndarray:
+    """(n,) bool: the physics steps the tracker models with MuJoCo's contacts on. Those that
+    start at a state where the plan has a site pushing on the floor (normal force > 0), and
+    around them, while the reference stays touching the floor without a break, the soft
+    contact's own take-off and touchdown (the reference is lowered into the floor for its
+    stances, so its feet touch a little after a planned take-off and before a landing). A
+    touch in the middle of a planned flight, cut off from the stances by states clear of the
+    floor, is the plan's interpolation brushing the floor between its points: contacts off."""
+    on = np.any(np.asarray(ref.contact_force)[:-1, :, 2] > 0, axis=1)
+    d = mujoco.MjData(m)
+    touching = np.zeros(len(on), bool)
+    for k in np.flatnonzero(~on):
+        d.qpos[:] = ref.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        touching[k] = d.ncon > 0
+    out = on.copy()
+    for order in (range(len(on)), range(len(on) - 1, -1, -1)):
+        previous = False
+        for k in order:
+            if on[k]:
+                previous = True
+            elif previous and touching[k]:
+                out[k] = True
+            else:
+                previous = False
+    return out
+
+
+def _contacts_off(m: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of m with MuJoCo's contacts disabled (the tracker's model of a planned flight)."""
+    free = copy.copy(m)
+    free.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return free
 
 
 def attitude_costs(
