@@ -26,6 +26,7 @@ from stc_mj.validation.contact_model import (
 )
 from stc_mj.validation.contact_replay import ContactReference, track_contact
 from stc_mj.validation.contact_sites import CLEARANCE_M, SiteContacts, contact_report
+from stc_mj.validation.step_impulse import rk4_stages
 
 HOPPER = Path(__file__).resolve().parents[1] / "examples" / "models" / "hopper.xml"
 SITES = ("heel", "toe")
@@ -340,6 +341,49 @@ def test_open_loop_is_mujocos_own_rollout():
     mujoco.mj_getState(m, d, state, spec)
     out, _ = rollout.rollout(m, d, state[None], ref.ctrl[None])
     np.testing.assert_array_equal(out[0, :, 1 : 1 + m.nq], run.qpos[1:])
+
+
+def test_step_impulses_are_what_the_integrator_applied():
+    """The hopper dropped 2 cm onto the floor with its motors holding the crouch (it arrives
+    at 0.53 m/s). step_impulse rebuilds MuJoCo's RK4 step stage by stage: its end state is
+    mj_step's to 1e-12 (measured 2.6e-15: the same arithmetic); and the site impulses it weights
+    from the stages, with gravity, give the hopper's change of momentum (its only external
+    forces: the root slides carry no damping) to 1e-5 of the impulse over the impact's first
+    five steps (measured 2.4e-7: a step's change of momentum is RK4's weighted forces only up
+    to its own O(dt^5) error). The same window by the first stage's force x timestep is off by
+    more than 5% (measured 12.7%), which is why the judge's impact table uses the impulses."""
+    m, _ = hopper()
+    q = lowered(m, CROUCH, -0.02)
+    ref = _ballistic(m, q, np.zeros(m.nv), 0.08)
+    ref = dataclasses.replace(ref, ctrl=np.tile(standing()[0].ctrl[0], (len(ref.ctrl), 1)))
+    run = track_contact(m, ref, feedback=False)
+    meter = SiteContacts(m, SITES)
+    d, scratch = mujoco.MjData(m), mujoco.MjData(m)
+    worst = 0.0
+    for k in range(len(ref.ctrl)):
+        d.qpos[:], d.qvel[:], d.ctrl[:] = run.qpos[k], run.qvel[k], run.ctrl[k]
+        mujoco.mj_forward(m, d)
+        impulse, qpos, qvel = rk4_stages(m, d, meter, meter.measure(d).force, scratch)
+        np.testing.assert_allclose(impulse, run.site_impulse[k], rtol=0, atol=1e-9)
+        end = max(np.abs(qpos - run.qpos[k + 1]).max(), np.abs(qvel - run.qvel[k + 1]).max())
+        worst = max(worst, end)
+    assert worst < 1e-12, worst
+
+    def momentum(k: int) -> np.ndarray:
+        d.qpos[:], d.qvel[:] = run.qpos[k], run.qvel[k]
+        mujoco.mj_forward(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        return m.body_subtreemass[0] * d.subtree_linvel[0]
+
+    first = int(np.argmax(run.in_contact.any(axis=1)))  # the first state touching the floor
+    a, b = first - 1, first + 5  # the step that touches and the next five
+    dt, weight = m.opt.timestep, m.body_subtreemass[0] * m.opt.gravity
+    balance = momentum(b) - momentum(a) - weight * (b - a) * dt  # N.s, the floor's impulse
+    impulse = run.site_impulse[a:b].sum(axis=(0, 1))
+    assert balance[2] > 5.0  # 10 N.s: the floor stops 15.8 kg falling at 0.53 m/s
+    assert np.abs(impulse - balance).max() <= 1e-5 * balance[2], (impulse, balance)
+    sampled = run.site_force[a:b].sum(axis=(0, 1)) * dt
+    assert abs(sampled[2] - balance[2]) > 0.05 * balance[2], (sampled, balance)
 
 
 def test_settings_of_the_hopper():

@@ -253,9 +253,10 @@ def judge_contact(
 
 def impacts(sol: Solution, ref: ContactReference, tracking: ContactTracking) -> tuple[dict, ...]:
     """Per landing with an impact: the floor's impulse on each site, planned (the impulse and
-    the force) and MuJoCo's in the stabilised replay, both integrated from half a mesh step
-    before the planned touchdown to one after it (N.s, world axes): a replay that lands a little
-    early or late still has its impact inside the window."""
+    the force) and MuJoCo's in the stabilised replay (its per-step impulses as the integrator
+    applied them, `step_impulse`), both integrated from half a mesh step before the planned
+    touchdown to one after it (N.s, world axes): a replay that lands a little early or late
+    still has its impact inside the window."""
     tr = sol.trajectory
     if tr.impact_index is None:
         return ()
@@ -265,7 +266,7 @@ def impacts(sol: Solution, ref: ContactReference, tracking: ContactTracking) -> 
         t = float(tr.t[k])
         steps = (ref.t[:-1] >= t - 0.5 * h - 1e-12) & (ref.t[:-1] < t + h - 1e-12)
         planned = ref.contact_force[:-1][steps].sum(axis=0) * dt  # (nsite, 3)
-        replayed = tracking.site_force[:-1][steps].sum(axis=0) * dt
+        replayed = tracking.site_impulse[steps].sum(axis=0)
         out.append(
             {
                 "t_s": t,

@@ -53,6 +53,7 @@ import numpy as np
 
 from .contact_sites import SiteContacts, position_angle_dofs, site_ids
 from .replay import collected_warnings
+from .step_impulse import step_impulse
 
 CORRECTION_SHARE = 0.1  # a tolerance-sized error is worth a correction of 10% of the span
 VELOCITY_TIME_S = 0.05  # a velocity of tolerance / 0.05 s costs as much as the tolerance
@@ -149,6 +150,9 @@ class ContactTracking:
         max_deviation: (nv,) largest |deviation| per dof over the replay (m for positions,
             deg for angles).
         site_force: (n + 1, nsites, 3) MuJoCo's floor force on each site, N, world axes.
+        site_impulse: (n, nsites, 3) the floor's impulse on each site over each physics step
+            as the integrator applied it, N.s, world axes (`step_impulse`: with RK4 not the
+            step's first force x timestep, which misses most of an impact's rise).
         penetration: (n + 1, nsites) m. in_contact: (n + 1, nsites) bool.
         site_pos: (n + 1, nsites, 3) m, world. unplanned_n: (n + 1,) floor force on bodies
             without sites, N.
@@ -171,6 +175,7 @@ class ContactTracking:
     deviation: np.ndarray
     max_deviation: np.ndarray
     site_force: np.ndarray
+    site_impulse: np.ndarray
     penetration: np.ndarray
     in_contact: np.ndarray
     site_pos: np.ndarray
@@ -437,6 +442,7 @@ def track_contact(
         deviation=dev,
         max_deviation=max_dev,
         site_force=roll.force,
+        site_impulse=roll.impulse,
         penetration=roll.depth,
         in_contact=roll.touching,
         site_pos=roll.pos,
@@ -460,6 +466,7 @@ class _Roll:
     qvel: np.ndarray  # (n + 1, nv)
     ctrl: np.ndarray  # (n, nu) the controls applied, after clipping
     force: np.ndarray  # (n + 1, nsite, 3) N, world axes
+    impulse: np.ndarray  # (n, nsite, 3) N.s, world axes, per step
     pos: np.ndarray  # (n + 1, nsite, 3) m
     depth: np.ndarray  # (n + 1, nsite) m
     touching: np.ndarray  # (n + 1, nsite) bool
@@ -474,11 +481,12 @@ def _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages) -> _Roll:
     or at MuJoCo's warning or reset (collected in messages)."""
     nq, nv, n, ns = m.nq, m.nv, len(ref.ctrl), len(ref.sites)
     lo, hi = ref.ctrl_lower, ref.ctrl_upper
-    d = mujoco.MjData(m)
+    d, scratch = mujoco.MjData(m), mujoco.MjData(m)
     d.qpos[:] = ref.qpos[0] if qpos0 is None else qpos0
     d.qvel[:] = ref.qvel[0] if qvel0 is None else qvel0
     qpos, qvel = np.full((n + 1, nq), np.nan), np.full((n + 1, nv), np.nan)
     force, pos = np.full((n + 1, ns, 3), np.nan), np.full((n + 1, ns, 3), np.nan)
+    impulse = np.full((n, ns, 3), np.nan)
     depth, unplanned = np.full((n + 1, ns), np.nan), np.full(n + 1, np.nan)
     touching = np.zeros((n + 1, ns), bool)
     applied = np.array(ref.ctrl, float, copy=True)
@@ -504,9 +512,12 @@ def _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages) -> _Roll:
                 break
             saturated += bool(np.any(np.abs(clipped - u) > 1e-12))
             applied[k] = clipped
+            impulse[k] = step_impulse(m, d, meter, got.force, scratch)
             before = d.time
             mujoco.mj_step(m, d)
             if messages or abs(d.time - before - m.opt.timestep) > 1e-9:
                 why = f"MuJoCo reset or warned at t = {ref.t[k]:.6g} s: {messages[:1]}"
                 break
-    return _Roll(qpos, qvel, applied, force, pos, depth, touching, unplanned, saturated, why)
+    return _Roll(
+        qpos, qvel, applied, force, impulse, pos, depth, touching, unplanned, saturated, why
+    )
