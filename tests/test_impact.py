@@ -21,6 +21,9 @@ from stc_mj.options import SolveOptions
 from stc_mj.phases import Contact, Phase
 from stc_mj.problem import Keyframe, Problem
 from stc_mj.transcription import get_transcription
+from stc_mj.validation.contact_judge import reference as contact_reference
+from stc_mj.validation.contact_model import contact_model
+from stc_mj.validation.contact_replay import scheduled
 
 ROOT = Path(__file__).resolve().parent.parent
 HOPPER = ROOT / "examples" / "models" / "hopper.xml"
@@ -185,6 +188,54 @@ def test_the_symbolic_witness_agrees_on_the_impact_rows():
         n.release()
 
 
+def test_the_trackers_model_follows_the_plans_contacts(drop):
+    """The judge's tracker (contact_replay.scheduled) models a physics step with MuJoCo's
+    contacts on in the plan's stances and in a touch joined to one without a break, and off in
+    the rest of a flight; the step that crosses the landing's impact is named (its reference
+    velocity jumps by the plan's v+ - v-, which the floor delivers, not the feedforward)."""
+    p = drop.problem
+    m, _ = contact_model(drop.model, drop.h, p.contact.sites, p.contact.floor)
+    ref, offset = contact_reference(drop, m)
+    assert offset == 0.0  # the drop starts in the air: nothing lowered
+    tr = drop.trajectory
+    (node,) = tr.impact_index
+    (k,) = ref.impact_steps
+    assert ref.t[k + 1] == pytest.approx(tr.t[node], abs=1e-12)
+    # the sampled jump against the plan's: the pre-impact sample is one physics step early,
+    # so it differs from v- by about a- dt (twice that allowed: a- varies over the step)
+    jump = ref.qvel[k + 1] - ref.qvel[k]
+    planned = tr.qvel[node] - tr.qvel_pre_impact[0]
+    dt = ref.timestep
+    assert np.abs(jump - planned).max() <= 2 * np.abs(tr.qacc_pre_impact[0]).max() * dt
+    assert np.abs(planned).max() > 1.0  # the fall's 1.96 m/s: a jump worth naming
+    on = scheduled(m, ref)
+    t = ref.t[:-1]
+    assert not on[t < FLIGHT - 0.01].any()  # the fall: feet 2 cm and more above the floor
+    assert on[t >= FLIGHT - 1e-9].all()  # the stance (every step carries the weight)
+    # a reference brushed 50 um into the floor in mid-flight stays off; touching the floor in
+    # the last two steps before the landing, joined to the stance, is on
+    d = mujoco.MjData(m)
+    heel = m.site("heel").id
+
+    def into_floor(q: np.ndarray) -> np.ndarray:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        out = q.copy()
+        out[1] -= d.site_xpos[heel, 2] + 50e-6  # base_z: heel and toe (flat) 50 um deep
+        return out
+
+    q = ref.qpos.copy()
+    brushed = np.flatnonzero(np.abs(ref.t - 0.1) < 2.5 * dt)
+    for j in [*brushed, k - 1, k]:
+        q[j] = into_floor(q[j])
+    on2 = scheduled(m, dataclasses.replace(ref, qpos=q))
+    assert not on2[brushed].any()
+    assert on2[[k - 1, k]].all()
+    assert (on2 == on)[np.setdiff1d(np.arange(len(on)), [k - 1, k])].all()
+    with pytest.raises(ValueError, match=r"impact_steps \(.*\) must be in 0 \.\. "):
+        dataclasses.replace(ref, impact_steps=(len(ref.ctrl),))
+
+
 def test_the_run_folder_keeps_the_impacts(drop, tmp_path):
     """save_run / load_run keep the impact arrays exactly; the sampling after loading is the
     same."""
@@ -259,12 +310,14 @@ def test_springs_only_luxo_hop_lands_as_mujoco_lands_it(springs_hop):
     verdict allows 5%; integrated to v+ instead of v- the flight would "drift" by the impulse,
     about 60%);
     in MuJoCo's stabilised replay with contacts on every take-off and landing is within one mesh
-    step of the plan's, the lamp within 1 cm, the feet within 2 mm of penetration and slip, the
-    floor force within 10% of the weight, and MuJoCo's floor impulse over the landing window
-    within 10% of the planned one at the toe, which takes most of it (the contact model stops
-    the feet as the plan's impulse does). Not asserted, because not met (README, Contact): the
-    joint angles, 1.04 deg off against the verdict's 1 deg, and the replay's step check, 0.18
-    of the limits against 0.1."""
+    step of the plan's, the lamp within 1 cm and 1 deg (measured 2.7 mm, 0.58 deg), the feet
+    within 2 mm of penetration and slip, the floor force within 10% of the weight, and MuJoCo's
+    floor impulse over the landing window within 10% of the planned one at the toe, which takes
+    most of it (the contact model stops the feet as the plan's impulse does; measured 3.4%, with
+    MuJoCo's impulses as its RK4 applied them: its first-stage forces x timestep made it 15%);
+    the replay at half the physics step within 0.1 of the limits of it (measured 0.034: with
+    the tracker's model contacts on in the flight, where the heel brushes the floor just after
+    its take-off, 0.18, and the joints turned 1.04 deg off). The verdict: realisable."""
     sol, v = springs_hop
     assert sol.status is stc_mj.Status.CONVERGED, sol.message
     c = v.contact
@@ -284,6 +337,9 @@ def test_springs_only_luxo_hop_lands_as_mujoco_lands_it(springs_hop):
         assert site.max_penetration_m <= 0.002 and site.max_slip_m <= 0.002, site
     assert report.interval_force_rms_of_weight <= 0.1
     assert c.stabilised.max_position_m <= 0.01
+    assert c.stabilised.max_angle_deg <= 1.0
+    assert c.step_check is not None and c.step_check["share_of_limits"] <= 0.1
+    assert v.verdict is stc_mj.Verdict.REALISABLE, v.reasons
     (impact,) = c.impacts
     planned = np.array(impact["planned_Ns"]["toe"])
     replayed = np.array(impact["replayed_Ns"]["toe"])
