@@ -229,7 +229,7 @@ def judge_contact(
         ref, offset = reference(sol, m)
         drift = predicted_drift(m, ref)
     settings["damping_timeconst_needed_s"] = needed
-    open_loop = track_contact(m, ref, feedback=False)
+    open_loop = track_contact(m, ref, feedback=False, impulses=False)
     track = _tracking(max_position_m, max_angle_deg, max_penetration_m)
     stabilised = track_contact(m, ref, feedback=True, **track)
     events = planned_events(sol)
@@ -266,6 +266,8 @@ def impacts(sol: Solution, ref: ContactReference, tracking: ContactTracking) -> 
         t = float(tr.t[k])
         steps = (ref.t[:-1] >= t - 0.5 * h - 1e-12) & (ref.t[:-1] < t + h - 1e-12)
         planned = ref.contact_force[:-1][steps].sum(axis=0) * dt  # (nsite, 3)
+        if tracking.site_impulse is None:
+            raise ValueError("impacts needs a replay run with impulses=True")
         replayed = tracking.site_impulse[steps].sum(axis=0)
         out.append(
             {
@@ -308,7 +310,7 @@ def step_check(
     a verdict needs this difference to be small."""
     fine = with_timestep(m, m.opt.timestep / 2)
     ref, _ = reference(sol, fine)
-    st = track_contact(fine, ref, feedback=True, **track)
+    st = track_contact(fine, ref, feedback=True, impulses=False, **track)
     n = len(stabilised.t)
     diff = np.full((n, m.nv), np.inf)
     if not st.diverged and not stabilised.diverged:

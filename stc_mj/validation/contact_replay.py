@@ -152,7 +152,8 @@ class ContactTracking:
         site_force: (n + 1, nsites, 3) MuJoCo's floor force on each site, N, world axes.
         site_impulse: (n, nsites, 3) the floor's impulse on each site over each physics step
             as the integrator applied it, N.s, world axes (`step_impulse`: with RK4 not the
-            step's first force x timestep, which misses most of an impact's rise).
+            step's first force x timestep, which misses most of an impact's rise); None when
+            the replay was run with impulses=False.
         penetration: (n + 1, nsites) m. in_contact: (n + 1, nsites) bool.
         site_pos: (n + 1, nsites, 3) m, world. unplanned_n: (n + 1,) floor force on bodies
             without sites, N.
@@ -175,7 +176,7 @@ class ContactTracking:
     deviation: np.ndarray
     max_deviation: np.ndarray
     site_force: np.ndarray
-    site_impulse: np.ndarray
+    site_impulse: np.ndarray | None
     penetration: np.ndarray
     in_contact: np.ndarray
     site_pos: np.ndarray
@@ -378,6 +379,7 @@ def track_contact(
     qpos0: np.ndarray | None = None,
     qvel0: np.ndarray | None = None,
     attitude_tol_m: float | None = None,
+    impulses: bool = True,
 ) -> ContactTracking:
     """Replay ref on the contact model m, with the TV-LQR tracker or open loop.
 
@@ -394,6 +396,8 @@ def track_contact(
         qvel0: the initial velocities (nv,), likewise.
         attitude_tol_m: the landing attitude's tolerance in flight, m (None: not weighted;
             see the module docstring).
+        impulses: record site_impulse (with RK4, three more forward passes per step: on the
+            hopper's hop 3.4 s of a 1.6 s replay); False leaves it None.
     """
     if abs(ref.timestep - m.opt.timestep) > _STEP_RTOL * m.opt.timestep:
         raise ValueError(
@@ -422,7 +426,7 @@ def track_contact(
         meter = SiteContacts(m, ref.sites)
         unsupported = _unsupported(m, ref, meter)
         linearised = time.perf_counter()
-        roll = _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages)
+        roll = _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages, impulses)
     done = time.perf_counter()
     qpos, applied, why = roll.qpos, roll.ctrl, roll.why
     dev = np.full((n + 1, nv), np.nan)
@@ -466,7 +470,7 @@ class _Roll:
     qvel: np.ndarray  # (n + 1, nv)
     ctrl: np.ndarray  # (n, nu) the controls applied, after clipping
     force: np.ndarray  # (n + 1, nsite, 3) N, world axes
-    impulse: np.ndarray  # (n, nsite, 3) N.s, world axes, per step
+    impulse: np.ndarray | None  # (n, nsite, 3) N.s, world axes, per step (None: not asked)
     pos: np.ndarray  # (n + 1, nsite, 3) m
     depth: np.ndarray  # (n + 1, nsite) m
     touching: np.ndarray  # (n + 1, nsite) bool
@@ -475,10 +479,11 @@ class _Roll:
     why: str  # why the roll-out stopped early ("" if it ran to the end)
 
 
-def _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages) -> _Roll:
+def _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages, impulses) -> _Roll:
     """Step m from ref's first state (or qpos0, qvel0) with u = ctrl - K err - ff, clipped to
     the control bounds; measure the sites' contacts at every step; stop at a non-finite control
-    or at MuJoCo's warning or reset (collected in messages)."""
+    or at MuJoCo's warning or reset (collected in messages); with impulses, each step's site
+    impulses as the integrator applied them."""
     nq, nv, n, ns = m.nq, m.nv, len(ref.ctrl), len(ref.sites)
     lo, hi = ref.ctrl_lower, ref.ctrl_upper
     d, scratch = mujoco.MjData(m), mujoco.MjData(m)
@@ -486,7 +491,7 @@ def _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages) -> _Roll:
     d.qvel[:] = ref.qvel[0] if qvel0 is None else qvel0
     qpos, qvel = np.full((n + 1, nq), np.nan), np.full((n + 1, nv), np.nan)
     force, pos = np.full((n + 1, ns, 3), np.nan), np.full((n + 1, ns, 3), np.nan)
-    impulse = np.full((n, ns, 3), np.nan)
+    impulse = np.full((n, ns, 3), np.nan) if impulses else None
     depth, unplanned = np.full((n + 1, ns), np.nan), np.full(n + 1, np.nan)
     touching = np.zeros((n + 1, ns), bool)
     applied = np.array(ref.ctrl, float, copy=True)
@@ -512,7 +517,8 @@ def _roll_out(m, ref, meter, gains, ff, qpos0, qvel0, messages) -> _Roll:
                 break
             saturated += bool(np.any(np.abs(clipped - u) > 1e-12))
             applied[k] = clipped
-            impulse[k] = step_impulse(m, d, meter, got.force, scratch)
+            if impulse is not None:
+                impulse[k] = step_impulse(m, d, meter, got.force, scratch)
             before = d.time
             mujoco.mj_step(m, d)
             if messages or abs(d.time - before - m.opt.timestep) > 1e-9:
