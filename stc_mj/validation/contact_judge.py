@@ -303,7 +303,8 @@ def step_check(
 ) -> dict:
     """The stabilised replay again on the contact model at half its physics step (the same
     solref, gains and reference resampled): the largest difference between the two replays at
-    the coarse steps, positions (m) and angles (deg), and as a share of the limits. Soft contact
+    the coarse steps in the model's coordinates (`coordinate_deviation`: position m, angle deg),
+    and as a share of the limits. Soft contact
     and its tracker are stiff: with the earlier contact (solref (h / 5, 1)) the hopper's hop
     replayed 1.01 cm off the plan at 1.25 ms and 12.5 cm at 0.625 ms; with the damping its
     stances need (contact_drift) the two replays agree to 0.08 mm / 0.022 deg (measured), and
@@ -316,9 +317,8 @@ def step_check(
     if not st.diverged and not stabilised.diverged:
         for k in range(n):
             mujoco.mj_differentiatePos(m, diff[k], 1.0, stabilised.qpos[k], st.qpos[2 * k])
-    angle = stabilised.is_angle
-    pos_m = float(np.abs(diff[:, ~angle]).max(initial=0.0))
-    ang_deg = float(np.degrees(np.abs(diff[:, angle]).max(initial=0.0)))
+    pos, ang = coordinate_deviation(sol, diff)
+    pos_m, ang_deg = float(pos.max(initial=0.0)), float(ang.max(initial=0.0))
     share = max(pos_m / limits[0], ang_deg / limits[1])
     return {
         "timestep_s": float(fine.opt.timestep),
@@ -327,6 +327,18 @@ def step_check(
         "share_of_limits": share if math.isfinite(share) else None,
         "diverged": bool(st.diverged),
     }
+
+
+def coordinate_deviation(sol: Solution, deviation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position (n,) m, angle (n,) deg): deviations (n, nv) in the qpos tangent (a replay
+    minus its plan, or two replays) in the model's coordinates, as every verdict measures them:
+    the Euclidean norm of the position coordinates (the lamp's base point, a generic model's
+    slides) and the largest angle coordinate (the lamp's absolute link angles, a generic
+    model's hinges). The coordinates are linear in qpos (hinges and slides, nq = nv), so they
+    map the tangent as they map qpos; a non-finite row stays non-finite."""
+    cs = sol.model.coordinates
+    with np.errstate(invalid="ignore"):
+        return position_angle(cs, cs.from_qpos(np.asarray(deviation, float)))
 
 
 def flight_drifts(sol: Solution) -> tuple[dict, ...]:

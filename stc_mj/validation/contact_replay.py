@@ -19,10 +19,10 @@ tells about the instability, not the plan. `track_contact` adds the correction a
    floor between points and under the lowering), and a linearisation with contacts on sees
    floor forces the plan does not have and feeds forward against them: up to 6 x the springs'
    span, growing as the step halves; the Luxo's replays at 0.625 / 0.31 / 0.16 / 0.08 ms parted
-   by 0.18 / 0.15 / 0.92 deg, and it turned 1.04 deg off the plan; scheduled, 0.034 deg
-   between the first two and 0.58 deg off. Across a planned impact c_k's velocity part is 0:
-   the floor delivers the impulse (MuJoCo's soft contact, over its time constant), not the
-   controls;
+   by 0.18 / 0.15 / 0.92 deg, and a joint turned 1.04 deg off the plan; scheduled, 0.034 deg
+   between the first two and 0.58 deg off (joint angles). Across a planned impact c_k's
+   velocity part is 0: the floor delivers the impulse (MuJoCo's soft contact, over its time
+   constant), not the controls;
 2. the affine Riccati recursion backwards for gains K_k and feedforward k_k, with weights from
    tolerances: a position error of position_tol_m (slides, a free joint's position) or
    angle_tol_deg (hinges, rotations) costs as much as a correction of correction_share of the
@@ -192,20 +192,23 @@ class ContactTracking:
 
     @property
     def max_position_m(self) -> float:
-        """Largest |deviation| of a position dof, m (inf when diverged)."""
+        """Largest |deviation| of a position dof, m (inf when diverged). Per dof, as the
+        tracker weighs errors; the verdict measures in the model's coordinates
+        (`contact_judge.coordinate_deviation`: the lamp's base point, absolute angles)."""
         return float(self.max_deviation[~self.is_angle].max(initial=0.0))
 
     @property
     def max_angle_deg(self) -> float:
-        """Largest |deviation| of an angle dof, deg (inf when diverged)."""
+        """Largest |deviation| of an angle dof (a joint angle), deg (inf when diverged)."""
         return float(self.max_deviation[self.is_angle].max(initial=0.0))
 
     def to_dict(self) -> dict:
-        """JSON-ready summary: deviations (m, deg), corrections (share of span), outcome."""
+        """JSON-ready summary: deviations per dof (m, deg), corrections (share of span),
+        outcome."""
         return {
             "feedback": self.feedback,
-            "max_position_deviation_m": self.max_position_m,
-            "max_angle_deviation_deg": self.max_angle_deg,
+            "max_position_dof_deviation_m": self.max_position_m,
+            "max_angle_dof_deviation_deg": self.max_angle_deg,
             "max_deviation_per_dof": self.max_deviation.tolist(),
             "max_correction_of_span": self.max_correction.tolist(),
             "saturated_fraction": self.saturated_fraction,

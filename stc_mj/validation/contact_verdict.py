@@ -1,12 +1,14 @@
 """The contact judge's verdict on a plan with contact phases, and the cause behind each reason.
 
 `contact_verdict` reads a `contact_judge.ContactJudgement` against `ContactLimits`: the
-stabilised replay's deviations, every planned take-off and landing within one mesh step,
-penetration, slip, the plan's own flights (momentum), MuJoCo's floor force against the plan's,
-and the judge's own step (`contact_judge.step_check`). Each reason names its cause: where the
-replay is furthest off, the launch of a late landing's flight and the drift MuJoCo's contact
-allowed before it (`contact_drift`), the drift a slip owes to MuJoCo's contact alone. Lengths
-m, angles deg, forces share of the weight m g.
+stabilised replay's deviations in the model's coordinates (as the contact-free verdict and
+`Validation.max_angle_deviation_deg` measure them: the lamp's base point and absolute link
+angles, a generic model's slides and hinges), every planned take-off and landing within one
+mesh step, penetration, slip, the plan's own flights (momentum), MuJoCo's floor force against
+the plan's, and the judge's own step (`contact_judge.step_check`). Each reason names its
+cause: where the replay is furthest off, the launch of a late landing's flight and the drift
+MuJoCo's contact allowed before it (`contact_drift`), the drift a slip owes to MuJoCo's contact
+alone. Lengths m, angles deg, forces share of the weight m g.
 """
 
 from __future__ import annotations
@@ -17,8 +19,7 @@ import numpy as np
 
 from ..outcome import Status, Verdict
 from ..solution import Solution
-from .contact_judge import STEP_CHECK_SHARE, ContactJudgement
-from .contact_replay import ContactTracking
+from .contact_judge import STEP_CHECK_SHARE, ContactJudgement, coordinate_deviation
 
 # A plan's flight keeps its momentum to its discretisation error: 0.2-0.3% of M v on the
 # hopper's hops (60 partitions); a builder lamp whose flight zig-zags between nodes and
@@ -50,15 +51,17 @@ def contact_verdict(
     if st.diverged:
         why = f"the stabilised contact replay diverged: {st.divergence}"
         return Verdict.DIVERGED, [*reasons, why]
-    if st.max_position_m > lim.max_position_m:
+    pos, ang = coordinate_deviation(sol, st.deviation)
+    max_pos, max_ang = _largest(pos), _largest(ang)
+    if max_pos > lim.max_position_m:
         reasons.append(
-            f"the stabilised replay leaves the plan by {st.max_position_m:.3g} m "
-            f"(limit {lim.max_position_m:g} m){_where(sol, st, angles=False)}"
+            f"the stabilised replay leaves the plan by {max_pos:.3g} m "
+            f"(limit {lim.max_position_m:g} m){_where(st.t, pos)}"
         )
-    if st.max_angle_deg > lim.max_angle_deg:
+    if max_ang > lim.max_angle_deg:
         reasons.append(
-            f"the stabilised replay turns {st.max_angle_deg:.3g} deg off the plan "
-            f"(limit {lim.max_angle_deg:g} deg){_where(sol, st, angles=True)}"
+            f"the stabilised replay turns {max_ang:.3g} deg off the plan "
+            f"(limit {lim.max_angle_deg:g} deg){_where(st.t, ang, sol, st.deviation)}"
         )
     h = sol.h
     for s in rep.sites:
@@ -130,7 +133,7 @@ def contact_verdict(
     worst = max(st.max_correction.tolist(), default=0.0)
     return Verdict.REALISABLE, [
         f"with contacts on and time-varying LQR feedback MuJoCo follows the plan to "
-        f"{st.max_position_m:.3g} m / {st.max_angle_deg:.3g} deg, correcting by up to "
+        f"{max_pos:.3g} m / {max_ang:.3g} deg, correcting by up to "
         f"{100 * worst:.3g}% of the control range; take-offs and landings within one mesh "
         f"step; floor force within {100 * rep.interval_force_rms_of_weight:.3g}% of the weight"
     ]
@@ -162,15 +165,27 @@ def _landing_cause(j: ContactJudgement, t_land: float) -> str:
     return text
 
 
-def _where(sol: Solution, st: ContactTracking, angles: bool) -> str:
-    """' (largest on rootx at t = 0.61 s)': where the stabilised replay is furthest off among
-    the angle dofs (angles=True) or the position dofs."""
-    dev = np.abs(st.deviation)
-    dofs = np.flatnonzero(st.is_angle == angles)
-    if not dofs.size or not np.isfinite(dev).all() or dev.size == 0:
+def _largest(x: np.ndarray) -> float:
+    """The largest of x (0 when empty; inf when some entry is not finite: a diverged replay)."""
+    if x.size and not np.isfinite(x).all():
+        return float("inf")
+    return float(x.max(initial=0.0))
+
+
+def _where(
+    t: np.ndarray,
+    err: np.ndarray,
+    sol: Solution | None = None,
+    deviation: np.ndarray | None = None,
+) -> str:
+    """' (largest on q4 at t = 0.61 s)': when the error err (n,) is largest and, given the
+    replay's deviation (n, nv), on which of the model's angle coordinates."""
+    if not err.size or not np.isfinite(err).all():
         return ""
-    k, i = np.unravel_index(int(np.argmax(dev[:, dofs])), (dev.shape[0], dofs.size))
-    dof = int(dofs[i])
-    names = sol.model.joint_names
-    name = names[dof] if dof < len(names) else f"dof {dof}"
-    return f" (largest on {name} at t = {st.t[k]:.4g} s)"
+    k = int(np.argmax(err))
+    if sol is None or deviation is None:
+        return f" (largest at t = {t[k]:.4g} s)"
+    cs = sol.model.coordinates
+    row = np.abs(cs.from_qpos(deviation[k]))
+    row[~cs.is_angle] = -np.inf
+    return f" (largest on {cs.names[int(np.argmax(row))]} at t = {t[k]:.4g} s)"
