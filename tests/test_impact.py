@@ -310,12 +310,14 @@ def test_springs_only_luxo_hop_lands_as_mujoco_lands_it(springs_hop):
     verdict allows 5%; integrated to v+ instead of v- the flight would "drift" by the impulse,
     about 60%);
     in MuJoCo's stabilised replay with contacts on every take-off and landing is within one mesh
-    step of the plan's, the lamp within 1 cm and 1 deg (measured 2.7 mm, 0.58 deg), the feet
-    within 2 mm of penetration and slip, the floor force within 10% of the weight, and MuJoCo's
-    floor impulse over the landing window within 10% of the planned one at the toe, which takes
-    most of it (the contact model stops the feet as the plan's impulse does; measured 3.4%, with
-    MuJoCo's impulses as its RK4 applied them: its first-stage forces x timestep made it 15%);
-    the replay at half the physics step within 0.1 of the limits of it (measured 0.034: with
+    step of the plan's, the lamp within 1 cm and 1 deg (the verdict's limits; measured 2.7 mm,
+    0.40 deg in the lamp's absolute angles, and 0.58 deg in a joint angle, also within), the
+    feet within 2 mm of penetration and slip, the floor force within 10% of the weight, and
+    MuJoCo's floor impulse over the landing window within 10% of the planned one at the toe,
+    which takes most of it (the contact model stops the feet as the plan's impulse does;
+    measured 3.4%, with MuJoCo's impulses as its RK4 applied them: its first-stage forces x
+    timestep made it 15%);
+    the replay at half the physics step within 0.1 of the limits of it (measured 0.049: with
     the tracker's model contacts on in the flight, where the heel brushes the floor just after
     its take-off, 0.18, and the joints turned 1.04 deg off). The verdict: realisable."""
     sol, v = springs_hop
@@ -336,8 +338,8 @@ def test_springs_only_luxo_hop_lands_as_mujoco_lands_it(springs_hop):
             assert abs(planned[0] - replayed[0]) <= step, site
         assert site.max_penetration_m <= 0.002 and site.max_slip_m <= 0.002, site
     assert report.interval_force_rms_of_weight <= 0.1
-    assert c.stabilised.max_position_m <= 0.01
-    assert c.stabilised.max_angle_deg <= 1.0
+    assert v.max_base_deviation_m <= 0.01 and v.max_angle_deviation_deg <= 1.0
+    assert c.stabilised.max_position_m <= 0.01 and c.stabilised.max_angle_deg <= 1.0
     assert c.step_check is not None and c.step_check["share_of_limits"] <= 0.1
     assert v.verdict is stc_mj.Verdict.REALISABLE, v.reasons
     (impact,) = c.impacts
