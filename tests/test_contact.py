@@ -440,9 +440,11 @@ def test_hopper_hop_realisable_with_contacts_on(hop, hop_validation):
     root within 2 cm over the motion and 1 cm at the end; angles within 3 deg; penetration and
     slip within 2 mm; the stance force within 10% of the weight (RMS over the intervals);
     and the replay not the simulator's: at half the physics step it agrees to 0.1 of the
-    limits. Measured: take-offs 2.7 / -1.9 ms, landings 22.9 / 18.0 ms late; root 0.089 cm
-    (0.050 at the end), 0.68 deg; penetration 0.23 mm, slip 0.85 / 0.86 mm, force 7.3%; the
-    step check 0.027 of the limits (README, Contact)."""
+    limits. The verdict's reason quotes the validation's headline deviations (one measure: the
+    model's coordinates, the root's distance and the hinges). Measured: take-offs 2.7 / -2.3
+    ms, landings 22.9 / 18.4 ms late; root 0.11 cm (0.093 cm in x or z alone; 0.045 at the
+    end), 0.70 deg; penetration 0.23 mm, slip 0.85 / 0.86 mm, force 7.3%; the step check 0.015
+    of the limits (README, Contact)."""
     sol, v = hop, hop_validation
     j = v.contact
     assert j is not None
@@ -453,7 +455,7 @@ def test_hopper_hop_realisable_with_contacts_on(hop, hop_validation):
                 assert any(abs(x - t) <= h + 1e-9 for x in got), (s.site, plan, got)
         assert s.max_penetration_m <= 0.002, s
         assert s.max_slip_m <= 0.002, s
-    assert j.stabilised.max_position_m <= 0.02
+    assert v.max_base_deviation_m <= 0.02 and j.stabilised.max_position_m <= 0.02
     assert j.report.final_position_error_m <= 0.01
     assert j.stabilised.max_angle_deg <= 3.0
     assert j.report.interval_force_rms_of_weight <= 0.10
@@ -461,6 +463,8 @@ def test_hopper_hop_realisable_with_contacts_on(hop, hop_validation):
     assert sc is not None and sc["timestep_s"] == pytest.approx(j.model.opt.timestep / 2)
     assert sc["share_of_limits"] is not None and sc["share_of_limits"] <= 0.1, sc
     assert v.verdict.value == "realisable", v.reasons
+    headline = f"{v.max_base_deviation_m:.3g} m / {v.max_angle_deviation_deg:.3g} deg"
+    assert headline in v.reasons[0], (headline, v.reasons)
     # The damping the plan needs: MuJoCo's predicted drift over any planned stance at most
     # half the 2 mm slip limit (13 mm at the default h / 5; the choice is recorded).
     assert j.drift is not None and j.drift.stance_drift_m.max() <= 0.5 * 0.002 * (1 + 1e-9)

@@ -386,6 +386,31 @@ def test_step_impulses_are_what_the_integrator_applied():
     assert abs(sampled[2] - balance[2]) > 0.05 * balance[2], (sampled, balance)
 
 
+def test_the_verdict_measures_in_the_models_coordinates():
+    """coordinate_deviation, the contact verdict's measure: for the lamp (a planar chain) the
+    base point's distance and the absolute link angles, each the sum of the relative joint
+    angles below it (thesis coordinates; exact, the map is linear); for the hopper its slides
+    as one distance and its hinges as they are. A diverged row stays infinite."""
+    import types
+
+    from stc_mj.validation.contact_judge import coordinate_deviation
+
+    lamp = load_model(Path(__file__).resolve().parents[1] / "models" / "luxo.xml")
+    sol = types.SimpleNamespace(model=lamp)
+    dev = np.array([[0.003, -0.004, 0.01, -0.02, 0.015], [0.0] * 5])  # x0, y0 (m), q1..q3 rad
+    pos, ang = coordinate_deviation(sol, dev)  # type: ignore[arg-type]
+    absolute = np.degrees(np.cumsum(dev[0, 2:]))  # links 1..3: 0.57, -0.57, 0.29 deg
+    assert pos[0] == pytest.approx(0.005, rel=1e-12) and pos[1] == 0.0
+    assert ang[0] == pytest.approx(np.abs(absolute).max(), rel=1e-12) and ang[1] == 0.0
+    assert ang[0] < np.degrees(np.abs(dev[0, 2:]).max())  # the joint angle, 1.15 deg, is more
+    hop = types.SimpleNamespace(model=load_model(HOPPER))
+    pos, ang = coordinate_deviation(hop, np.array([[0.003, -0.004, 0.01, -0.02, 0.0, 0.0]]))  # type: ignore[arg-type]
+    assert pos[0] == pytest.approx(0.005, rel=1e-12)
+    assert ang[0] == pytest.approx(np.degrees(0.02), rel=1e-12)
+    pos, ang = coordinate_deviation(hop, np.full((1, 6), np.inf))  # type: ignore[arg-type]
+    assert not np.isfinite(pos[0]) and not np.isfinite(ang[0])
+
+
 def test_settings_of_the_hopper():
     """The contact's solref as two time constants: the spring's (timeconst x dampratio) 0.4 h,
     the damping's (timeconst) h / 5 unless the plan's drift asks for less; the physics step
