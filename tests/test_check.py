@@ -241,8 +241,8 @@ def test_baseline_same_commit_is_zero_and_another_transcription_is_reported(tmp_
     assert main([*argv, str(tmp_path / "base_trap"), *loose]) == 0
 
 
-@pytest.mark.slow  # the eight example scenarios: ~85 s, most of it the acrobot's 330 iterations,
-# the motor lamp's 270 and the springs lamp's 116
+@pytest.mark.slow  # the eight example scenarios: ~50 s, most of it the acrobot's 330 iterations
+# and the springs lamp's 116
 def test_check_examples_passes_with_a_junit_report(tmp_path):
     junit = tmp_path / "out.xml"
     run = subprocess.run(
