@@ -443,7 +443,7 @@ def test_hopper_hop_realisable_with_contacts_on(hop, hop_validation):
     limits. The verdict's reason quotes the validation's headline deviations (one measure: the
     model's coordinates, the root's distance and the hinges). Measured: take-offs 2.7 / -2.3
     ms, landings 22.9 / 18.4 ms late; root 0.11 cm (0.093 cm in x or z alone; 0.045 at the
-    end), 0.70 deg; penetration 0.23 mm, slip 0.85 / 0.86 mm, force 7.3%; the step check 0.015
+    end), 0.70 deg; penetration 0.23 mm, slip 0.85 / 0.86 mm, force 7.5%; the step check 0.015
     of the limits (README, Contact)."""
     sol, v = hop, hop_validation
     j = v.contact

@@ -351,7 +351,8 @@ def test_step_impulses_are_what_the_integrator_applied():
     forces: the root slides carry no damping) to 1e-5 of the impulse over the impact's first
     five steps (measured 2.4e-7: a step's change of momentum is RK4's weighted forces only up
     to its own O(dt^5) error). The same window by the first stage's force x timestep is off by
-    more than 5% (measured 12.7%), which is why the judge's impact table uses the impulses."""
+    more than 5% (measured 12.7%), which is why the judge's impact table and the contact
+    report's interval forces use the impulses."""
     m, _ = hopper()
     q = lowered(m, CROUCH, -0.02)
     ref = _ballistic(m, q, np.zeros(m.nv), 0.08)
@@ -384,6 +385,13 @@ def test_step_impulses_are_what_the_integrator_applied():
     assert np.abs(impulse - balance).max() <= 1e-5 * balance[2], (impulse, balance)
     sampled = run.site_force[a:b].sum(axis=(0, 1)) * dt
     assert abs(sampled[2] - balance[2]) > 0.05 * balance[2], (sampled, balance)
+    # the report's force over an interval is MuJoCo's impulse over it (the plan here has none):
+    # the whole drop as one interval, each site's |impulse| / (T m g), to round-off
+    n = len(ref.ctrl)
+    rep = contact_report(m, ref, run, interval_s=n * dt)
+    whole = np.linalg.norm(run.site_impulse.sum(axis=0), axis=1) / (n * dt)
+    for i, s in enumerate(rep.sites):
+        assert s.interval_force_rms_of_weight * rep.weight_n == pytest.approx(whole[i], rel=1e-9)
 
 
 def test_the_verdict_measures_in_the_models_coordinates():

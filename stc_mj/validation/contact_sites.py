@@ -226,6 +226,11 @@ def _rms(err: np.ndarray, axis) -> np.ndarray:
     return np.sqrt(np.mean(np.sum(err**2, axis=-1), axis=axis))
 
 
+def _interval_means(x: np.ndarray, blocks: int, window: int) -> np.ndarray:
+    """(blocks, ...) the means of x (blocks * window, ...) over consecutive windows."""
+    return x.reshape(blocks, window, *x.shape[1:]).mean(axis=1)
+
+
 def contact_report(
     m: mujoco.MjModel,
     ref: ContactReference,
@@ -244,7 +249,8 @@ def contact_report(
         planned_events: site -> (take-off times, landing times) of the plan's phases, s.
         interval_s: the plan's mesh step h: forces are also compared as averages over each
             interval (the momentum a plan's force carries, which single-step chatter does
-            not change); None: over each physics step.
+            not change; MuJoCo's from the replay's site impulses when it recorded them);
+            None: over each physics step.
         clearance_m: how high a site must rise for a break in contact to be a flight, m.
     """
     weight = float(mujoco.mj_getTotalmass(m) * np.linalg.norm(m.opt.gravity))
@@ -253,7 +259,12 @@ def contact_report(
     err = tracking.site_force - ref.contact_force  # (n + 1, nsites, 3)
     blocks = (len(err) - 1) // window
     # the force measured at state k acts over step k: interval j is steps j w .. (j + 1) w - 1
-    mean_err = err[: blocks * window].reshape(blocks, window, *err.shape[1:]).mean(axis=1)
+    mean_err = _interval_means(err[: blocks * window], blocks, window)
+    if tracking.site_impulse is not None:
+        # MuJoCo's mean force over an interval from the impulses its integrator applied
+        # (step_impulse; at an impact its first-stage force is not the step's mean)
+        got = _interval_means(tracking.site_impulse[: blocks * window], blocks, window) / dt
+        mean_err = got - _interval_means(ref.contact_force[: blocks * window], blocks, window)
     finite = bool(np.isfinite(err).all()) and len(err) > 0
     per_site = _rms(err, 0) / weight if finite else np.full(len(ref.sites), math.inf)
     per_interval = (
