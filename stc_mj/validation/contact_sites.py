@@ -135,7 +135,9 @@ class SiteReport:
     chatter_s: float  # their total duration
     max_penetration_m: float
     max_slip_m: float  # horizontal drift of the site within one stance
-    force_rms_of_weight: float  # RMS over the states of |f_replay - f_plan| / (m g)
+    # RMS over the physics steps of |f_replay - f_plan| / (m g): MuJoCo's mean force over the
+    # step (impulse / dt) when the replay recorded its impulses, else its force at the state
+    force_rms_of_weight: float
     interval_force_rms_of_weight: float  # the same for forces averaged over each interval
 
 
@@ -145,7 +147,7 @@ class ContactReport:
 
     sites: tuple[SiteReport, ...]
     weight_n: float  # m g
-    force_rms_of_weight: float  # RMS over states and sites of |f_replay - f_plan| / (m g)
+    force_rms_of_weight: float  # RMS over steps and sites of |f_replay - f_plan| / (m g)
     interval_force_rms_of_weight: float  # the same for forces averaged over each interval
     net_force_rms_of_weight: float  # as force_rms for the sum over sites (split-insensitive)
     max_unplanned_force_n: float  # floor force on bodies without sites
@@ -249,22 +251,23 @@ def contact_report(
         planned_events: site -> (take-off times, landing times) of the plan's phases, s.
         interval_s: the plan's mesh step h: forces are also compared as averages over each
             interval (the momentum a plan's force carries, which single-step chatter does
-            not change; MuJoCo's from the replay's site impulses when it recorded them);
-            None: over each physics step.
+            not change); None: over each physics step. MuJoCo's forces are its impulses over
+            the physics steps / dt when the replay recorded them (`step_impulse`).
         clearance_m: how high a site must rise for a break in contact to be a flight, m.
     """
     weight = float(mujoco.mj_getTotalmass(m) * np.linalg.norm(m.opt.gravity))
     dt = float(ref.t[1] - ref.t[0])
     window = max(1, round(interval_s / dt)) if interval_s else 1
-    err = tracking.site_force - ref.contact_force  # (n + 1, nsites, 3)
-    blocks = (len(err) - 1) // window
-    # the force measured at state k acts over step k: interval j is steps j w .. (j + 1) w - 1
-    mean_err = _interval_means(err[: blocks * window], blocks, window)
     if tracking.site_impulse is not None:
-        # MuJoCo's mean force over an interval from the impulses its integrator applied
-        # (step_impulse; at an impact its first-stage force is not the step's mean)
-        got = _interval_means(tracking.site_impulse[: blocks * window], blocks, window) / dt
-        mean_err = got - _interval_means(ref.contact_force[: blocks * window], blocks, window)
+        # MuJoCo's mean force over each step, from the impulse its integrator applied
+        # (step_impulse; with RK4 the first-stage force is not the step's mean), against the
+        # plan's at the step's start (its impulses are spread over their step)
+        err = tracking.site_impulse / dt - ref.contact_force[:-1]  # (n, nsites, 3)
+    else:
+        err = tracking.site_force - ref.contact_force  # (n + 1, nsites, 3), at the states
+    blocks = (len(ref.t) - 1) // window
+    # the force of step k acts over step k: interval j is steps j w .. (j + 1) w - 1
+    mean_err = _interval_means(err[: blocks * window], blocks, window)
     finite = bool(np.isfinite(err).all()) and len(err) > 0
     per_site = _rms(err, 0) / weight if finite else np.full(len(ref.sites), math.inf)
     per_interval = (
