@@ -339,6 +339,41 @@ def test_run_folder_keeps_the_contact_forces_and_phases(standing, tmp_path):
     assert summary["phases"] == [phase]
 
 
+def test_replay_npz_keeps_the_impulses_mujoco_applied(standing, standing_validation, tmp_path):
+    """replay.npz keeps contact_impulse, the floor's impulse on each site over each physics
+    step as the integrator applied it. Over the standing replay they carry the hopper: their
+    sum is m g T plus the change of its momentum, to 1e-9 of m g T (measured 5e-14: Newton's
+    second law for the whole body, whose only other external force is gravity), and the
+    replay ends close enough to rest for the sum to be m g T to 1e-5 (measured 4.4e-6)."""
+    from stc_mj.validation.report import write_validation
+
+    out = tmp_path / "run"
+    stc_mj.save_run(standing, out)
+    write_validation(standing_validation, out, plots=False)
+    j = standing_validation.contact
+    m, st = j.model, j.stabilised
+    with np.load(out / "replay.npz") as z:
+        impulse = z["contact_impulse"]
+        t = z["t"]
+    assert impulse.shape == (len(t) - 1, 2, 3)
+    np.testing.assert_array_equal(impulse, st.site_impulse)
+    d = mujoco.MjData(m)
+
+    def momentum(k: int) -> np.ndarray:
+        d.qpos[:], d.qvel[:] = st.qpos[k], st.qvel[k]
+        mujoco.mj_forward(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        return m.body_subtreemass[0] * d.subtree_linvel[0]
+
+    mass = float(m.body_subtreemass[0])
+    span = float(t[-1] - t[0])
+    mgt = mass * -m.opt.gravity * span  # (0, 0, m g T) N.s
+    change = momentum(len(t) - 1) - momentum(0)
+    total = impulse.sum(axis=(0, 1))
+    np.testing.assert_allclose(total, mgt + change, rtol=0, atol=1e-9 * mgt[2])
+    assert abs(total[2] - mgt[2]) <= 1e-5 * mgt[2]
+
+
 def test_force_arrows_draw_the_plans_and_mujocos_floor_force(
     standing, standing_validation, tmp_path
 ):

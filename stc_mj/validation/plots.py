@@ -162,13 +162,18 @@ def ctrl_legend_labels(names, units, stiffness: bool) -> list[str]:
 
 def contact_force_figure(j, verdict: str):
     """Per contact site, the floor's force on it (N, world x and z) as planned and as MuJoCo's
-    contact gave it in the stabilised replay; the plan's stances shaded."""
+    contact gave it in the stabilised replay (the mean over each physics step, its impulse /
+    dt, when recorded); the plan's stances shaded."""
     from matplotlib.figure import Figure
 
     from ..viewer import colours
 
     ref, st = j.reference, j.stabilised
     sites = ref.sites
+    if st.site_impulse is not None:  # MuJoCo's mean force over each physics step, as applied
+        t_got, got, style = st.t[:-1], st.site_impulse / ref.timestep, "steps-post"
+    else:
+        t_got, got, style = st.t, st.site_force, "default"
     fig = Figure(figsize=(8, 2.4 * len(sites)))
     axes = fig.subplots(len(sites), 1, sharex=True, squeeze=False)[:, 0]
     for i, (ax, site) in enumerate(zip(axes, sites, strict=True)):
@@ -177,11 +182,12 @@ def contact_force_figure(j, verdict: str):
             ref.t, 0, 1, where=planned_on, color="0.9", transform=ax.get_xaxis_transform()
         )
         ax.plot(ref.t, ref.contact_force[:, i, 2], lw=2, color=colours.PLAN, label="planned f_z")
-        ax.plot(st.t, st.site_force[:, i, 2], lw=0.8, color=colours.REPLAY, label="MuJoCo f_z")
+        ax.plot(t_got, got[:, i, 2], lw=0.8, color=colours.REPLAY, label="MuJoCo f_z",
+                drawstyle=style)  # fmt: skip
         ax.plot(ref.t, ref.contact_force[:, i, 0], "--", lw=1.5, color=colours.PLAN,
                 label="planned f_x")  # fmt: skip
-        ax.plot(st.t, st.site_force[:, i, 0], "--", lw=0.8, color=colours.REPLAY,
-                label="MuJoCo f_x")  # fmt: skip
+        ax.plot(t_got, got[:, i, 0], "--", lw=0.8, color=colours.REPLAY, label="MuJoCo f_x",
+                drawstyle=style)  # fmt: skip
         ax.set_ylabel(f"{site} (N)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=4, loc="upper right")

@@ -24,9 +24,16 @@ if TYPE_CHECKING:
 def replay_arrays(v: Validation) -> dict[str, np.ndarray]:
     """The arrays of replay.npz (coordinates in m and deg, see Validation); with contact
     phases also contact_force, MuJoCo's floor force on each contact site in the stabilised
-    replay ((nstep + 1, nsites, 3) N, world axes, at the times t)."""
+    replay ((nstep + 1, nsites, 3) N, world axes, at the times t), and contact_impulse, the
+    impulse it applied over each physics step ((nstep, nsites, 3) N.s, as its integrator
+    applied it)."""
     r = v.replay
-    extra = {} if v.contact is None else {"contact_force": v.contact.stabilised.site_force}
+    extra = {}
+    if v.contact is not None:
+        st = v.contact.stabilised
+        extra = {"contact_force": st.site_force}
+        if st.site_impulse is not None:
+            extra["contact_impulse"] = st.site_impulse
     return extra | {
         "t": r.t,
         "planned": r.planned,
