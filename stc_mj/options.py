@@ -55,7 +55,8 @@ class SolveOptions:
     with every control at 0 (a path objective, lower_bound "try"; nlp/needed.py): the answer
     is solved again from itself with the weight RATE_PER_OBJECTIVE (5e-7) x |its objective|;
     elsewhere 0. The weight used is Solution.ctrl_rate_weight. Contact problems carry their
-    own rate cost (nlp/build.py).
+    own rate cost, of the controls and of the floor forces (nlp/build.py): its weight is
+    ctrl_rate_weight when given, else RATE_REGULARISATION (1e-5).
     lower_bound: "try" first looks for a motion with every control at 0 where that would be
     the objective's exact optimum (power, force, effort: objective 0; nlp/lower_bound.py);
     "off" solves the NLP as stated.

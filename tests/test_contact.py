@@ -52,6 +52,27 @@ def standing():
     return stc_mj.solve(_standing(), SolveOptions(partitions=60))
 
 
+def test_an_explicit_ctrl_rate_weight_weights_the_contact_rate_cost():
+    """With contact phases the rate regulariser (controls and floor forces) takes the user's
+    ctrl_rate_weight when given (it was replaced by the built-in 1e-5, silently), and the
+    solution records it. The weight works as a weight should: on the standing hopper the
+    controls' rate integral falls as it grows (measured 0.0101 / 0.0070 / 0.0041 at 0 / 1e-3 /
+    1e-2) and the effort rises (0.004060 / 0.004074 / 0.004200), each step beyond IPOPT's
+    tolerance."""
+    rates, efforts = [], []
+    for w in (0.0, 1e-3, 1e-2):
+        sol = stc_mj.solve(_standing(), SolveOptions(partitions=60, ctrl_rate_weight=w))
+        assert sol.status is stc_mj.Status.CONVERGED, sol.message
+        assert sol.ctrl_rate_weight == w
+        tr = sol.trajectory
+        span = 2.0  # ctrl -1 .. 1
+        rates.append(float(np.sum((np.diff(tr.ctrl, axis=0) / span) ** 2 / np.diff(tr.t)[:, None])))
+        efforts.append(sol.objective)
+    assert rates[0] > 1.2 * rates[1] > 1.2 * 1.2 * rates[2], rates
+    assert efforts[0] < efforts[1] < efforts[2], efforts
+    assert efforts[1] - efforts[0] > 1e-6 and efforts[2] - efforts[1] > 1e-6, efforts
+
+
 def test_schedule_is_checked_with_one_line_errors():
     base = _standing(1.0)
     kw = {f: getattr(base, f) for f in ("model", "duration", "initial_qpos", "final_qpos")}

@@ -128,7 +128,7 @@ def build_nlp(
         lbx, ubx = np.concatenate([lbx, cv.lbx]), np.concatenate([ubx, cv.ubx])
         x0 = np.concatenate([x0, force_start(cv, warm, t_warm)])
         regulariser = FORCE_REGULARISATION * force_regulariser(cv, lay, weights)
-        regulariser += RATE_REGULARISATION * rate_regulariser(
+        regulariser += contact_rate_weight(options) * rate_regulariser(
             cv, lay, dec.points, problem.ctrl_lower, ctrl_upper, timing
         )
         f = f + regulariser
@@ -239,6 +239,13 @@ def force_regulariser(cv: ContactVariables, lay, weights: ca.MX | None = None) -
 # 1e-5 -> 1.8 cm / 1.6 deg from the plan, 1e-4 -> 8 cm / 17 deg, 1e-3 -> 41 cm (the smoother
 # plans lean on larger accelerations elsewhere).
 RATE_REGULARISATION = 1e-5
+
+
+def contact_rate_weight(options: SolveOptions) -> float:
+    """The weight of a contact problem's rate regulariser (control and force rates, s^-1):
+    the user's ctrl_rate_weight when given, else RATE_REGULARISATION."""
+    given = options.ctrl_rate_weight
+    return RATE_REGULARISATION if given is None else float(given)
 
 
 def _gaps(lay, timing: PhaseTiming | None):

@@ -25,7 +25,7 @@ from ..outcome import Status
 from ..problem import Problem
 from ..solution import Solution, Trajectory
 from . import lower_bound, needed
-from .build import RATE_REGULARISATION, Nlp, build_nlp
+from .build import Nlp, build_nlp, contact_rate_weight
 from .interrupt import interruptible
 from .ipopt import classify, ipopt_options, run_ipopt, warm_duals
 from .progress import Progress
@@ -176,7 +176,7 @@ def solve(
                 interrupts.check()
             auto = weight is None and nlp.contact is None
             if nlp.contact is not None:  # contact problems carry their own (build.py)
-                weight = RATE_REGULARISATION
+                weight = contact_rate_weight(options)
             elif auto and warm is not None and warm.ctrl_rate_weight > 0:
                 weight, auto = warm.ctrl_rate_weight, False  # the warm start's own, at once
                 nlp = needed.with_rate(nlp, weight)
