@@ -236,6 +236,31 @@ def test_the_trackers_model_follows_the_plans_contacts(drop):
         dataclasses.replace(ref, impact_steps=(len(ref.ctrl),))
 
 
+def test_the_force_figure_keeps_the_impact_off_its_scale_and_writes_its_impulses(drop):
+    """contact_force.png of the drop: the landing's impulse drawn as a force is a spike of
+    Lambda / dt (the plan's, thousands of newtons) that would flatten the stance; the axes are
+    scaled to the forces outside the impact's window, and the impulses, the plan's and
+    MuJoCo's, are written at the impact in N.s, as validation.json has them."""
+    from stc_mj.validation.plots import contact_force_figure
+
+    v = stc_mj.validate(drop)
+    j = v.contact
+    assert j is not None
+    (imp,) = j.impacts
+    fig = contact_force_figure(j, str(v.verdict))
+    lo, hi = imp["window_s"]
+    outside = (j.reference.t < lo) | (j.reference.t > hi)
+    for i, (ax, site) in enumerate(zip(fig.axes, j.reference.sites, strict=True)):
+        spike = float(j.reference.contact_force[:, i, 2].max())
+        stance = float(j.reference.contact_force[outside, i, 2].max())
+        top = ax.get_ylim()[1]
+        assert stance < top < 0.5 * spike, (stance, top, spike)
+        plan, got = imp["planned_Ns"][site], imp["replayed_Ns"][site]
+        (text,) = [t.get_text() for t in ax.texts if "impact" in t.get_text()]
+        assert f"plan ({plan[0]:.2f}, {plan[2]:.2f}) N.s" in text, text
+        assert f"MuJoCo ({got[0]:.2f}, {got[2]:.2f}) N.s" in text, text
+
+
 def test_the_run_folder_keeps_the_impacts(drop, tmp_path):
     """save_run / load_run keep the impact arrays exactly; the sampling after loading is the
     same."""

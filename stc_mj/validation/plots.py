@@ -160,6 +160,33 @@ def ctrl_legend_labels(names, units, stiffness: bool) -> list[str]:
     return [f"{n} ({u})" if mixed else str(n) for n, u in zip(names, units, strict=True)]
 
 
+def _impacts_off_scale(ax, impacts, t: np.ndarray, forces: list[np.ndarray], site: str) -> None:
+    """With landing impacts, scale the axis to the forces outside the impacts' windows (an
+    impulse drawn as a force is a spike of Lambda / dt, thousands of newtons, that would flatten
+    the rest) and write each impact's impulses, plan and MuJoCo's (N.s, x and z), at it."""
+    if not impacts:
+        return
+    outside = np.ones(len(t), bool)
+    for imp in impacts:
+        lo, hi = imp["window_s"]
+        outside &= (t < lo) | (t > hi)
+    values = np.concatenate([f[: len(t)][outside[: len(f)]][:, [0, 2]].ravel() for f in forces])
+    values = values[np.isfinite(values)]
+    if values.size:
+        top, bottom = float(values.max()), float(values.min())
+        pad = 0.15 * max(top - bottom, 1.0)
+        ax.set_ylim(min(bottom, 0.0) - pad, top + 2 * pad)
+    for imp in impacts:
+        plan, got = imp["planned_Ns"][site], imp["replayed_Ns"][site]
+        ax.axvline(imp["t_s"], color="0.5", lw=0.6, ls=":")
+        ax.annotate(
+            f"impact, off scale (x, z):\nplan ({plan[0]:.2f}, {plan[2]:.2f}) N.s\n"
+            f"MuJoCo ({got[0]:.2f}, {got[2]:.2f}) N.s",
+            (imp["t_s"], 0.6), xycoords=("data", "axes fraction"), fontsize=7, ha="right",
+            va="center", xytext=(-4, 0), textcoords="offset points",
+        )  # fmt: skip
+
+
 def contact_force_figure(j, verdict: str):
     """Per contact site, the floor's force on it (N, world x and z) as planned and as MuJoCo's
     contact gave it in the stabilised replay (the mean over each physics step, its impulse /
@@ -188,6 +215,7 @@ def contact_force_figure(j, verdict: str):
                 label="planned f_x")  # fmt: skip
         ax.plot(t_got, got[:, i, 0], "--", lw=0.8, color=colours.REPLAY, label="MuJoCo f_x",
                 drawstyle=style)  # fmt: skip
+        _impacts_off_scale(ax, j.impacts, ref.t, [ref.contact_force[:, i], got[:, i]], site)
         ax.set_ylabel(f"{site} (N)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=4, loc="upper right")
