@@ -133,9 +133,9 @@ def build_nlp(
         )
         f = f + regulariser
         if iv is not None:  # the pre-impact states and impulses follow the forces
-            impulses = impulse_regulariser(iv, lay)
-            regulariser += FORCE_REGULARISATION * impulses
-            f = f + FORCE_REGULARISATION * impulses
+            impulses = FORCE_REGULARISATION * impulse_regulariser(iv, lay)
+            regulariser += impulses
+            f = f + impulses
             assert problem.contact is not None
             if problem.contact.impact_cost > 0:  # the user's own term: part of the objective
                 f = f + problem.contact.impact_cost * impact_cost(iv, model)

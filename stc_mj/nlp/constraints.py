@@ -144,6 +144,15 @@ def residual_function(c: Context, npts: int, name: str):
     return c.symbolic.residual.map(npts), None
 
 
+def contact_qfrc_function(c: Context, npts: int):
+    """sum_c J_c(q)^T f_c as a function of (q, f) columns (npts of them) from the backend's own
+    kinematics (the symbolic backend's planar geometry is the independent witness)."""
+    assert c.contact is not None
+    if c.symbolic is not None:
+        return planar_qfrc_contact(c.symbolic, c.contact.site_ids).map(npts)
+    return qfrc_contact(c.model, c.contact.site_ids).map(npts)
+
+
 def dynamics(c: Context) -> list[Block]:
     """qfrc_inverse - qfrc_actuator = 0 at the transcription's dynamics points (N, N.m)."""
     p = c.points
@@ -151,12 +160,8 @@ def dynamics(c: Context) -> list[Block]:
     z = ca.vertcat(p.q, p.v, p.a, p.ctrl)[:, idx.tolist()]
     fn, owner = residual_function(c, idx.size, "mujoco_residual")
     r = fn(z)
-    if c.contact is not None:  # - sum_c J_c^T f_c: the floor's push, from the backend's own
-        # kinematics (the symbolic backend's planar geometry is the independent witness)
-        if c.symbolic is not None:
-            jtf = planar_qfrc_contact(c.symbolic, c.contact.site_ids).map(idx.size)
-        else:
-            jtf = qfrc_contact(c.model, c.contact.site_ids).map(idx.size)
+    if c.contact is not None:  # - sum_c J_c^T f_c: the floor's push
+        jtf = contact_qfrc_function(c, idx.size)
         r = r - jtf(p.q[:, idx.tolist()], c.contact.newton[:, idx.tolist()])
     labels = c.point_labels
     cols = [labels[i] for i in idx]

@@ -8,8 +8,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .constraints import Block, Context, residual_function
-from .contact import AXES, pin_rows, planar_qfrc_contact, qfrc_contact, site_functions
+from .constraints import Block, Context, contact_qfrc_function, residual_function
+from .contact import AXES, pin_rows, site_functions
 
 
 def cone_blocks(
@@ -67,10 +67,7 @@ def impacts(c: Context) -> list[Block]:
     )
     fn, owner = residual_function(c, 3 * n, "impact_residual")
     r = fn(z)
-    if c.symbolic is not None:
-        jtf = planar_qfrc_contact(c.symbolic, cv.site_ids).map(n)
-    else:
-        jtf = qfrc_contact(c.model, cv.site_ids).map(n)
+    jtf = contact_qfrc_function(c, n)
     # the node's own forces act before the impact too (0 at the sites that land)
     flight = r[:, :n] - jtf(q, cv.newton[:, nodes])
     m_dv = r[:, n : 2 * n] - r[:, 2 * n :]

@@ -260,14 +260,14 @@ def impacts(sol: Solution, ref: ContactReference, tracking: ContactTracking) -> 
     tr = sol.trajectory
     if tr.impact_index is None:
         return ()
+    if tracking.site_impulse is None:
+        raise ValueError("impacts needs a replay run with impulses=True")
     dt, h = float(ref.t[1] - ref.t[0]), sol.h
     out = []
     for k in tr.impact_index:
         t = float(tr.t[k])
         steps = (ref.t[:-1] >= t - 0.5 * h - 1e-12) & (ref.t[:-1] < t + h - 1e-12)
         planned = ref.contact_force[:-1][steps].sum(axis=0) * dt  # (nsite, 3)
-        if tracking.site_impulse is None:
-            raise ValueError("impacts needs a replay run with impulses=True")
         replayed = tracking.site_impulse[steps].sum(axis=0)
         out.append(
             {
